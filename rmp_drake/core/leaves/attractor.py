@@ -1,0 +1,666 @@
+"""Attractor RMPs on target spaces ``x = y − y_goal`` (goal at the origin), spec §5.3.
+
+Two leaf kinds, both vectorized over ``K`` instances of an ``m``-dimensional space:
+
+- :class:`AttractorRmp`: the GDS attractor of Appendix D.4. Target form (eq. 21)
+
+      ẍ_d = −γ_p ∇Φ̃(x) − γ_d ẋ − M(x)⁻¹ ξ_M(x, ẋ),
+
+  with the softmax potential Φ̃ of eq. (24), ``∇Φ̃ = tanh(η‖x‖) x̂`` (eq. 25), and the
+  metric ``M_stretch`` (eq. 26) or ``M_uni`` (eq. 27). It is the GDS ``(M, M, B, Φ)``
+  with ``B = γ_d M`` and ``∇Φ = γ_p M ∇Φ̃`` (Lemma 6), so its natural form is
+
+      f = −γ_p M ∇Φ̃ − γ_d M ẋ − ξ_M,      metric M      (velocity-free: Ξ = 0).
+
+- :class:`OriginalAttractorRmp`: the original RMP attractor (eq. 23),
+  ``ẍ_d = −γ_p θ_η(x) − γ_d ẋ`` with the soft normalization θ of eq. (22) and *no*
+  curvature term, with the operational-space baselines' metrics (spec §6): constant
+  ``w_u I`` (PF-basic, then it *is* a GDS) or ``w(x) I`` (PF-nonlinear, curvature
+  ignored: not a GDS).
+
+Both metrics are radial, written as ``M = a(ρ) I + b(ρ) x xᵀ`` with ``ρ = ‖x‖²``; every
+coefficient is an analytic function of ρ, so nothing divides by ``‖x‖`` and the leaves
+are finite (and smooth) at ``x = 0``. The curvature force of such a metric is, with
+``p = xᵀẋ`` and ``′ = d/dρ`` (derived from the definition in spec §2),
+
+    ξ_M = G̊ₓẋ − ½∇ₓ(ẋᵀMẋ) = 2a′ p ẋ + (b′ p² + (b − a′)‖ẋ‖²) x.
+
+For ``M_uni`` (``a = w``, ``b = 0``) this is ``(ẋẋᵀ − ½‖ẋ‖²I)∇w`` and
+``−M⁻¹ξ_M = ½‖ẋ‖²(I − 2ẋ̂ẋ̂ᵀ)∇log w`` with ``∇log w = −((w_u − w_l)β/(σ²w)) x``: the
+spec's Householder restatement is right (tests check it against the generic helper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.rmp import Rmp, check_finite
+
+#: Metric names of :class:`AttractorRmp`: eq. (26) and eq. (27).
+METRICS = ("stretch", "uniform")
+#: Metric names of :class:`OriginalAttractorRmp`: PF-basic ``w_u I`` and PF-nonlinear ``w(x) I``.
+ORIGINAL_METRICS = ("constant", "uniform")
+
+# Taylor coefficients of tanh(z)/z = Σ_n c_n z^{2n} (from the Bernoulli numbers,
+# c_n = 2^{2n+2}(2^{2n+2} − 1) B_{2n+2} / (2n+2)!), used for u = z² below _SERIES_BELOW.
+_TANH_RATIO_SERIES = (
+    1.0,
+    -1.0 / 3.0,
+    2.0 / 15.0,
+    -17.0 / 315.0,
+    62.0 / 2835.0,
+    -1382.0 / 155925.0,
+    21844.0 / 6081075.0,
+)
+# Below u = 0.01 the 7-term series is exact to ~1e-17 (next term ≤ 1.5e-3·u⁷) and its
+# derivative to ~1e-14; above it the direct formulas lose at most ε/u ≈ 2e-14.
+_SERIES_BELOW = 1e-2
+
+# Gauss–Legendre rule for the radial potentials: 20 nodes per panel, panels no wider
+# than the smallest length scale (σ, σ_α, 2/η) of the integrand. The integrands are
+# analytic with singularities ≥ π/(2η) off the real axis, so each panel is exact to
+# ~1e-25 relative; the total is accurate to rounding (~1e-15 · Φ).
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(20)
+# Gaussian factors exp(−r²/2σ²) are below e^{-45} ≈ 3e-20 beyond r = √90 σ, and
+# e^{-2ηr} terms below e^{-50} beyond r = 25/η: the integrals' tails are cut there.
+_GAUSS_CUT = np.sqrt(90.0)
+_EXP_CUT = 25.0
+
+
+def _tanh_ratio(u):
+    """``T(u) = tanh(√u)/√u``, analytic in ``u`` (even in ``√u``), ``T(0) = 1``.
+
+    Complex-safe (branches on ``Re u``), so it serves the complex-step metric functions
+    of :meth:`AttractorRmp.gds`. ``tanh(η‖x‖)/‖x‖ = η T(η²‖x‖²)``.
+    """
+    u = np.asarray(u)
+    small = np.real(u) < _SERIES_BELOW
+    series = np.zeros_like(u)
+    for c in reversed(_TANH_RATIO_SERIES):
+        series = series * u + c
+    z = np.sqrt(np.where(small, 1.0, u))
+    return np.where(small, series, np.tanh(z) / z)
+
+
+def _tanh_ratio_derivative(u: np.ndarray) -> np.ndarray:
+    """``T′(u) = ((1 − t²)z − t)/(2z³)`` with ``z = √u``, ``t = tanh z``; real ``u ≥ 0``."""
+    u = np.asarray(u, dtype=float)
+    small = u < _SERIES_BELOW
+    series = np.zeros_like(u)
+    for n in range(len(_TANH_RATIO_SERIES) - 1, 0, -1):
+        series = series * u + n * _TANH_RATIO_SERIES[n]
+    z = np.sqrt(np.where(small, 1.0, u))
+    e = np.exp(-2.0 * z)
+    t = (1.0 - e) / (1.0 + e)  # eq. (25)'s robust tanh
+    sech2 = 4.0 * e / (1.0 + e) ** 2
+    return np.where(small, series, (sech2 * z - t) / (2.0 * z**3))
+
+
+def _log_cosh(z: np.ndarray) -> np.ndarray:
+    """``log cosh z`` for real ``z ≥ 0``, accurate to rounding relative for all ``z``."""
+    z = np.asarray(z, dtype=float)
+    small = z < 1.0
+    t = np.tanh(np.where(small, z, 0.0))
+    large = np.where(small, 1.0, z)
+    return np.where(
+        small, -0.5 * np.log1p(-t * t), large + np.log1p(np.exp(-2.0 * large)) - np.log(2.0)
+    )
+
+
+def _radial_quadrature(
+    integrand: Callable[[np.ndarray], np.ndarray], upper: np.ndarray, panels: int
+) -> np.ndarray:
+    """``∫₀^upper integrand(r) dr`` per instance by composite Gauss–Legendre.
+
+    Args:
+        integrand: Maps radii of shape ``(K, N)`` to values of shape ``(K, N)``.
+        upper: Upper limits, shape ``(K,)``, ``≥ 0``.
+        panels: Number of equal panels on ``[0, upper_k]``.
+
+    Returns:
+        The integrals, shape ``(K,)``.
+    """
+    K = upper.shape[0]
+    width = upper / panels  # (K,)
+    left = width[:, None] * np.arange(panels)[None, :]  # (K, P)
+    nodes = left[:, :, None] + 0.5 * width[:, None, None] * (1.0 + _GL_NODES)  # (K, P, n)
+    values = integrand(nodes.reshape(K, -1)).reshape(nodes.shape)
+    return 0.5 * width * np.sum(values * _GL_WEIGHTS, axis=(1, 2))
+
+
+class _BatchedParameters:
+    """Validates leaf parameters (scalars or ``(K,)`` arrays) and broadcasts them."""
+
+    def __init__(self, owner: str, values: dict[str, float | np.ndarray]) -> None:
+        self.owner = owner
+        self.values: dict[str, np.ndarray] = {}
+        batch: int | None = None
+        batch_name = ""
+        for name, value in values.items():
+            array = np.asarray(value, dtype=float)
+            if array.ndim > 1:
+                raise ValueError(
+                    f"{owner}: {name} must be a scalar or a (K,) array; got shape {array.shape}"
+                )
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{owner}: {name} must be finite; got {array}")
+            if array.ndim == 1:
+                if batch is not None and array.shape[0] != batch:
+                    raise ValueError(
+                        f"{owner}: {name} has {array.shape[0]} instances but {batch_name} "
+                        f"has {batch}"
+                    )
+                if array.shape[0] == 0:
+                    raise ValueError(f"{owner}: {name} must not be empty")
+                batch, batch_name = array.shape[0], name
+            self.values[name] = array
+        self.batch_size = batch
+
+    def require(self, name: str, ok: np.ndarray, condition: str) -> None:
+        """Raises ``ValueError`` naming ``name`` unless ``ok`` holds for every instance."""
+        if not np.all(ok):
+            raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[name]}")
+
+    def broadcast(self, K: int) -> dict[str, np.ndarray]:
+        """All parameters as ``(K, 1)`` arrays (to broadcast against ``(K, m)`` states)."""
+        return {n: np.broadcast_to(v, (K,))[:, None] for n, v in self.values.items()}
+
+    def instance(self, k: int) -> dict[str, float]:
+        """The parameters of instance ``k`` as floats."""
+        if self.batch_size is not None and not 0 <= k < self.batch_size:
+            raise ValueError(f"{self.owner}: instance {k} out of range [0, {self.batch_size})")
+        return {n: float(v if v.ndim == 0 else v[k]) for n, v in self.values.items()}
+
+
+def _weight(rho, p):
+    """``w = (w_u − w_l)β + w_l`` with ``β = exp(−ρ/2σ²)`` (eq. 26's weight); complex-safe."""
+    return (p["w_u"] - p["w_l"]) * np.exp(-rho / (2.0 * p["sigma"] ** 2)) + p["w_l"]
+
+
+class _RadialLeaf(LeafRmp):
+    """Shared state handling of the attractor leaves: ``(K, dim)`` states, parameters."""
+
+    _params: _BatchedParameters
+
+    def _init_common(self, dim: int, metric: str, valid_metrics: tuple[str, ...]) -> None:
+        name = type(self).__name__
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise ValueError(f"{name}: dim must be a positive integer; got {dim!r}")
+        if metric not in valid_metrics:
+            raise ValueError(
+                f"{name}: unknown metric {metric!r}; valid: {', '.join(valid_metrics)}"
+            )
+        self.dim = int(dim)
+        self.metric_name = metric
+        self.batch_size = self._params.batch_size
+
+    def _check_state(self, x: np.ndarray, xd: np.ndarray | None = None):
+        """Validates ``(K, dim)`` finite states; returns ``(x, xd, params as (K, 1))``."""
+        name = type(self).__name__
+        x = check_finite(f"{name}: x", x)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise ValueError(f"{name}: x must have shape (K, {self.dim}); got {x.shape}")
+        K = x.shape[0]
+        if self.batch_size is not None and K != self.batch_size:
+            raise ValueError(f"{name}: x has {K} instances, the parameters {self.batch_size}")
+        if xd is not None:
+            xd = check_finite(f"{name}: xd", xd)
+            if xd.shape != x.shape:
+                raise ValueError(f"{name}: xd must have shape {x.shape}; got {xd.shape}")
+        return x, xd, self._params.broadcast(K)
+
+
+class AttractorRmp(_RadialLeaf):
+    """The GDS attractor of spec §5.3 (eqs. 21, 24–27) on ``K`` spaces ``x = y − y_goal``.
+
+    Natural form ``f = −γ_p M∇Φ̃ − γ_d Mẋ − ξ_M``, metric ``M`` (eq. 21 times ``M``),
+    with ``∇Φ̃ = tanh(η‖x‖) x̂`` (eq. 25), ``w = βw_u + (1 − β)w_l``,
+    ``β = exp(−‖x‖²/2σ²)``, ``α = exp(−‖x‖²/2σ_α²)`` and
+
+        M_stretch = w((1 − α)∇Φ̃∇Φ̃ᵀ + (α + ε)I)       (26)
+        M_uni     = w I                              (27)
+
+    The metric uses the unscaled ``∇Φ̃`` (``‖∇Φ̃‖ < 1``), so its shape does not depend
+    on the gain. Every parameter is a scalar or a ``(K,)`` array (one value per
+    instance); with arrays, calls need exactly ``K`` instances.
+
+    Args:
+        dim: Task-space dimension ``m``.
+        gain: Potential gain ``γ_p ≥ 0`` (acceleration units, m/s² for positions).
+        damping: Damping gain ``γ_d ≥ 0`` (1/s); ``B̃ = γ_d I``. The linearization at
+            the goal is ``ẍ = −γ_p η x − γ_d ẋ``: ``γ_d = 2√(γ_p η)`` is critical.
+        eta: Softmax sharpness ``η > 0`` (1/length): ``‖∇Φ̃‖ = tanh(η‖x‖)`` saturates
+            beyond ``‖x‖ ≈ 2/η``.
+        w_u: Weight at the goal, ``w_u > 0``.
+        w_l: Weight far from the goal, ``0 ≤ w_l ≤ w_u``.
+        sigma: Length scale ``σ > 0`` of β (where ``w`` rises from ``w_l`` to ``w_u``).
+        sigma_alpha: Length scale ``σ_α > 0`` of α (where ``M_stretch`` becomes
+            isotropic); unused by ``metric="uniform"``.
+        epsilon: Isotropic floor ``ε > 0`` of ``M_stretch`` (its eigenvalue ratio far
+            away is ``(1 + ε)/ε``); unused by ``metric="uniform"`` (must be ``≥ 0``).
+        metric: ``"stretch"`` (eq. 26) or ``"uniform"`` (eq. 27).
+
+    Example::
+
+        leaf = AttractorRmp(3, gain=2.0, damping=3.0, metric="uniform")
+        rmp = leaf(x, xd)                 # x, xd: (K, 3) offsets y − y_goal
+        root.add_child("goal", TargetOffsetMap(y_goal), leaf)
+    """
+
+    def __init__(
+        self,
+        dim: int = 3,
+        *,
+        gain: float | np.ndarray = 1.0,
+        damping: float | np.ndarray = 2.0,
+        eta: float | np.ndarray = 1.0,
+        w_u: float | np.ndarray = 10.0,
+        w_l: float | np.ndarray = 1.0,
+        sigma: float | np.ndarray = 1.0,
+        sigma_alpha: float | np.ndarray = 1.0,
+        epsilon: float | np.ndarray = 0.1,
+        metric: str = "stretch",
+    ) -> None:
+        name = type(self).__name__
+        self._params = _BatchedParameters(
+            name,
+            dict(
+                gain=gain,
+                damping=damping,
+                eta=eta,
+                w_u=w_u,
+                w_l=w_l,
+                sigma=sigma,
+                sigma_alpha=sigma_alpha,
+                epsilon=epsilon,
+            ),
+        )
+        v = self._params.values
+        self._params.require("gain", v["gain"] >= 0, "≥ 0")
+        self._params.require("damping", v["damping"] >= 0, "≥ 0")
+        self._params.require("eta", v["eta"] > 0, "> 0")
+        self._params.require("w_u", v["w_u"] > 0, "> 0")
+        self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
+        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ w_u")
+        self._params.require("sigma", v["sigma"] > 0, "> 0")
+        self._params.require("sigma_alpha", v["sigma_alpha"] > 0, "> 0")
+        self._params.require("epsilon", v["epsilon"] >= 0, "≥ 0")
+        self._init_common(dim, metric, METRICS)
+        if metric == "stretch":
+            self._params.require("epsilon", v["epsilon"] > 0, "> 0 for metric='stretch'")
+
+    # -- radial coefficients -------------------------------------------------------------
+
+    def _coefficients(self, rho: np.ndarray, p: dict[str, np.ndarray]):
+        """``M = aI + b xxᵀ``: returns ``(a, b, a′, b′, S)`` with ``∇Φ̃ = S x`` (eq. 25).
+
+        ``′`` is ``d/dρ``, ``ρ = ‖x‖²``. Real arrays of the broadcast shape of ``rho``.
+        """
+        eta = p["eta"]
+        u = eta**2 * rho
+        S = eta * _tanh_ratio(u)  # tanh(η‖x‖)/‖x‖
+        beta = np.exp(-rho / (2.0 * p["sigma"] ** 2))
+        w = (p["w_u"] - p["w_l"]) * beta + p["w_l"]
+        dw = -(p["w_u"] - p["w_l"]) * beta / (2.0 * p["sigma"] ** 2)
+        if self.metric_name == "uniform":  # eq. (27)
+            zero = np.zeros_like(rho)
+            return w, zero, dw, zero, S
+        # eq. (26): a = w(α + ε), b = w(1 − α) S², with ∇Φ̃∇Φ̃ᵀ = S² xxᵀ.
+        alpha = np.exp(-rho / (2.0 * p["sigma_alpha"] ** 2))
+        dalpha = -alpha / (2.0 * p["sigma_alpha"] ** 2)
+        q = S * S
+        dq = 2.0 * S * eta**3 * _tanh_ratio_derivative(u)
+        a = w * (alpha + p["epsilon"])
+        da = dw * (alpha + p["epsilon"]) + w * dalpha
+        b = w * (1.0 - alpha) * q
+        db = (dw * (1.0 - alpha) - w * dalpha) * q + w * (1.0 - alpha) * dq
+        return a, b, da, db, S
+
+    # -- public evaluation ---------------------------------------------------------------
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs ``[−γ_p M∇Φ̃ − γ_d Mẋ − ξ_M, M]`` (eq. 21 times M).
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+            xd: Velocities, shape ``(K, dim)``.
+
+        Raises:
+            ValueError: on non-finite input or wrong shapes.
+        """
+        x, xd, p = self._check_state(x, xd)
+        rho = np.sum(x * x, axis=1, keepdims=True)  # (K, 1)
+        pv = np.sum(x * xd, axis=1, keepdims=True)  # p = xᵀẋ
+        v2 = np.sum(xd * xd, axis=1, keepdims=True)  # ‖ẋ‖²
+        a, b, da, db, S = self._coefficients(rho, p)
+        M = self._assemble(x, a, b)
+        M_grad = (a + b * rho) * S * x  # M∇Φ̃ = (a + bρ) ∇Φ̃ (radial, Lemma 6)
+        M_xd = a * xd + b * pv * x
+        xi = 2.0 * da * pv * xd + (db * pv * pv + (b - da) * v2) * x  # ξ_M (module doc)
+        f = -p["gain"] * M_grad - p["damping"] * M_xd - xi
+        return Rmp(f, M)
+
+    @staticmethod
+    def _assemble(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``a I + b x xᵀ`` of shape ``(K, m, m)``."""
+        eye = np.eye(x.shape[1])[None, :, :]
+        return a[:, :, None] * eye + b[:, :, None] * (x[:, :, None] * x[:, None, :])
+
+    def metric(self, x: np.ndarray) -> np.ndarray:
+        """The metrics ``M(x)`` (eq. 26 or 27), shape ``(K, dim, dim)``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        a, b, *_ = self._coefficients(np.sum(x * x, axis=1, keepdims=True), p)
+        return self._assemble(x, a, b)
+
+    def curvature_force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """The curvature terms ``ξ_M(x, ẋ)`` (spec §2), shape ``(K, dim)``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+            xd: Velocities, shape ``(K, dim)``.
+        """
+        x, xd, p = self._check_state(x, xd)
+        rho = np.sum(x * x, axis=1, keepdims=True)
+        pv = np.sum(x * xd, axis=1, keepdims=True)
+        v2 = np.sum(xd * xd, axis=1, keepdims=True)
+        a, b, da, db, _ = self._coefficients(rho, p)
+        return 2.0 * da * pv * xd + (db * pv * pv + (b - da) * v2) * x
+
+    def potential_gradient(self, x: np.ndarray) -> np.ndarray:
+        """``∇Φ = γ_p M∇Φ̃`` (the GDS potential's gradient), shape ``(K, dim)``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        rho = np.sum(x * x, axis=1, keepdims=True)
+        a, b, _, _, S = self._coefficients(rho, p)
+        return p["gain"] * (a + b * rho) * S * x
+
+    def potential(self, x: np.ndarray) -> np.ndarray:
+        """The GDS potential ``Φ(x)`` with ``Φ(0) = 0``, shape ``(K,)``.
+
+        ``Φ`` is radial with ``dΦ/dr = γ_p w (c s) `` where ``s = tanh(ηr)`` and
+        ``c = 1`` (uniform) or ``c = (1 − α)s² + α + ε`` (stretch). The parts
+        ``w_l ∫ s`` and ``w_l ∫ (s³ + εs)`` are closed-form (``∫ s = log cosh(ηr)/η``,
+        ``∫ s³ = ∫ s − tanh²(ηr)/2η``); the Gaussian-weighted rest is integrated by
+        composite Gauss–Legendre to rounding accuracy. Real-valued only.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        r = np.sqrt(np.sum(x * x, axis=1))  # (K,)
+        p1 = {n: v[:, 0] for n, v in p.items()}  # (K,)
+        eta, w_l = p1["eta"], p1["w_l"]
+        stretch = self.metric_name == "stretch"
+        log_cosh = _log_cosh(eta * r) / eta
+        if stretch:
+            t = np.tanh(eta * r)
+            closed = w_l * ((1.0 + p1["epsilon"]) * log_cosh - t * t / (2.0 * eta))
+            scale = np.maximum(p1["sigma"], p1["sigma_alpha"])
+            panel = np.minimum(np.minimum(p1["sigma"], p1["sigma_alpha"]), 2.0 / eta)
+        else:
+            closed = w_l * log_cosh
+            scale, panel = p1["sigma"], np.minimum(p1["sigma"], 2.0 / eta)
+        cut = _GAUSS_CUT * scale
+        panels = int(np.max(np.ceil(cut / panel)))
+
+        def rest(rr: np.ndarray) -> np.ndarray:
+            s = np.tanh(p["eta"] * rr)
+            beta = np.exp(-(rr**2) / (2.0 * p["sigma"] ** 2))
+            d = p["w_u"] - p["w_l"]
+            if not stretch:
+                return d * beta * s
+            alpha = np.exp(-(rr**2) / (2.0 * p["sigma_alpha"] ** 2))
+            sech2 = 1.0 - s * s
+            return d * beta * s * (s * s + p["epsilon"] + alpha * sech2) + (
+                p["w_l"] * alpha * sech2 * s
+            )
+
+        quad = _radial_quadrature(rest, np.minimum(r, cut), panels)
+        return p1["gain"] * (closed + quad)
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Instance ``k`` as the GDS ``(M, M, γ_d M, Φ)`` (spec §5.3, Lemma 6).
+
+        ``G`` is eq. (26)/(27) written literally with ``∇Φ̃ = tanh(η‖x‖) x̂`` (computed
+        as ``η T(η²‖x‖²) x``, complex-safe and finite at 0); ``B = γ_d G``;
+        ``grad_Phi = γ_p G ∇Φ̃``; ``Phi`` is :meth:`potential` (real-only).
+
+        Args:
+            k: Instance index (any ``k`` when the parameters are scalars).
+        """
+        p = self._params.instance(k)
+        m, stretch = self.dim, self.metric_name == "stretch"
+
+        def grad_tilde(x):
+            return p["eta"] * _tanh_ratio(p["eta"] ** 2 * np.sum(x * x)) * x  # eq. (25)
+
+        def G(x, xd):
+            rho = np.sum(x * x)
+            w = _weight(rho, p)
+            if not stretch:
+                return w * np.eye(m)  # eq. (27)
+            alpha = np.exp(-rho / (2.0 * p["sigma_alpha"] ** 2))
+            g = grad_tilde(x)
+            return w * ((1.0 - alpha) * np.outer(g, g) + (alpha + p["epsilon"]) * np.eye(m))
+
+        def B(x, xd):
+            return p["damping"] * G(x, xd)
+
+        def grad_Phi(x):
+            return p["gain"] * G(x, None) @ grad_tilde(x)
+
+        params = {n: np.asarray(v) for n, v in p.items()}
+        single = _single_instance(self, params)
+
+        def Phi(x):
+            return float(single.potential(np.asarray(x, dtype=float)[None, :])[0])
+
+        return GdsSpec(G=G, B=B, Phi=Phi, grad_Phi=grad_Phi)
+
+
+def _single_instance(leaf: _RadialLeaf, params: dict[str, np.ndarray]) -> _RadialLeaf:
+    """A copy of ``leaf`` restricted to one instance's (scalar) parameters."""
+    clone = object.__new__(type(leaf))
+    clone.__dict__.update(leaf.__dict__)
+    clone._params = _BatchedParameters(leaf._params.owner, params)
+    clone.batch_size = None
+    return clone
+
+
+class OriginalAttractorRmp(_RadialLeaf):
+    """The original RMP attractor (eq. 23), without curvature term, for the baselines.
+
+    Target form ``ẍ_d = −γ_p θ_η(x) − γ_d ẋ`` with the soft normalization (eq. 22)
+    ``θ_η(v) = v/h_η(‖v‖)``, ``h_η(ζ) = ζ + (1/η) log(1 + e^{−2ηζ})`` (called α in
+    the paper); natural form ``[M ẍ_d, M]`` with
+
+    - ``metric="constant"``: ``M = w_u I`` (PF-basic, spec §6). Constant, so no
+      curvature exists: this *is* the GDS ``(M, M, γ_d M, Φ)``, ``∇Φ = γ_p w_u θ_η``.
+    - ``metric="uniform"``: ``M = w(x) I`` (PF-nonlinear), curvature ignored. This is
+      *not* a GDS (stability is not guaranteed; Appendix D.4 "Revisiting the
+      attractor"): :meth:`gds` raises, :meth:`corrected_gds` gives the GDS it would be
+      with the curvature term ``−M⁻¹ξ_M`` added back.
+
+    Args:
+        dim: Task-space dimension ``m``.
+        gain: ``γ_p ≥ 0`` (acceleration units).
+        damping: ``γ_d ≥ 0`` (1/s). Linearization at the goal:
+            ``ẍ = −(γ_p η/log 2) x − γ_d ẋ``.
+        eta: Soft-normalization sharpness ``η > 0`` (α of eq. 22), 1/length.
+        metric: ``"constant"`` or ``"uniform"``.
+        w_u: Weight at the goal (and the constant metric's weight), ``> 0``.
+        w_l: Weight far from the goal (uniform metric), ``0 ≤ w_l ≤ w_u``.
+        sigma: Length scale ``σ > 0`` of ``β`` (uniform metric).
+    """
+
+    def __init__(
+        self,
+        dim: int = 3,
+        *,
+        gain: float | np.ndarray = 1.0,
+        damping: float | np.ndarray = 2.0,
+        eta: float | np.ndarray = 1.0,
+        metric: str = "constant",
+        w_u: float | np.ndarray = 10.0,
+        w_l: float | np.ndarray = 1.0,
+        sigma: float | np.ndarray = 1.0,
+    ) -> None:
+        name = type(self).__name__
+        self._params = _BatchedParameters(
+            name, dict(gain=gain, damping=damping, eta=eta, w_u=w_u, w_l=w_l, sigma=sigma)
+        )
+        v = self._params.values
+        self._params.require("gain", v["gain"] >= 0, "≥ 0")
+        self._params.require("damping", v["damping"] >= 0, "≥ 0")
+        self._params.require("eta", v["eta"] > 0, "> 0")
+        self._params.require("w_u", v["w_u"] > 0, "> 0")
+        self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
+        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ w_u")
+        self._params.require("sigma", v["sigma"] > 0, "> 0")
+        self._init_common(dim, metric, ORIGINAL_METRICS)
+
+    def _weight(self, rho, p):
+        if self.metric_name == "constant":
+            return p["w_u"] + 0.0 * rho
+        return _weight(rho, p)
+
+    @staticmethod
+    def _soft_normalizer(r, eta):
+        """``1/h_η(r)`` (eq. 22), finite at ``r = 0`` (``h_η(0) = log 2/η``)."""
+        return 1.0 / (r + np.log1p(np.exp(-2.0 * eta * r)) / eta)
+
+    def soft_normalization(self, x: np.ndarray) -> np.ndarray:
+        """``θ_η(x) = x/h_η(‖x‖)`` (eq. 22), shape ``(K, dim)``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        r = np.sqrt(np.sum(x * x, axis=1, keepdims=True))
+        return self._soft_normalizer(r, p["eta"]) * x
+
+    def metric(self, x: np.ndarray) -> np.ndarray:
+        """The metrics ``w_u I`` or ``w(x) I``, shape ``(K, dim, dim)``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        w = self._weight(np.sum(x * x, axis=1, keepdims=True), p)
+        return w[:, :, None] * np.eye(self.dim)[None, :, :]
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs ``[M(−γ_p θ_η(x) − γ_d ẋ), M]`` (eq. 23, no curvature).
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+            xd: Velocities, shape ``(K, dim)``.
+
+        Raises:
+            ValueError: on non-finite input or wrong shapes.
+        """
+        x, xd, p = self._check_state(x, xd)
+        rho = np.sum(x * x, axis=1, keepdims=True)
+        w = self._weight(rho, p)
+        theta = self._soft_normalizer(np.sqrt(rho), p["eta"]) * x  # eq. (22)
+        f = w * (-p["gain"] * theta - p["damping"] * xd)  # eq. (23) times M = wI
+        return Rmp(f, w[:, :, None] * np.eye(self.dim)[None, :, :])
+
+    def potential(self, x: np.ndarray) -> np.ndarray:
+        """``Φ`` with ``∇Φ = γ_p w θ_η`` and ``Φ(0) = 0`` (radial), shape ``(K,)``.
+
+        For the uniform metric this is the potential of :meth:`corrected_gds`.
+        ``ζ/h_η(ζ) = 1 − O(e^{−2ηζ}/ηζ)``: it is integrated by composite Gauss–Legendre
+        up to ``ζ = 25/η`` and as exactly 1 beyond; the Gaussian part (decaying like
+        ``β``) by Gauss–Legendre up to ``√90 σ``.
+
+        Args:
+            x: Offsets from the goals, shape ``(K, dim)``.
+        """
+        x, _, p = self._check_state(x)
+        r = np.sqrt(np.sum(x * x, axis=1))
+        p1 = {n: v[:, 0] for n, v in p.items()}
+        eta = p1["eta"]
+        cut_e = _EXP_CUT / eta
+        panels_e = int(np.ceil(_EXP_CUT / 2.0))  # panels of width ≤ 2/η
+
+        def ratio(rr: np.ndarray) -> np.ndarray:  # ζ/h_η(ζ)
+            return rr * self._soft_normalizer(rr, p["eta"])
+
+        # Beyond cut_e, ζ/h_η(ζ) = 1 to rounding: integrate up to it, add the linear rest.
+        tail = _radial_quadrature(ratio, np.minimum(r, cut_e), panels_e) + np.maximum(
+            r - cut_e, 0.0
+        )
+        if self.metric_name == "constant":
+            return p1["gain"] * p1["w_u"] * tail
+        cut_g = _GAUSS_CUT * p1["sigma"]
+        panels_g = int(np.max(np.ceil(cut_g / np.minimum(p1["sigma"], 2.0 / eta))))
+
+        def gaussian_part(rr: np.ndarray) -> np.ndarray:
+            beta = np.exp(-(rr**2) / (2.0 * p["sigma"] ** 2))
+            return (p["w_u"] - p["w_l"]) * beta * ratio(rr)
+
+        quad = _radial_quadrature(gaussian_part, np.minimum(r, cut_g), panels_g)
+        return p1["gain"] * (p1["w_l"] * tail + quad)
+
+    def _gds_functions(self, k: int) -> GdsSpec:
+        p = self._params.instance(k)
+        m, constant = self.dim, self.metric_name == "constant"
+
+        def G(x, xd):
+            if constant:
+                return p["w_u"] * np.eye(m)
+            return _weight(np.sum(x * x), p) * np.eye(m)
+
+        def B(x, xd):
+            return p["damping"] * G(x, xd)
+
+        def grad_Phi(x):
+            x = np.asarray(x, dtype=float)
+            r = np.sqrt(np.sum(x * x))
+            return p["gain"] * np.real(G(x, None)) @ (self._soft_normalizer(r, p["eta"]) * x)
+
+        single = _single_instance(self, {n: np.asarray(v) for n, v in p.items()})
+
+        def Phi(x):
+            return float(single.potential(np.asarray(x, dtype=float)[None, :])[0])
+
+        return GdsSpec(G=G, B=B, Phi=Phi, grad_Phi=grad_Phi)
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Instance ``k`` as a GDS; only ``metric="constant"`` is one.
+
+        Args:
+            k: Instance index.
+
+        Raises:
+            NotImplementedError: for ``metric="uniform"``, which drops ``ξ_M``.
+        """
+        if self.metric_name != "constant":
+            raise NotImplementedError(
+                "OriginalAttractorRmp(metric='uniform') ignores the curvature term ξ_M of "
+                "its metric w(x)I (eq. 23, PF-nonlinear), so it is not a GDS; "
+                "corrected_gds(k) gives the GDS with the curvature kept (= AttractorRmp-like)."
+            )
+        return self._gds_functions(k)
+
+    def corrected_gds(self, k: int = 0) -> GdsSpec:
+        """The GDS ``(M, M, γ_d M, Φ)`` this leaf would be with ``−M⁻¹ξ_M`` kept.
+
+        Its natural form is this leaf's minus ``ξ_M`` (spec §5.3: adding the curvature
+        term makes eq. 23 provably stable). Equals :meth:`gds` for the constant metric.
+
+        Args:
+            k: Instance index.
+        """
+        return self._gds_functions(k)

@@ -1,0 +1,142 @@
+"""RMP values in natural form ``[f, M]`` and canonical form ``(a, M)``, and resolve.
+
+Spec: ``rmpflow-math.md`` §1. Every RMP value here is *batched*: ``K`` instances of
+one ``m``-dimensional task space are stored together, ``f`` with shape ``(K, m)`` and
+``M`` with shape ``(K, m, m)``. A single RMP is the case ``K = 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Relative eigenvalue cut-off of :func:`resolve`'s pseudo-inverse: eigenvalues of the
+#: (symmetrized) metric with ``|λ| <= RESOLVE_RCOND * max|λ|`` are treated as zero.
+#: 1e-12 keeps every direction a float64 metric can still resolve to ~4 digits while
+#: discarding round-off-sized eigenvalues of a rank-deficient metric.
+RESOLVE_RCOND = 1e-12
+
+
+def check_finite(name: str, value: np.ndarray) -> np.ndarray:
+    """Returns ``value`` as a float array, raising if any entry is NaN or infinite.
+
+    Args:
+        name: What the array is, used in the error message.
+        value: The array to check.
+
+    Raises:
+        ValueError: naming ``name`` and the first non-finite index.
+    """
+    array = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(array)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
+        raise ValueError(f"{name} has a non-finite entry at index {bad}: {array[bad]}")
+    return array
+
+
+@dataclass(frozen=True)
+class Rmp:
+    """``K`` RMPs on one ``m``-dimensional task space, in natural form ``[f, M]``.
+
+    Attributes:
+        f: Desired forces, shape ``(K, m)``.
+        M: Inertia matrices (metrics), shape ``(K, m, m)``, each symmetric ``⪰ 0``.
+    """
+
+    f: np.ndarray
+    M: np.ndarray
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.f, dtype=float)
+        M = np.asarray(self.M, dtype=float)
+        if f.ndim == 1 and M.ndim == 2:  # one RMP given unbatched
+            f, M = f[None, :], M[None, :, :]
+        if f.ndim != 2 or M.shape != (f.shape[0], f.shape[1], f.shape[1]):
+            raise ValueError(
+                f"Rmp needs f of shape (K, m) and M of shape (K, m, m); got f {f.shape}, "
+                f"M {M.shape}"
+            )
+        object.__setattr__(self, "f", f)
+        object.__setattr__(self, "M", M)
+
+    @property
+    def batch_size(self) -> int:
+        """The number ``K`` of RMP instances."""
+        return self.f.shape[0]
+
+    @property
+    def dim(self) -> int:
+        """The task-space dimension ``m``."""
+        return self.f.shape[1]
+
+    @classmethod
+    def from_canonical(cls, a: np.ndarray, M: np.ndarray) -> Rmp:
+        """Builds the natural form from the canonical form ``(a, M)``: ``f = M a``.
+
+        Args:
+            a: Desired accelerations, shape ``(K, m)`` (or ``(m,)`` for one RMP).
+            M: Metrics, shape ``(K, m, m)`` (or ``(m, m)``).
+        """
+        a = np.asarray(a, dtype=float)
+        M = np.asarray(M, dtype=float)
+        if a.ndim == 1:
+            a, M = a[None], M[None]
+        return cls(np.einsum("kij,kj->ki", M, a), M)
+
+    def to_canonical(self, rcond: float = RESOLVE_RCOND) -> tuple[np.ndarray, np.ndarray]:
+        """Returns the canonical form ``(a, M)`` with ``a = M⁺ f`` per instance.
+
+        Args:
+            rcond: Relative eigenvalue cut-off of the pseudo-inverse (see :func:`resolve`).
+        """
+        a = np.stack([resolve(f, M, rcond) for f, M in zip(self.f, self.M, strict=True)])
+        return a, self.M
+
+    def __add__(self, other: Rmp) -> Rmp:
+        """Sum of two RMPs on the same space: forces and metrics add (spec §1)."""
+        if not isinstance(other, Rmp):
+            return NotImplemented
+        if self.f.shape != other.f.shape:
+            raise ValueError(f"cannot add RMPs of shapes {self.f.shape} and {other.f.shape}")
+        return Rmp(self.f + other.f, self.M + other.M)
+
+    @classmethod
+    def concatenate(cls, rmps: list[Rmp]) -> Rmp:
+        """Stacks RMPs of one task-space dimension along the batch axis."""
+        return cls(
+            np.concatenate([r.f for r in rmps], axis=0), np.concatenate([r.M for r in rmps])
+        )
+
+
+def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
+    """Resolves the natural form ``[f, M]`` to the acceleration ``a = M⁺ f`` (spec §1).
+
+    ``M`` is symmetrized and inverted through its eigen-decomposition. Eigenvalues with
+    ``|λ| <= rcond · max|λ|`` (and all of them when ``M = 0``) are treated as zero, so a
+    singular or ill-conditioned metric gives the Moore–Penrose (minimum-norm)
+    acceleration instead of NaN or inf: directions that no RMP weights get zero
+    acceleration. The result is finite for every finite input.
+
+    Args:
+        f: Force, shape ``(n,)``.
+        M: Metric, shape ``(n, n)``.
+        rcond: Relative eigenvalue cut-off, default :data:`RESOLVE_RCOND`.
+
+    Returns:
+        The acceleration, shape ``(n,)``.
+
+    Raises:
+        ValueError: if ``f`` or ``M`` has a non-finite entry or the shapes disagree.
+    """
+    f = check_finite("resolve: f", f)
+    M = check_finite("resolve: M", M)
+    if f.ndim != 1 or M.shape != (f.size, f.size):
+        raise ValueError(f"resolve needs f (n,) and M (n, n); got {f.shape} and {M.shape}")
+    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (M + M.T))
+    largest = np.max(np.abs(eigenvalues), initial=0.0)
+    keep = np.abs(eigenvalues) > rcond * largest
+    if largest == 0.0 or not np.any(keep):
+        return np.zeros_like(f)
+    V = eigenvectors[:, keep]
+    return V @ ((V.T @ f) / eigenvalues[keep])

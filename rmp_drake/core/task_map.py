@@ -1,0 +1,198 @@
+"""Task maps: the edges ``y = ψ(x)`` of an RMP-tree, giving ``y``, ``J`` and ``J̇ẋ``.
+
+A task map takes its parent's state as ``K_p`` instances of an ``n``-dimensional space,
+``x, ẋ`` of shape ``(K_p, n)``, and returns ``K`` instances of an ``m``-dimensional
+space. The batch axis broadcasts like numpy's: either ``K_p == 1`` (every child
+instance depends on the one parent point, e.g. ``K`` distances from one particle to
+``K`` obstacles) or ``K_p == K`` (instance ``k`` depends on parent instance ``k`` only,
+e.g. a distance per control point).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rmp_drake.core.derivatives import _CENTRAL_STEP, check_method, directional_derivative
+
+
+@dataclass(frozen=True)
+class TaskMapValue:
+    """A task map evaluated at a parent state.
+
+    Attributes:
+        y: Child coordinates, shape ``(K, m)``.
+        J: Jacobians ``∂y/∂x``, shape ``(K, m, n)``.
+        Jdot_xdot: Velocity products ``J̇ẋ``, shape ``(K, m)``.
+    """
+
+    y: np.ndarray
+    J: np.ndarray
+    Jdot_xdot: np.ndarray
+
+    def velocity(self, xd: np.ndarray) -> np.ndarray:
+        """Pushes a parent velocity forward: ``ẏ = J ẋ``, shape ``(K, m)``.
+
+        Args:
+            xd: Parent velocity, shape ``(K_p, n)`` with ``K_p`` 1 or ``K``.
+        """
+        return np.einsum("kmn,kn->km", self.J, np.broadcast_to(xd, (self.J.shape[0], xd.shape[1])))
+
+
+class TaskMap(ABC):
+    """A smooth map from a parent space to ``batch_size`` instances of a child space."""
+
+    #: Dimension ``m`` of one child instance.
+    output_dim: int
+    #: Number ``K`` of child instances, or ``None`` when it equals the parent's.
+    batch_size: int | None
+
+    @abstractmethod
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
+        """Evaluates the map at the parent state.
+
+        Args:
+            x: Parent coordinates, shape ``(K_p, n)``.
+            xd: Parent velocities, shape ``(K_p, n)``.
+        """
+
+
+class AffineMap(TaskMap):
+    """``y_k = A_k x + b_k``: e.g. ``x − x_goal`` (``A = I``, ``b = −x_goal``). ``J̇ẋ = 0``.
+
+    Args:
+        A: Shape ``(K, m, n)``, or ``(m, n)`` for one instance.
+        b: Shape ``(K, m)``, or ``(m,)``; zero when omitted.
+    """
+
+    def __init__(self, A: np.ndarray, b: np.ndarray | None = None) -> None:
+        A = np.asarray(A, dtype=float)
+        if A.ndim == 2:
+            A = A[None]
+        if A.ndim != 3:
+            raise ValueError(f"AffineMap: A must have shape (K, m, n) or (m, n); got {A.shape}")
+        b = np.zeros(A.shape[:2]) if b is None else np.asarray(b, dtype=float).reshape(A.shape[:2])
+        self.A, self.b = A, b
+        self.output_dim = A.shape[1]
+        self.batch_size = A.shape[0]
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
+        """Evaluates ``A x + b`` (see :class:`TaskMap`)."""
+        K = self.A.shape[0]
+        x = np.broadcast_to(x, (K, x.shape[1]))
+        y = np.einsum("kmn,kn->km", self.A, x) + self.b
+        return TaskMapValue(y, self.A, np.zeros_like(y))
+
+
+class TargetOffsetMap(AffineMap):
+    """``y = x − x_goal``: the attractor spaces of spec §5.3 (goal at the origin).
+
+    Args:
+        goal: Shape ``(m,)`` or ``(K, m)`` for ``K`` goals on one parent point.
+    """
+
+    def __init__(self, goal: np.ndarray) -> None:
+        goal = np.atleast_2d(np.asarray(goal, dtype=float))
+        K, m = goal.shape
+        super().__init__(np.broadcast_to(np.eye(m), (K, m, m)).copy(), -goal)
+
+
+class SphereDistanceMap(TaskMap):
+    """Signed distances ``s_k = ‖x − c_k‖ − r_k`` from one point to ``K`` spheres (circles in 2-D).
+
+    ``J_k = n̂_kᵀ`` and ``J̇ẋ_k = (‖ẋ‖² − (n̂_k·ẋ)²)/‖x − c_k‖`` (the curvature of the
+    distance function). Undefined at a sphere's centre: raises there.
+
+    Args:
+        centers: Shape ``(K, d)``.
+        radii: Shape ``(K,)``.
+    """
+
+    def __init__(self, centers: np.ndarray, radii: np.ndarray) -> None:
+        self.centers = np.atleast_2d(np.asarray(centers, dtype=float))
+        self.radii = np.broadcast_to(np.asarray(radii, dtype=float), self.centers.shape[:1]).copy()
+        if np.any(self.radii < 0):
+            raise ValueError(f"SphereDistanceMap: radii must be ≥ 0; got {self.radii}")
+        self.output_dim = 1
+        self.batch_size = self.centers.shape[0]
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
+        """Evaluates the distances (see :class:`TaskMap`); ``x`` is one point or ``K``."""
+        delta = x - self.centers  # (K, d)
+        norm = np.linalg.norm(delta, axis=1)
+        if np.any(norm == 0.0):
+            raise ValueError("SphereDistanceMap: the point is at a sphere's centre")
+        n = delta / norm[:, None]
+        v = np.broadcast_to(xd, delta.shape)
+        n_dot_v = np.sum(n * v, axis=1)
+        jdot = (np.sum(v * v, axis=1) - n_dot_v**2) / norm
+        return TaskMapValue((norm - self.radii)[:, None], n[:, None, :], jdot[:, None])
+
+
+class CallableMap(TaskMap):
+    """A task map from user callables, applied to every parent instance.
+
+    ``J`` and ``J̇ẋ`` come from the callables when given, else numerically:
+    ``J`` column by column and ``J̇ẋ = d/dt (J(x + tẋ) ẋ)`` (see
+    :mod:`rmp_drake.core.derivatives` for the methods and their accuracy).
+
+    Args:
+        psi: ``ψ(x) -> y`` for one instance, ``(n,) -> (m,)``.
+        output_dim: ``m``.
+        jacobian: Optional ``J(x) -> (m, n)``.
+        jdot_xdot: Optional ``J̇ẋ(x, ẋ) -> (m,)``.
+        method: Numerical method where a derivative is not given.
+    """
+
+    def __init__(
+        self,
+        psi: Callable[[np.ndarray], np.ndarray],
+        output_dim: int,
+        jacobian: Callable[[np.ndarray], np.ndarray] | None = None,
+        jdot_xdot: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        method: str = "complex_step",
+    ) -> None:
+        check_method(method)
+        self.psi, self.jacobian, self.jdot_xdot, self.method = psi, jacobian, jdot_xdot, method
+        self.output_dim = int(output_dim)
+        self.batch_size = None
+
+    def _jacobian(self, x: np.ndarray) -> np.ndarray:
+        if self.jacobian is not None:
+            return np.asarray(self.jacobian(x), dtype=float).reshape(self.output_dim, x.size)
+        cols = [directional_derivative(self.psi, x, e, self.method) for e in np.eye(x.size)]
+        return np.stack(cols, axis=-1).reshape(self.output_dim, x.size)
+
+    def _jdot_xdot(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        if self.jdot_xdot is not None:
+            return np.asarray(self.jdot_xdot(x, xd), dtype=float).reshape(self.output_dim)
+        # J̇ẋ is the second derivative of ψ along ẋ. The inner first derivative J(x)ẋ is
+        # exact (given J, or by complex step); the outer one is a central difference,
+        # accurate to ~ε^{2/3} relative.
+        if self.jacobian is not None:
+            def velocity(p):
+                return np.asarray(self.jacobian(p)).reshape(self.output_dim, -1) @ xd
+        elif self.method == "complex_step":
+            def velocity(p):
+                return directional_derivative(self.psi, p, xd, "complex_step")
+        else:
+            norm = max(float(np.linalg.norm(xd)), 1e-300)
+            h = np.finfo(float).eps ** 0.25 * max(1.0, float(np.linalg.norm(x))) / norm
+            psi = self.psi
+            second = (np.asarray(psi(x + h * xd)) - 2 * np.asarray(psi(x)) + psi(x - h * xd))
+            return (second / h**2).reshape(self.output_dim)
+        norm = max(float(np.linalg.norm(xd)), 1e-300)
+        h = _CENTRAL_STEP * max(1.0, float(np.linalg.norm(x))) / norm
+        return ((velocity(x + h * xd) - velocity(x - h * xd)) / (2 * h)).reshape(self.output_dim)
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
+        """Evaluates ``ψ`` per parent instance (see :class:`TaskMap`)."""
+        ys, Js, jds = [], [], []
+        for xi, xdi in zip(x, xd, strict=True):
+            ys.append(np.asarray(self.psi(xi), dtype=float).reshape(self.output_dim))
+            Js.append(self._jacobian(xi))
+            jds.append(self._jdot_xdot(xi, xdi))
+        return TaskMapValue(np.stack(ys), np.stack(Js), np.stack(jds))
