@@ -246,8 +246,10 @@ def test_theorem1_pullback_of_gds_children_is_parent_gds(seed, n, velocity_depen
     solution = root.solve(x, xd)
 
     def G(p, v):
-        return sum(m.jacobian(p).T @ Gi(m(p), m.jacobian(p) @ v) @ m.jacobian(p)
-                   for m, Gi in zip(maps, metrics, strict=True))
+        return sum(
+            m.jacobian(p).T @ Gi(m(p), m.jacobian(p) @ v) @ m.jacobian(p)
+            for m, Gi in zip(maps, metrics, strict=True)
+        )
 
     def Phi(p):
         return sum(Pi(m(p)) for m, Pi in zip(maps, potentials, strict=True))

@@ -118,7 +118,9 @@ def test_pullback_formula(seed, n, m, K):
     """f = Σ Jᵀ(f_i − M_i J̇ẋ), M = Σ JᵀM_iJ, against an explicit loop."""
     rng = np.random.default_rng(seed)
     f, M = rng.normal(size=(K, m)), random_spd(rng, m, K)
-    value = TaskMapValue(rng.normal(size=(K, m)), rng.normal(size=(K, m, n)), rng.normal(size=(K, m)))
+    value = TaskMapValue(
+        rng.normal(size=(K, m)), rng.normal(size=(K, m, n)), rng.normal(size=(K, m))
+    )
     pulled = pullback(Rmp(f, M), value, 1)
     f_ref = sum(value.J[k].T @ (f[k] - M[k] @ value.Jdot_xdot[k]) for k in range(K))
     M_ref = sum(value.J[k].T @ M[k] @ value.J[k] for k in range(K))
@@ -142,7 +144,9 @@ def test_resolved_root_reproduces_leaf_policy_with_jdot_term(seed, n, m):
     if np.linalg.cond(J) > 1e6:
         return
     qdd = root.solve(q, qd).qdd
-    assert np.allclose(J @ qdd + psi.jdot_xdot(q, qd), a_leaf, atol=1e-6 * max(1, np.abs(a_leaf).max()))
+    assert np.allclose(
+        J @ qdd + psi.jdot_xdot(q, qd), a_leaf, atol=1e-6 * max(1, np.abs(a_leaf).max())
+    )
 
 
 @SETTINGS
@@ -174,8 +178,10 @@ def test_sphere_distance_map_derivatives(seed, K, d):
     x, xd = rng.normal(size=d) + 3.0, rng.normal(size=d)
     value = SphereDistanceMap(centers, radii)(x[None], xd[None])
     for k in range(K):
+
         def dist(p, k=k):
             return np.array([np.sqrt(np.sum((p - centers[k]) ** 2)) - radii[k]])
+
         ref = CallableMap(dist, 1)(x[None], xd[None])
         assert np.allclose(value.y[k], ref.y[0])
         assert np.allclose(value.J[k], ref.J[0], atol=1e-12)

@@ -18,6 +18,7 @@ from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, check_finite, resolve
 from rmp_drake.core.task_map import (
     AffineMap,
     CallableMap,
+    PrecomputedMap,
     SphereDistanceMap,
     TargetOffsetMap,
     TaskMap,
@@ -30,6 +31,7 @@ __all__ = [
     "AffineMap",
     "CallableMap",
     "LeafPolicy",
+    "PrecomputedMap",
     "Rmp",
     "RmpNode",
     "RmpRoot",

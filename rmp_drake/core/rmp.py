@@ -104,9 +104,7 @@ class Rmp:
     @classmethod
     def concatenate(cls, rmps: list[Rmp]) -> Rmp:
         """Stacks RMPs of one task-space dimension along the batch axis."""
-        return cls(
-            np.concatenate([r.f for r in rmps], axis=0), np.concatenate([r.M for r in rmps])
-        )
+        return cls(np.concatenate([r.f for r in rmps], axis=0), np.concatenate([r.M for r in rmps]))
 
 
 def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:

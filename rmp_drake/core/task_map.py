@@ -173,16 +173,18 @@ class CallableMap(TaskMap):
         # exact (given J, or by complex step); the outer one is a central difference,
         # accurate to ~ε^{2/3} relative.
         if self.jacobian is not None:
+
             def velocity(p):
                 return np.asarray(self.jacobian(p)).reshape(self.output_dim, -1) @ xd
         elif self.method == "complex_step":
+
             def velocity(p):
                 return directional_derivative(self.psi, p, xd, "complex_step")
         else:
             norm = max(float(np.linalg.norm(xd)), 1e-300)
             h = np.finfo(float).eps ** 0.25 * max(1.0, float(np.linalg.norm(x))) / norm
             psi = self.psi
-            second = (np.asarray(psi(x + h * xd)) - 2 * np.asarray(psi(x)) + psi(x - h * xd))
+            second = np.asarray(psi(x + h * xd)) - 2 * np.asarray(psi(x)) + psi(x - h * xd)
             return (second / h**2).reshape(self.output_dim)
         norm = max(float(np.linalg.norm(xd)), 1e-300)
         h = _CENTRAL_STEP * max(1.0, float(np.linalg.norm(x))) / norm
@@ -196,3 +198,23 @@ class CallableMap(TaskMap):
             Js.append(self._jacobian(xi))
             jds.append(self._jdot_xdot(xi, xdi))
         return TaskMapValue(np.stack(ys), np.stack(Js), np.stack(jds))
+
+
+class PrecomputedMap(TaskMap):
+    """A task map whose value at the current state was computed elsewhere (e.g. by Drake).
+
+    It returns the stored ``(y, J, J̇ẋ)`` whatever state it is called with: set
+    :attr:`value` before each evaluation of the tree.
+
+    Args:
+        value: The map's value at the state the tree will be evaluated at.
+    """
+
+    def __init__(self, value: TaskMapValue) -> None:
+        self.value = value
+        self.output_dim = value.y.shape[1]
+        self.batch_size = value.y.shape[0]
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
+        """Returns the stored value (see :class:`TaskMap`)."""
+        return self.value

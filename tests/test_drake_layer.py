@@ -1,0 +1,319 @@
+"""The Drake layer: task maps from a MultibodyPlant, LeafSystems, combiner, builder, drives,
+and the Appendix C forward-dynamics check (spec §4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from drake_models import ARM_DOF, arm_control_points, make_arm_plant
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+
+from rmp_drake.core import PrecomputedMap, Rmp, RmpRoot, TargetOffsetMap, TaskMapValue
+from rmp_drake.core.leaves.attractor import AttractorRmp
+from rmp_drake.core.leaves.axis import AxisTargetRmp
+from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.core.leaves.joint_limits import JointLimitRmp
+from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
+from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.drive import add_computed_torque_drive, add_kinematic_drive
+from rmp_drake.drake.kinematics import ControlPoint, PlantTaskMaps
+
+RNG = np.random.default_rng(2024)
+
+
+def random_state(scale=0.8):
+    return scale * RNG.uniform(-1, 1, ARM_DOF), RNG.normal(size=ARM_DOF)
+
+
+def registered_maps(plant, scene_graph):
+    maps = PlantTaskMaps(plant)
+    maps.add_frame_origin("arm_tool")
+    maps.add_frame_origin("arm_link3")
+    for axis in "xyz":
+        maps.add_frame_axis("arm_tool", axis)
+    maps.add_control_points(arm_control_points())
+    builder = RmpFlowBuilder(plant)
+    builder.task_maps = maps
+    builder.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    maps.add_joints()
+    return maps
+
+
+@pytest.fixture(scope="module")
+def arm():
+    builder, plant, scene_graph = make_arm_plant()
+    return builder, plant, scene_graph
+
+
+def test_task_map_jacobians_and_bias_match_finite_differences(arm):
+    """J = ∂y/∂q and J̇v = d²/dt² y(q + tv) for every kind of space."""
+    _, plant, scene_graph = arm
+    maps = registered_maps(plant, scene_graph)
+    context = plant.CreateDefaultContext()
+
+    def spaces(q, v):
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        return maps.compute(context)
+
+    q, v = random_state()
+    exact = spaces(q, v)
+    h = 1e-5
+    for key, batch in exact.items():
+        J_fd = np.stack(
+            [
+                (spaces(q + h * e, v)[key].y - spaces(q - h * e, v)[key].y) / (2 * h)
+                for e in np.eye(ARM_DOF)
+            ],
+            axis=-1,
+        )
+        # Central differences with h = 1e-5 on O(1) kinematics: error ~h² ≈ 1e-10 plus
+        # rounding ε/h ≈ 1e-11, so 1e-7 is a safe bound.
+        np.testing.assert_allclose(batch.J, J_fd, atol=1e-7, err_msg=key)
+        np.testing.assert_allclose(batch.yd, batch.J @ v, atol=1e-12, err_msg=key)
+        H = 1e-4
+        second = (spaces(q + H * v, v)[key].y - 2 * batch.y + spaces(q - H * v, v)[key].y) / H**2
+        # Second difference: truncation ~H²·|y''''| ≈ 1e-7, rounding ε/H² ≈ 2e-8.
+        np.testing.assert_allclose(batch.Jdot_v, second, atol=2e-5, err_msg=key)
+
+
+def test_analytic_distances_agree_with_scene_graph():
+    """Control-point distances equal SceneGraph's signed distance (minus radius) to 1e-6."""
+    builder, plant, scene_graph = make_arm_plant()
+    diagram = builder.Build()
+    maps = registered_maps(plant, scene_graph)
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    sg_context = scene_graph.GetMyContextFromRoot(context)
+    inspector = scene_graph.model_inspector()
+    for _ in range(5):
+        q, v = random_state()
+        plant.SetPositions(plant_context, q)
+        plant.SetVelocities(plant_context, v)
+        spaces = maps.compute(plant_context)
+        points = maps.control_point_kinematics(plant_context)
+        query = scene_graph.get_query_output_port().Eval(sg_context)
+        O = len(maps.obstacles)
+        for c, p_WC in enumerate(points.y):
+            results = query.ComputeSignedDistanceToPoint(p_WC, threshold=np.inf)
+            by_name = {inspector.GetName(r.id_G): r.distance for r in results}
+            for o, obstacle in enumerate(maps.obstacles):
+                expected = by_name[obstacle.name] - maps.control_points[c].radius
+                assert abs(spaces["distance"].y[c * O + o, 0] - expected) <= 1e-6
+
+
+def test_joint_limits_are_read_from_the_plant(arm):
+    _, plant, _ = arm
+    maps = PlantTaskMaps(plant)
+    maps.add_joints()
+    lower, upper = maps.joint_limits()
+    assert np.array_equal(lower, -2.5 * np.ones(ARM_DOF))
+    assert np.array_equal(upper, 2.5 * np.ones(ARM_DOF))
+
+
+def test_unknown_names_raise_listing_valid_ones(arm):
+    _, plant, scene_graph = arm
+    rmp = RmpFlowBuilder(plant)
+    with pytest.raises(ValueError, match=r"no frame named 'nope'.*arm_tool"):
+        rmp.add_position_target("t", "nope")
+    with pytest.raises(ValueError, match=r"'no_body'.*valid bodies.*arm_link0"):
+        rmp.add_control_points([ControlPoint("no_body", (0, 0, 0), 0.1)])
+    with pytest.raises(ValueError, match=r"no 1-DOF joint named 'j'.*arm_joint0"):
+        rmp.add_joint_limits(["j"])
+    with pytest.raises(ValueError, match=r"proximity geometries.*obstacle_box"):
+        rmp.add_obstacles_from_scene_graph(scene_graph, prefix="table")
+
+
+LEAVES = dict(
+    attractor=AttractorRmp(3, gain=2.0, damping=3.0),
+    axis=AxisTargetRmp(),
+    collision=CollisionAvoidanceRmp(r_w=0.2, sigma=0.5, alpha=1.0, eta=1.0),
+    posture_q0=0.1 * np.ones(ARM_DOF),
+)
+
+
+def build_controller(plant, scene_graph):
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_pose_target("tool", "arm_tool", leaf=LEAVES["attractor"], axis_leaf=LEAVES["axis"])
+    rmp.add_position_target("elbow", "arm_link3", leaf=LEAVES["attractor"])
+    rmp.add_control_points(arm_control_points(), leaf=LEAVES["collision"])
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_joint_limits(sigma=0.2)
+    rmp.add_posture(LEAVES["posture_q0"], lam=0.05)
+    rmp.add_damping(0.5)
+    return rmp, rmp.build()
+
+
+def test_diagram_equals_pure_core_tree(arm):
+    """The diagram's desired_acceleration equals a pure-core tree's q̈ to 1e-10."""
+    _, plant, scene_graph = arm
+    rmp, controller = build_controller(plant, scene_graph)
+    context = controller.CreateDefaultContext()
+    X_WT = RigidTransform(RNG.normal(size=3) * 0.1 + [0.2, 0.1, 0.5])
+    p_elbow = np.array([0.1, 0.0, 0.4])
+    controller.GetInputPort("X_WT_tool").FixValue(context, X_WT)
+    controller.GetInputPort("p_WT_elbow").FixValue(context, p_elbow)
+    q, v = random_state()
+    controller.GetInputPort("state").FixValue(context, np.concatenate([q, v]))
+    qdd = controller.GetOutputPort("desired_acceleration").Eval(context)
+
+    # The reference: a core RmpRoot with one node per task space (no batching), its
+    # maps holding the same plant kinematics, goals as explicit TargetOffsetMap edges.
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q)
+    plant.SetVelocities(plant_context, v)
+    spaces = rmp.task_maps.compute(plant_context)
+    root = RmpRoot(ARM_DOF)
+
+    def node(name, key, k):
+        s = spaces[key]
+        value = TaskMapValue(s.y[k : k + 1], s.J[k : k + 1], s.Jdot_v[k : k + 1])
+        return root.add_child(name, PrecomputedMap(value))
+
+    R = X_WT.rotation().matrix()
+    node("tool", "origin", 0).add_child(
+        "goal", TargetOffsetMap(X_WT.translation()), LEAVES["attractor"]
+    )
+    node("elbow", "origin", 1).add_child("goal", TargetOffsetMap(p_elbow), LEAVES["attractor"])
+    for k, axis in enumerate((0, 2)):
+        node(f"axis{k}", "axis", k).add_child("goal", TargetOffsetMap(R[:, axis]), LEAVES["axis"])
+    for k in range(spaces["distance"].y.shape[0]):
+        node(f"d{k}", "distance", k).policy = LEAVES["collision"]
+    lower, upper = rmp.task_maps.joint_limits()
+    for k in range(ARM_DOF):
+        node(f"j{k}", "joint", k).policy = JointLimitRmp(lower[k], upper[k], sigma=0.2)
+    node("posture", "configuration", 0).policy = PostureRmp(LEAVES["posture_q0"], lam=0.05)
+    node("damping", "configuration", 0).policy = DampingRmp(0.01 * np.ones(ARM_DOF), 0.5)
+    reference = root.solve(q, v)
+    root_rmp = controller.GetOutputPort("root_rmp").Eval(context)
+    np.testing.assert_allclose(root_rmp.M, reference.M, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(qdd, reference.qdd, rtol=0, atol=1e-10 * max(1, np.abs(qdd).max()))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_state_raises_naming_the_port(arm, bad):
+    _, plant, scene_graph = arm
+    _, controller = build_controller(plant, scene_graph)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("X_WT_tool").FixValue(context, RigidTransform())
+    controller.GetInputPort("p_WT_elbow").FixValue(context, np.zeros(3))
+    state = np.zeros(2 * ARM_DOF)
+    state[3] = bad
+    controller.GetInputPort("state").FixValue(context, state)
+    with pytest.raises(RuntimeError, match="input port 'state'"):
+        controller.GetOutputPort("desired_acceleration").Eval(context)
+
+
+def reach(dynamic: bool):
+    """Simulates the arm reaching a goal position; returns (tool error, q trajectory)."""
+    builder, plant, scene_graph = make_arm_plant(time_step=0.0)
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_position_target(
+        "tool", "arm_tool", leaf=AttractorRmp(3, gain=10.0, damping=7.0, eta=10.0)
+    )
+    rmp.add_control_points(arm_control_points(), leaf=LEAVES["collision"])
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_joint_limits(lam=0.01)
+    rmp.add_posture(0.2 * np.ones(ARM_DOF), lam=0.01)
+    rmp.add_damping(0.5)
+    controller = rmp.build(builder)
+    goal = np.array([0.15, 0.2, 0.55])
+    if dynamic:
+        add_computed_torque_drive(builder, plant, controller)
+        state_port = plant.get_state_output_port()
+    else:
+        integrator = add_kinematic_drive(builder, plant, scene_graph, controller, 1e-3)
+        state_port = integrator.GetOutputPort("state")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    controller.GetInputPort("p_WT_tool").FixValue(controller.GetMyContextFromRoot(context), goal)
+    q0 = 0.2 * np.ones(ARM_DOF)
+    if dynamic:
+        plant.SetPositions(plant.GetMyContextFromRoot(context), q0)
+    else:
+        integrator.set_state(integrator.GetMyContextFromRoot(context), q0)
+    simulator.AdvanceTo(4.0)
+    x = state_port.Eval(diagram.GetSubsystemContext(state_port.get_system(), context))
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, x[:ARM_DOF])
+    p_tool = plant.GetFrameByName("arm_tool").CalcPoseInWorld(plant_context).translation()
+    return np.linalg.norm(p_tool - goal), x
+
+
+def test_kinematic_and_dynamic_drives_reach_the_goal():
+    """Both drives reach the goal; with exact computed torque they follow the same path."""
+    err_kin, x_kin = reach(dynamic=False)
+    err_dyn, x_dyn = reach(dynamic=True)
+    assert err_kin < 0.01 and err_dyn < 0.01
+    # Exact computed torque makes the plant follow the same q̈ law, so after 4 s both
+    # drives are in the same state; they differ only by the 1 ms zero-order hold of the
+    # kinematic drive against the plant's error-controlled continuous integration.
+    np.testing.assert_allclose(x_kin, x_dyn, atol=1e-2)
+
+
+def _newton_euler_bias(M_B: np.ndarray, V_B: np.ndarray) -> np.ndarray:
+    """Body-frame Newton–Euler bias force ``V ×* (M V)`` for V = (ω, v), M about Bo."""
+    w, v = V_B[:3], V_B[3:]
+    h = M_B @ V_B
+    return np.concatenate([np.cross(w, h[:3]) + np.cross(v, h[3:]), np.cross(w, h[3:])])
+
+
+def test_appendix_c_rmpflow_computes_forward_dynamics(arm):
+    """Leaf GDSs = each link's constant spatial inertia in its body frame, plus a gravity
+    potential per link, reproduce CalcMassMatrix, CalcBiasTerm and
+    CalcGravityGeneralizedForces at random states, to 1e-8 relative (spec §4)."""
+    _, plant, _ = arm
+    context = plant.CreateDefaultContext()
+    world = plant.world_frame()
+    kV = JacobianWrtVariable.kV
+    g_W = plant.gravity_field().gravity_vector()
+    bodies = [plant.GetBodyByName(f"arm_link{i}") for i in range(ARM_DOF)]
+    for _ in range(5):
+        q, v = random_state(1.5)
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        inertia_root, gravity_root = RmpRoot(ARM_DOF), RmpRoot(ARM_DOF)
+        for body in bodies:
+            frame = body.body_frame()
+            R_BW = body.EvalPoseInWorld(context).rotation().inverse().matrix()
+            # Body twist V_B = [ω; v_Bo] expressed in B: J_B = blockdiag(R_BW) J_W, and
+            # d/dt(R_BW V_W) = R_BW A_W − [ω_B]× R_BW V_W (J̇v in body coordinates).
+            J_W = plant.CalcJacobianSpatialVelocity(context, kV, frame, np.zeros(3), world, world)
+            A_W = plant.CalcBiasSpatialAcceleration(context, kV, frame, np.zeros(3), world, world)
+            blk = np.kron(np.eye(2), R_BW)
+            J_B = blk @ J_W
+            V_B = J_B @ v
+            bias_B = blk @ np.concatenate([A_W.rotational(), A_W.translational()])
+            bias_B[:3] -= np.cross(V_B[:3], V_B[:3])
+            bias_B[3:] -= np.cross(V_B[:3], V_B[3:])
+            M_B = body.default_spatial_inertia().CopyToFullMatrix6()
+            value = TaskMapValue(V_B[None], J_B[None], bias_B[None])
+
+            def inertia_leaf(x, xd, M_B=M_B, V_B=V_B):
+                return Rmp(-_newton_euler_bias(M_B, V_B)[None], M_B[None])
+
+            inertia_root.add_child(body.name(), PrecomputedMap(value), inertia_leaf)
+            # Gravity: Φ = −m g·p_WBcm on the COM position space; f = −∇Φ = m g, M = 0.
+            p_BcmB = body.default_com()
+            p_W = body.EvalPoseInWorld(context) @ p_BcmB
+            J_cm = plant.CalcJacobianTranslationalVelocity(context, kV, frame, p_BcmB, world, world)
+            b_cm = plant.CalcBiasTranslationalAcceleration(context, kV, frame, p_BcmB, world, world)
+            m = body.default_mass()
+
+            def gravity_leaf(x, xd, m=m):
+                return Rmp((m * g_W)[None], np.zeros((1, 3, 3)))
+
+            cm = TaskMapValue(p_W[None], J_cm[None], b_cm.reshape(1, 3))
+            gravity_root.add_child(body.name(), PrecomputedMap(cm), gravity_leaf)
+        inertia = inertia_root.solve(q, v)
+        gravity = gravity_root.solve(q, v)
+        M = plant.CalcMassMatrix(context)
+        Cv = plant.CalcBiasTerm(context)
+        tau_g = plant.CalcGravityGeneralizedForces(context)
+        np.testing.assert_allclose(inertia.M, M, rtol=0, atol=1e-8 * np.abs(M).max())
+        # The pulled-back force is −C(q, v)v: f = Σ J_Bᵀ(−V×*MV − M J̇v).
+        np.testing.assert_allclose(inertia.f, -Cv, rtol=0, atol=1e-8 * max(1, np.abs(Cv).max()))
+        np.testing.assert_allclose(gravity.f, tau_g, rtol=0, atol=1e-8 * np.abs(tau_g).max())
