@@ -19,12 +19,12 @@ Naming:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
+from pydrake.common.yaml import yaml_load
 from pydrake.geometry import Box as DrakeBox
 from pydrake.geometry import Cylinder as DrakeCylinder
 from pydrake.geometry import GeometryId, SceneGraph, SceneGraphInspector
@@ -104,29 +104,16 @@ YUMI_POSITION_NAMES: tuple[str, ...] = tuple(
 
 #: Ready posture q0 (rad), in the plant's position order
 #: (``joint_1_r, joint_2_r, joint_7_r, joint_3_r, joint_4_r, joint_5_r, joint_6_r``,
-#: then the same for ``_l``).  Both hands in front of the body, about 0.3 m above
-#: the table, gripper pointing forward and down; every joint at least 10% of its
-#: range away from its limits; collision-free.  Computed once by inverse kinematics
-#: (docs/yumi.md) and rounded.
+#: then the same for ``_l``).  Both TCPs at (0.35, -+0.20, 0.30) m in world, i.e.
+#: in front of the body 0.3 m above the table, grippers pointing down (approach
+#: axis within 0.5 rad of (0.3, 0, -1)); every joint at least 18% of its range from
+#: its limits; self-collision-free with >= 4 cm between geometries.  Computed once
+#: by inverse kinematics (minimum-norm solution within 15%-shrunk limits, see
+#: docs/yumi.md) and rounded to 1 mrad; the left arm nearly mirrors the right.
 YUMI_Q0: np.ndarray = np.array(
-    [
-        # right arm
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        # left arm
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ]
+    # joint_1, joint_2, joint_7, joint_3, joint_4, joint_5, joint_6
+    [-0.476, -0.374, -0.429, 0.741, -0.057, 0.326, 0.0]  # right arm
+    + [0.474, -0.374, 0.427, 0.741, 0.057, 0.326, 0.0]  # left arm
 )
 YUMI_Q0.setflags(write=False)
 
@@ -229,33 +216,27 @@ def arm_q0(arm: str) -> np.ndarray:
     Raises:
         ValueError: for an unknown arm.
     """
-    k = ARMS.index(arm) if arm in ARMS else _suffix(arm)
+    _suffix(arm)
+    k = ARMS.index(arm)
     return np.array(YUMI_Q0[7 * k : 7 * k + 7])
 
 
-def add_yumi(plant: MultibodyPlant, *, model_name: str = YUMI_MODEL_NAME) -> ModelInstanceIndex:
+def add_yumi(plant: MultibodyPlant) -> ModelInstanceIndex:
     """Parse the YuMi into ``plant`` and weld ``yumi_base_link`` to world at z = +0.1 m.
 
     Uses the file path of the URDF (no ``package://`` URIs, nothing downloaded).
-    Must be called before ``plant.Finalize()``.
+    Must be called before ``plant.Finalize()``; the model instance is named
+    :data:`YUMI_MODEL_NAME` (one YuMi per plant).
 
     Args:
         plant: an unfinalized MultibodyPlant (registered with a SceneGraph if
             geometry queries are wanted).
-        model_name: the model instance name (change it only to add two robots).
 
     Returns:
         The robot's model instance.
     """
-    parser = Parser(plant)
-    if model_name != YUMI_MODEL_NAME:
-        parser.SetAutoRenaming(True)
-    (model,) = parser.AddModels(str(yumi_urdf_path()))
-    if model_name != YUMI_MODEL_NAME:
-        plant.RenameModelInstance(model, model_name)
-    plant.WeldFrames(
-        plant.world_frame(), plant.GetFrameByName("yumi_base_link", model), X_WBASE
-    )
+    (model,) = Parser(plant).AddModels(str(yumi_urdf_path()))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("yumi_base_link", model), X_WBASE)
     return model
 
 
@@ -277,6 +258,12 @@ def add_scene(plant: MultibodyPlant, scenario: Scenario) -> dict[str, GeometryId
     Raises:
         RuntimeError: if the plant has no SceneGraph or is finalized.
     """
+    if plant.is_finalized():
+        raise RuntimeError("add_scene: the plant is already finalized")
+    if not plant.geometry_source_is_registered():
+        raise RuntimeError(
+            "add_scene: the plant has no SceneGraph (use AddMultibodyPlantSceneGraph)"
+        )
     world = plant.world_body()
     friction = CoulombFriction(0.8, 0.6)
     ids: dict[str, GeometryId] = {}
@@ -325,7 +312,7 @@ def arm_position_indices(plant: MultibodyPlant, arm: str) -> list[int]:
     return [plant.GetJointByName(n, model).position_start() for n in arm_joint_names(arm)]
 
 
-@dataclass
+@dataclass(eq=False)
 class ControlPoint:
     """A control-point sphere for collision RMPs.
 
@@ -337,12 +324,14 @@ class ControlPoint:
     """
 
     body: str
-    p_BC: np.ndarray = field(repr=True)
+    p_BC: np.ndarray
     radius: float
     arm: str
 
 
-def load_control_points(path: Path | str | None = None, arm: str | None = None) -> list[ControlPoint]:
+def load_control_points(
+    path: Path | str | None = None, arm: str | None = None
+) -> list[ControlPoint]:
     """Load the control-point spheres (``models/yumi/control_points.yaml``).
 
     Args:
@@ -358,7 +347,7 @@ def load_control_points(path: Path | str | None = None, arm: str | None = None) 
     if arm is not None:
         _suffix(arm)
     path = Path(path) if path is not None else control_points_path()
-    data = yaml.safe_load(path.read_text())
+    data = yaml_load(filename=str(path))
     if not isinstance(data, dict) or not isinstance(data.get("control_points"), list):
         raise ValueError(f"{path}: expected a mapping with a 'control_points' list")
     points: list[ControlPoint] = []

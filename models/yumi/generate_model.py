@@ -276,7 +276,9 @@ def make_urdf() -> str:
         out.append(
             link_xml(f"{g}_base", GRIPPER_MASS, AABB["gripper"], GRIPPER_SHAPES, ACCENT_RGBA)
         )
-        out.append(fixed_joint(f"{g}_mount", link_name(7, side), f"{g}_base", (0, 0, 0.007), (0, 0, PI)))
+        out.append(
+            fixed_joint(f"{g}_mount", link_name(7, side), f"{g}_base", (0, 0, 0.007), (0, 0, PI))
+        )
         # Finger "finger_r" sits on +x (rotated by pi about z), "finger_l" on -x; the
         # inner faces are FINGER_OPENING from the gripper axis.
         for fname, xyz, rpy in (

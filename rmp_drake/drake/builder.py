@@ -160,8 +160,7 @@ class RmpFlowBuilder:
 
         Args:
             scene_graph: The plant's SceneGraph (geometry already registered).
-            prefix: Only geometries whose name contains this string (after any
-                ``model::`` scoping) are added.
+            prefix: Only geometries whose name contains this string are added.
             anchored_only: Only geometries fixed to the world (welded to the world body
                 or anchored).
 
@@ -180,7 +179,7 @@ class RmpFlowBuilder:
         for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
             name = inspector.GetName(gid)
             seen.append(name)
-            if prefix not in name.split("::")[-1]:
+            if prefix not in name:
                 continue
             frame_id = inspector.GetFrameId(gid)
             if frame_id == inspector.world_frame_id():

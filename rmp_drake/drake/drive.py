@@ -77,7 +77,10 @@ def add_kinematic_drive(
 ) -> KinematicIntegrator:
     """Closes the loop kinematically: controller → integrator → controller (and SceneGraph).
 
-    The plant's own state is not simulated; when ``scene_graph`` is given, the plant's
+    The plant supplies kinematics and geometry only. Keep it *out* of ``builder``
+    (``plant = MultibodyPlant(0.0)``; ``plant.RegisterAsSourceForSceneGraph(scene_graph)``
+    with ``scene_graph = builder.AddSystem(SceneGraph())``): a plant inside the diagram
+    would have its own (unused) dynamics simulated. When ``scene_graph`` is given, the plant's
     geometry poses are driven from the integrated ``q`` (so visualizers and SceneGraph
     queries see the integrated motion); the plant's own ``geometry_pose`` connection is
     replaced.

@@ -23,7 +23,11 @@ coefficient is an analytic function of ρ, so nothing divides by ``‖x‖`` and
 are finite (and smooth) at ``x = 0``. The curvature force of such a metric is, with
 ``p = xᵀẋ`` and ``′ = d/dρ`` (derived from the definition in spec §2),
 
-    ξ_M = G̊ₓẋ − ½∇ₓ(ẋᵀMẋ) = 2a′ p ẋ + (b′ p² + (b − a′)‖ẋ‖²) x.
+    ξ_M = G̊ₓẋ − ½∇ₓ(ẋᵀMẋ) = 2a′ p ẋ + (b′ p² + (b − a′)‖ẋ‖²) x
+        = 2a′ p ẋ + (c′ (x̂ᵀẋ)² + b ‖ẋ_⊥‖² − a′‖ẋ‖²) x,      c := bρ,
+
+the second form being the one evaluated (``b + b′ρ = c′`` would cancel where tanh
+saturates; ``ẋ_⊥ = ẋ − (x̂ᵀẋ)x̂``).
 
 For ``M_uni`` (``a = w``, ``b = 0``) this is ``(ẋẋᵀ − ½‖ẋ‖²I)∇w`` and
 ``−M⁻¹ξ_M = ½‖ẋ‖²(I − 2ẋ̂ẋ̂ᵀ)∇log w`` with ``∇log w = −((w_u − w_l)β/(σ²w)) x``: the
@@ -55,14 +59,14 @@ _TANH_RATIO_SERIES = (
     -1382.0 / 155925.0,
     21844.0 / 6081075.0,
 )
-# Below u = 0.01 the 7-term series is exact to ~1e-17 (next term ≤ 1.5e-3·u⁷) and its
-# derivative to ~1e-14; above it the direct formulas lose at most ε/u ≈ 2e-14.
+# Below u = 0.01 the 7-term series is exact to ~1e-17 (next term ≤ 1.5e-3·u⁷); above it
+# tanh(z)/z has no cancellation.
 _SERIES_BELOW = 1e-2
 
 # Gauss–Legendre rule for the radial potentials: 20 nodes per panel, panels no wider
 # than the smallest length scale (σ, σ_α, 2/η) of the integrand. The integrands are
-# analytic with singularities ≥ π/(2η) off the real axis, so each panel is exact to
-# ~1e-25 relative; the total is accurate to rounding (~1e-15 · Φ).
+# analytic with singularities ≥ π/(2η) off the real axis, so each panel's error is far
+# below double precision; the total is accurate to rounding (~1e-15 · Φ, tested).
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(20)
 # Gaussian factors exp(−r²/2σ²) are below e^{-45} ≈ 3e-20 beyond r = √90 σ, and
 # e^{-2ηr} terms below e^{-50} beyond r = 25/η: the integrals' tails are cut there.
@@ -70,7 +74,7 @@ _GAUSS_CUT = np.sqrt(90.0)
 _EXP_CUT = 25.0
 
 
-def _tanh_ratio(u):
+def _tanh_ratio(u: np.ndarray) -> np.ndarray:
     """``T(u) = tanh(√u)/√u``, analytic in ``u`` (even in ``√u``), ``T(0) = 1``.
 
     Complex-safe (branches on ``Re u``), so it serves the complex-step metric functions
@@ -85,20 +89,6 @@ def _tanh_ratio(u):
     return np.where(small, series, np.tanh(z) / z)
 
 
-def _tanh_ratio_derivative(u: np.ndarray) -> np.ndarray:
-    """``T′(u) = ((1 − t²)z − t)/(2z³)`` with ``z = √u``, ``t = tanh z``; real ``u ≥ 0``."""
-    u = np.asarray(u, dtype=float)
-    small = u < _SERIES_BELOW
-    series = np.zeros_like(u)
-    for n in range(len(_TANH_RATIO_SERIES) - 1, 0, -1):
-        series = series * u + n * _TANH_RATIO_SERIES[n]
-    z = np.sqrt(np.where(small, 1.0, u))
-    e = np.exp(-2.0 * z)
-    t = (1.0 - e) / (1.0 + e)  # eq. (25)'s robust tanh
-    sech2 = 4.0 * e / (1.0 + e) ** 2
-    return np.where(small, series, (sech2 * z - t) / (2.0 * z**3))
-
-
 def _log_cosh(z: np.ndarray) -> np.ndarray:
     """``log cosh z`` for real ``z ≥ 0``, accurate to rounding relative for all ``z``."""
     z = np.asarray(z, dtype=float)
@@ -111,24 +101,34 @@ def _log_cosh(z: np.ndarray) -> np.ndarray:
 
 
 def _radial_quadrature(
-    integrand: Callable[[np.ndarray], np.ndarray], upper: np.ndarray, panels: int
+    integrand: Callable[[np.ndarray], np.ndarray], upper: np.ndarray, panels: np.ndarray
 ) -> np.ndarray:
     """``∫₀^upper integrand(r) dr`` per instance by composite Gauss–Legendre.
+
+    Instance ``k`` uses ``panels[k]`` equal panels on ``[0, upper[k]]`` and the panel
+    sums are accumulated in a fixed order, so an instance's result does not depend on
+    the other instances (vectorized evaluation equals single evaluation bit for bit).
 
     Args:
         integrand: Maps radii of shape ``(K, N)`` to values of shape ``(K, N)``.
         upper: Upper limits, shape ``(K,)``, ``≥ 0``.
-        panels: Number of equal panels on ``[0, upper_k]``.
+        panels: Number of panels per instance, shape ``(K,)``, ``≥ 1``.
 
     Returns:
         The integrals, shape ``(K,)``.
     """
     K = upper.shape[0]
+    panels = np.broadcast_to(np.asarray(panels, dtype=int), (K,))
     width = upper / panels  # (K,)
-    left = width[:, None] * np.arange(panels)[None, :]  # (K, P)
+    P = int(np.max(panels))
+    left = width[:, None] * np.arange(P)[None, :]  # (K, P)
     nodes = left[:, :, None] + 0.5 * width[:, None, None] * (1.0 + _GL_NODES)  # (K, P, n)
     values = integrand(nodes.reshape(K, -1)).reshape(nodes.shape)
-    return 0.5 * width * np.sum(values * _GL_WEIGHTS, axis=(1, 2))
+    panel_sums = np.sum(values * _GL_WEIGHTS, axis=2)  # (K, P)
+    total = np.zeros(K)
+    for j in range(P):  # over panels (not instances): a fixed summation order
+        total = total + np.where(j < panels, panel_sums[:, j], 0.0)
+    return 0.5 * width * total
 
 
 class _BatchedParameters:
@@ -164,9 +164,9 @@ class _BatchedParameters:
         if not np.all(ok):
             raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[name]}")
 
-    def broadcast(self, K: int) -> dict[str, np.ndarray]:
-        """All parameters as ``(K, 1)`` arrays (to broadcast against ``(K, m)`` states)."""
-        return {n: np.broadcast_to(v, (K,))[:, None] for n, v in self.values.items()}
+    def broadcast(self) -> dict[str, np.ndarray]:
+        """The parameters shaped to broadcast against ``(K, m)`` states: ``(K, 1)`` or ``()``."""
+        return {n: v[:, None] if v.ndim else v for n, v in self.values.items()}
 
     def instance(self, k: int) -> dict[str, float]:
         """The parameters of instance ``k`` as floats."""
@@ -175,7 +175,7 @@ class _BatchedParameters:
         return {n: float(v if v.ndim == 0 else v[k]) for n, v in self.values.items()}
 
 
-def _weight(rho, p):
+def _weight(rho: np.ndarray, p: dict[str, float]) -> np.ndarray:
     """``w = (w_u − w_l)β + w_l`` with ``β = exp(−ρ/2σ²)`` (eq. 26's weight); complex-safe."""
     return (p["w_u"] - p["w_l"]) * np.exp(-rho / (2.0 * p["sigma"] ** 2)) + p["w_l"]
 
@@ -197,8 +197,13 @@ class _RadialLeaf(LeafRmp):
         self.metric_name = metric
         self.batch_size = self._params.batch_size
 
-    def _check_state(self, x: np.ndarray, xd: np.ndarray | None = None):
-        """Validates ``(K, dim)`` finite states; returns ``(x, xd, params as (K, 1))``."""
+    def _check_state(
+        self, x: np.ndarray, xd: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
+        """Validates ``(K, dim)`` finite states; returns ``(x, xd, parameters)``.
+
+        The parameters are shaped ``(K, 1)`` (per-instance) or ``()`` (shared).
+        """
         name = type(self).__name__
         x = check_finite(f"{name}: x", x)
         if x.ndim != 2 or x.shape[1] != self.dim:
@@ -210,7 +215,7 @@ class _RadialLeaf(LeafRmp):
             xd = check_finite(f"{name}: xd", xd)
             if xd.shape != x.shape:
                 raise ValueError(f"{name}: xd must have shape {x.shape}; got {xd.shape}")
-        return x, xd, self._params.broadcast(K)
+        return x, xd, self._params.broadcast()
 
 
 class AttractorRmp(_RadialLeaf):
@@ -294,30 +299,62 @@ class AttractorRmp(_RadialLeaf):
 
     # -- radial coefficients -------------------------------------------------------------
 
-    def _coefficients(self, rho: np.ndarray, p: dict[str, np.ndarray]):
-        """``M = aI + b xxᵀ``: returns ``(a, b, a′, b′, S)`` with ``∇Φ̃ = S x`` (eq. 25).
+    def _coefficients(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        """Radial coefficients of ``M = aI + b xxᵀ``, with ``c = bρ``, ``∇Φ̃ = S x``.
 
-        ``′`` is ``d/dρ``, ``ρ = ‖x‖²``. Real arrays of the broadcast shape of ``rho``.
+        Returns ``(a, b, c, a′, c′, S)`` (``′ = d/dρ``, ``ρ = ‖x‖²``), real arrays of the
+        shape of ``rho``. ``c = w(1 − α) tanh²(η‖x‖)`` is the stretch part of the radial
+        eigenvalue ``a + c``; its derivative is formed directly (not as ``b + b′ρ``, which
+        cancels catastrophically once ``tanh`` saturates).
         """
         eta = p["eta"]
         u = eta**2 * rho
-        S = eta * _tanh_ratio(u)  # tanh(η‖x‖)/‖x‖
+        T = _tanh_ratio(u)
+        S = eta * T  # tanh(η‖x‖)/‖x‖: ∇Φ̃ = S x (eq. 25)
         beta = np.exp(-rho / (2.0 * p["sigma"] ** 2))
         w = (p["w_u"] - p["w_l"]) * beta + p["w_l"]
         dw = -(p["w_u"] - p["w_l"]) * beta / (2.0 * p["sigma"] ** 2)
         if self.metric_name == "uniform":  # eq. (27)
             zero = np.zeros_like(rho)
-            return w, zero, dw, zero, S
-        # eq. (26): a = w(α + ε), b = w(1 − α) S², with ∇Φ̃∇Φ̃ᵀ = S² xxᵀ.
+            return w, zero, zero, dw, zero, S
+        # eq. (26): a = w(α + ε), b = w(1 − α) S² (∇Φ̃∇Φ̃ᵀ = S² xxᵀ), c = bρ = w(1 − α) t².
         alpha = np.exp(-rho / (2.0 * p["sigma_alpha"] ** 2))
         dalpha = -alpha / (2.0 * p["sigma_alpha"] ** 2)
-        q = S * S
-        dq = 2.0 * S * eta**3 * _tanh_ratio_derivative(u)
+        e = np.exp(-2.0 * eta * np.sqrt(rho))
+        t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
+        sech2 = 4.0 * e / (1.0 + e) ** 2
         a = w * (alpha + p["epsilon"])
         da = dw * (alpha + p["epsilon"]) + w * dalpha
-        b = w * (1.0 - alpha) * q
-        db = (dw * (1.0 - alpha) - w * dalpha) * q + w * (1.0 - alpha) * dq
-        return a, b, da, db, S
+        b = w * (1.0 - alpha) * S * S
+        c = w * (1.0 - alpha) * t * t
+        # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
+        dc = (dw * (1.0 - alpha) - w * dalpha) * t * t + w * (1.0 - alpha) * eta**2 * T * sech2
+        return a, b, c, da, dc, S
+
+    @staticmethod
+    def _xi(
+        x: np.ndarray,
+        xd: np.ndarray,
+        rho: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        c: np.ndarray,
+        da: np.ndarray,
+        dc: np.ndarray,
+    ) -> np.ndarray:
+        """``ξ_M = 2a′pẋ + (c′p²/ρ + b‖ẋ_⊥‖² − a′‖ẋ‖²) x`` (module doc, with ``c = bρ``).
+
+        Equal to ``2a′pẋ + (b′p² + (b − a′)‖ẋ‖²)x``; ``ẋ_⊥ = ẋ − (p/ρ)x`` is formed
+        explicitly so nothing cancels when ``ẋ`` is radial. Zero at ``x = 0``.
+        """
+        pv = np.sum(x * xd, axis=1, keepdims=True)  # p = xᵀẋ
+        v2 = np.sum(xd * xd, axis=1, keepdims=True)  # ‖ẋ‖²
+        nonzero = rho > 0.0
+        safe_rho = np.where(nonzero, rho, 1.0)
+        xd_perp = xd - (pv / safe_rho) * x
+        perp2 = np.sum(xd_perp * xd_perp, axis=1, keepdims=True)
+        radial2 = np.where(nonzero, pv * pv / safe_rho, 0.0)  # (x̂ᵀẋ)²
+        return 2.0 * da * pv * xd + (dc * radial2 + b * perp2 - da * v2) * x
 
     # -- public evaluation ---------------------------------------------------------------
 
@@ -334,12 +371,11 @@ class AttractorRmp(_RadialLeaf):
         x, xd, p = self._check_state(x, xd)
         rho = np.sum(x * x, axis=1, keepdims=True)  # (K, 1)
         pv = np.sum(x * xd, axis=1, keepdims=True)  # p = xᵀẋ
-        v2 = np.sum(xd * xd, axis=1, keepdims=True)  # ‖ẋ‖²
-        a, b, da, db, S = self._coefficients(rho, p)
-        M = self._assemble(x, a, b)
-        M_grad = (a + b * rho) * S * x  # M∇Φ̃ = (a + bρ) ∇Φ̃ (radial, Lemma 6)
-        M_xd = a * xd + b * pv * x
-        xi = 2.0 * da * pv * xd + (db * pv * pv + (b - da) * v2) * x  # ξ_M (module doc)
+        a, b, c, da, dc, S = self._coefficients(rho, p)
+        M = self._assemble(x, a, b)  # eq. (26) or (27)
+        M_grad = (a + c) * S * x  # M∇Φ̃ = (a + bρ)∇Φ̃: radial, a gradient (Lemma 6)
+        M_xd = a * xd + b * pv * x  # B̃ = γ_d I ⇒ Bẋ = γ_d Mẋ
+        xi = self._xi(x, xd, rho, a, b, c, da, dc)  # ξ_M (module doc)
         f = -p["gain"] * M_grad - p["damping"] * M_xd - xi
         return Rmp(f, M)
 
@@ -368,10 +404,7 @@ class AttractorRmp(_RadialLeaf):
         """
         x, xd, p = self._check_state(x, xd)
         rho = np.sum(x * x, axis=1, keepdims=True)
-        pv = np.sum(x * xd, axis=1, keepdims=True)
-        v2 = np.sum(xd * xd, axis=1, keepdims=True)
-        a, b, da, db, _ = self._coefficients(rho, p)
-        return 2.0 * da * pv * xd + (db * pv * pv + (b - da) * v2) * x
+        return self._xi(x, xd, rho, *self._coefficients(rho, p)[:5])
 
     def potential_gradient(self, x: np.ndarray) -> np.ndarray:
         """``∇Φ = γ_p M∇Φ̃`` (the GDS potential's gradient), shape ``(K, dim)``.
@@ -381,14 +414,14 @@ class AttractorRmp(_RadialLeaf):
         """
         x, _, p = self._check_state(x)
         rho = np.sum(x * x, axis=1, keepdims=True)
-        a, b, _, _, S = self._coefficients(rho, p)
-        return p["gain"] * (a + b * rho) * S * x
+        a, _, c, _, _, S = self._coefficients(rho, p)
+        return p["gain"] * (a + c) * S * x
 
     def potential(self, x: np.ndarray) -> np.ndarray:
         """The GDS potential ``Φ(x)`` with ``Φ(0) = 0``, shape ``(K,)``.
 
-        ``Φ`` is radial with ``dΦ/dr = γ_p w (c s) `` where ``s = tanh(ηr)`` and
-        ``c = 1`` (uniform) or ``c = (1 − α)s² + α + ε`` (stretch). The parts
+        ``Φ`` is radial with ``dΦ/dr = γ_p w c s``, ``s = tanh(ηr)``, ``r = ‖x‖``,
+        ``c = 1`` (uniform) or ``c = (1 − α)s² + α + ε`` (stretch): ``∇Φ = γ_p M∇Φ̃``. The parts
         ``w_l ∫ s`` and ``w_l ∫ (s³ + εs)`` are closed-form (``∫ s = log cosh(ηr)/η``,
         ``∫ s³ = ∫ s − tanh²(ηr)/2η``); the Gaussian-weighted rest is integrated by
         composite Gauss–Legendre to rounding accuracy. Real-valued only.
@@ -398,7 +431,7 @@ class AttractorRmp(_RadialLeaf):
         """
         x, _, p = self._check_state(x)
         r = np.sqrt(np.sum(x * x, axis=1))  # (K,)
-        p1 = {n: v[:, 0] for n, v in p.items()}  # (K,)
+        p1 = {n: np.broadcast_to(v, r.shape + (1,))[:, 0] for n, v in p.items()}  # (K,)
         eta, w_l = p1["eta"], p1["w_l"]
         stretch = self.metric_name == "stretch"
         log_cosh = _log_cosh(eta * r) / eta
@@ -411,7 +444,7 @@ class AttractorRmp(_RadialLeaf):
             closed = w_l * log_cosh
             scale, panel = p1["sigma"], np.minimum(p1["sigma"], 2.0 / eta)
         cut = _GAUSS_CUT * scale
-        panels = int(np.max(np.ceil(cut / panel)))
+        panels = np.ceil(cut / panel).astype(int)
 
         def rest(rr: np.ndarray) -> np.ndarray:
             s = np.tanh(p["eta"] * rr)
@@ -529,13 +562,13 @@ class OriginalAttractorRmp(_RadialLeaf):
         self._params.require("sigma", v["sigma"] > 0, "> 0")
         self._init_common(dim, metric, ORIGINAL_METRICS)
 
-    def _weight(self, rho, p):
+    def _weight(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> np.ndarray:
         if self.metric_name == "constant":
             return p["w_u"] + 0.0 * rho
         return _weight(rho, p)
 
     @staticmethod
-    def _soft_normalizer(r, eta):
+    def _soft_normalizer(r: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``1/h_η(r)`` (eq. 22), finite at ``r = 0`` (``h_η(0) = log 2/η``)."""
         return 1.0 / (r + np.log1p(np.exp(-2.0 * eta * r)) / eta)
 
@@ -589,10 +622,10 @@ class OriginalAttractorRmp(_RadialLeaf):
         """
         x, _, p = self._check_state(x)
         r = np.sqrt(np.sum(x * x, axis=1))
-        p1 = {n: v[:, 0] for n, v in p.items()}
+        p1 = {n: np.broadcast_to(v, r.shape + (1,))[:, 0] for n, v in p.items()}
         eta = p1["eta"]
         cut_e = _EXP_CUT / eta
-        panels_e = int(np.ceil(_EXP_CUT / 2.0))  # panels of width ≤ 2/η
+        panels_e = np.full(r.shape, int(np.ceil(_EXP_CUT / 2.0)))  # panels of width ≤ 2/η
 
         def ratio(rr: np.ndarray) -> np.ndarray:  # ζ/h_η(ζ)
             return rr * self._soft_normalizer(rr, p["eta"])
@@ -604,7 +637,7 @@ class OriginalAttractorRmp(_RadialLeaf):
         if self.metric_name == "constant":
             return p1["gain"] * p1["w_u"] * tail
         cut_g = _GAUSS_CUT * p1["sigma"]
-        panels_g = int(np.max(np.ceil(cut_g / np.minimum(p1["sigma"], 2.0 / eta))))
+        panels_g = np.ceil(cut_g / np.minimum(p1["sigma"], 2.0 / eta)).astype(int)
 
         def gaussian_part(rr: np.ndarray) -> np.ndarray:
             beta = np.exp(-(rr**2) / (2.0 * p["sigma"] ** 2))

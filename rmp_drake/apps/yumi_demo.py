@@ -1,0 +1,420 @@
+"""The main job: the dual-arm YuMi reaching through clutter with RMPflow, with Meshcat playback.
+
+:func:`run_scenario` simulates a scenario phase by phase (targets of one phase are
+pursued at the same time, one per arm), with the kinematic drive of the paper's
+experiments (``q̈`` integrated exactly). Afterwards it checks every logged state with
+SceneGraph (signed distance between every robot collision geometry and every obstacle),
+prints a report, writes plots, and replays the motion into Meshcat to save one
+self-contained HTML file.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Cylinder as DrakeCylinder
+from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, Rgba, SceneGraph, Sphere
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import LogVectorOutput
+
+from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
+from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.drive import add_kinematic_drive
+from rmp_drake.scenario import Scenario, Target, load_scenario, targets_by_phase
+from rmp_drake.yumi import (
+    OBSTACLE_PREFIX,
+    add_scene,
+    add_yumi,
+    tcp_frame_name,
+)
+
+#: Reach tolerances of the report (and the acceptance of the demo).
+POSITION_TOLERANCE = 0.01  # m
+ANGLE_TOLERANCE = math.radians(5.0)
+#: A phase ends early once every target is within tolerance and the robot is still.
+SETTLED_SPEED = 0.02  # rad/s, max |v|
+
+_CP_BINS = (
+    (0.02, Rgba(0.9, 0.1, 0.1, 1)),
+    (0.05, Rgba(1.0, 0.55, 0.0, 1)),
+    (0.12, Rgba(0.95, 0.9, 0.1, 1)),
+    (math.inf, Rgba(0.2, 0.75, 0.3, 1)),
+)
+
+
+def default_scenario_path() -> Path:
+    """The demo scenario shipped with the package: ``sims/scenarios/demo.yaml``."""
+    return Path(__file__).resolve().parents[2] / "sims" / "scenarios" / "demo.yaml"
+
+
+@dataclass
+class TargetReport:
+    """How one target was reached.
+
+    Attributes:
+        name: Target name.
+        arm: ``"right"`` or ``"left"``.
+        phase: Its phase.
+        reached: Within :data:`POSITION_TOLERANCE` (and :data:`ANGLE_TOLERANCE` for pose
+            targets) at the end of its phase.
+        time_to_reach: Time from the phase start until it stayed within tolerance (s),
+            ``nan`` when never reached.
+        position_error: Final TCP position error (m).
+        angle_error: Final orientation error (rad), ``nan`` for a position target.
+    """
+
+    name: str
+    arm: str
+    phase: int
+    reached: bool
+    time_to_reach: float
+    position_error: float
+    angle_error: float
+
+
+@dataclass
+class DemoResult:
+    """Everything a run measured.
+
+    Attributes:
+        times: Logged times (s), ``(N,)``.
+        q: Logged positions, ``(N, 14)``.
+        v: Logged velocities, ``(N, 14)``.
+        min_distance: Smallest signed distance between any robot collision geometry and
+            any obstacle per logged step (SceneGraph), ``(N,)``.
+        targets: One report per target.
+        tcp: TCP positions per arm, ``{arm: (N, 3)}``.
+        errors: Per logged step, each phase's target errors ``{target: (position, angle)}``.
+        wall_time: Wall-clock seconds of the simulation.
+        html: Path of the saved Meshcat recording (or ``None``).
+        plots: Paths of the PNG plots.
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    min_distance: np.ndarray
+    targets: list[TargetReport]
+    tcp: dict[str, np.ndarray]
+    errors: dict[str, np.ndarray] = field(default_factory=dict)
+    wall_time: float = 0.0
+    html: Path | None = None
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def collision_free(self) -> bool:
+        """Whether the signed distance stayed > 0 at every logged step."""
+        return bool(np.all(self.min_distance > 0.0))
+
+
+def target_pose(target: Target) -> RigidTransform:
+    """The target's pose ``X_WT`` (identity rotation for a position-only target)."""
+    R = RotationMatrix(RollPitchYaw(target.rpy_WT)) if target.rpy_WT else RotationMatrix()
+    return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
+
+
+def _plant_and_scene(builder: DiagramBuilder, scenario: Scenario, in_diagram: bool = True):
+    """The YuMi and the scene; with ``in_diagram=False`` the plant stays out of the diagram
+    (kinematic drive: only its geometry source and kinematics are used)."""
+    if in_diagram:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    else:
+        plant = MultibodyPlant(0.0)
+        scene_graph = builder.AddSystem(SceneGraph())
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+    model = add_yumi(plant)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    plant.SetDefaultPositions(model, np.asarray(scenario.q0, dtype=float))
+    return plant, scene_graph
+
+
+def _simulate_phase(scenario, targets, x0, t0, params, progress):
+    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states)."""
+    builder = DiagramBuilder()
+    plant, scene_graph = _plant_and_scene(builder, scenario, in_diagram=False)
+    q0 = np.asarray(scenario.q0, dtype=float)
+    _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, scenario.time_step)
+    logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, scenario.time_step)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    context.SetTime(t0)
+    integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
+    controller_context = controller.GetMyContextFromRoot(context)
+    for target in targets:
+        if target.rpy_WT:
+            controller.GetInputPort(f"X_WT_{target.arm}").FixValue(
+                controller_context, target_pose(target)
+            )
+        else:
+            controller.GetInputPort(f"p_WT_{target.arm}").FixValue(
+                controller_context, np.asarray(target.p_WT, dtype=float)
+            )
+    plant_context = plant.CreateDefaultContext()
+    frames = {t.name: plant.GetFrameByName(tcp_frame_name(t.arm)) for t in targets}
+    poses = {t.name: target_pose(t) for t in targets}
+    last = [t0]
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        if progress is not None:
+            progress.update(t - last[0])
+            last[0] = t
+        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
+        if np.abs(x[14:]).max() > SETTLED_SPEED or t - t0 < 0.2:
+            return EventStatus.Succeeded()
+        plant.SetPositions(plant_context, x[:14])
+        for target in targets:
+            p_err, a_err = _errors(frames[target.name], plant_context, poses[target.name], target)
+            if p_err > POSITION_TOLERANCE or a_err > ANGLE_TOLERANCE:
+                return EventStatus.Succeeded()
+        return EventStatus.ReachedTermination(diagram, "all targets reached")
+
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(t0 + scenario.duration)
+    log = logger.FindLog(context)
+    return log.sample_times(), log.data().T
+
+
+def _errors(frame, plant_context, X_WT: RigidTransform, target: Target) -> tuple[float, float]:
+    X_WF = frame.CalcPoseInWorld(plant_context)
+    p_err = float(np.linalg.norm(X_WF.translation() - X_WT.translation()))
+    if not target.rpy_WT:
+        return p_err, 0.0
+    R = X_WT.rotation().inverse() @ X_WF.rotation()
+    return p_err, float(R.ToAngleAxis().angle())
+
+
+class _Checker:
+    """SceneGraph checks and kinematics of logged states, in one plant + scene diagram."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        builder = DiagramBuilder()
+        self.plant, self.scene_graph = _plant_and_scene(builder, scenario)
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = self.plant.GetMyContextFromRoot(self.context)
+        self.sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
+        inspector = self.scene_graph.model_inspector()
+        self._names = {}
+        for gid in inspector.GetAllGeometryIds():
+            self._names[gid] = inspector.GetName(gid)
+
+    def min_distance(self, q: np.ndarray, max_distance: float = 0.5) -> float:
+        """Smallest robot–obstacle signed distance at ``q`` (SceneGraph), ≤ ``max_distance``."""
+        self.plant.SetPositions(self.plant_context, q)
+        query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
+        best = max_distance
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance):
+            a = self._names[pair.id_A].startswith(OBSTACLE_PREFIX)
+            b = self._names[pair.id_B].startswith(OBSTACLE_PREFIX)
+            if a != b:  # one robot geometry, one obstacle
+                best = min(best, pair.distance)
+        return best
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: Path | str = "out/demo",
+    *,
+    params: YumiRmpParams | None = None,
+    quiet: bool = False,
+    meshcat: Meshcat | None = None,
+    plots: bool = True,
+    html: bool = True,
+) -> DemoResult:
+    """Simulates ``scenario`` phase by phase, checks it, and writes its outputs.
+
+    Args:
+        scenario: A scenario in ``"sequence"`` mode (every phase run in order).
+        out_dir: Folder for ``playback.html`` and the PNG plots.
+        params: Leaf parameters (default :class:`YumiRmpParams`).
+        quiet: No progress bar.
+        meshcat: A live Meshcat to show the playback in (one is made for the HTML if
+            ``None``).
+        plots: Write the PNG plots.
+        html: Write the Meshcat recording as one self-contained HTML file.
+
+    Returns:
+        The measurements (see :class:`DemoResult`).
+
+    Raises:
+        ValueError: for a controller kind this command cannot run.
+    """
+    if scenario.controller.kind != "rmpflow":
+        raise ValueError(
+            f"scenario {scenario.name!r}: controller.kind {scenario.controller.kind!r} is not "
+            "available yet (valid: 'rmpflow'); the PF baselines come with the benchmark"
+        )
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    phases = targets_by_phase(scenario)
+    total_time = scenario.duration * len(phases)
+    progress = None
+    if not quiet:
+        from tqdm import tqdm
+
+        progress = tqdm(total=total_time, unit="sim s", desc=scenario.name, leave=False)
+    x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
+    t = 0.0
+    all_t, all_x, phase_of = [], [], []
+    start = time.perf_counter()
+    for phase, targets in phases.items():
+        times, states = _simulate_phase(scenario, targets, x, t, params, progress)
+        all_t.append(times)
+        all_x.append(states)
+        phase_of.append(np.full(times.size, phase))
+        x, t = states[-1], float(times[-1])
+    wall = time.perf_counter() - start
+    if progress is not None:
+        progress.close()
+    times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
+
+    checker = _Checker(scenario)
+    plant = checker.plant
+    tcp_frames = {arm: plant.GetFrameByName(tcp_frame_name(arm)) for arm in ("right", "left")}
+    tcp = {arm: np.zeros((times.size, 3)) for arm in tcp_frames}
+    min_distance = np.zeros(times.size)
+    errors = {t.name: np.full((times.size, 2), np.nan) for t in scenario.targets}
+    for i, xi in enumerate(states):
+        min_distance[i] = checker.min_distance(xi[:14])
+        for arm, frame in tcp_frames.items():
+            tcp[arm][i] = frame.CalcPoseInWorld(checker.plant_context).translation()
+        for target in phases[int(phase_of[i])]:
+            errors[target.name][i] = _errors(
+                tcp_frames[target.arm], checker.plant_context, target_pose(target), target
+            )
+    reports = []
+    for phase, targets in phases.items():
+        in_phase = phase_of == phase
+        t_phase = times[in_phase]
+        for target in targets:
+            e = errors[target.name][in_phase]
+            ok = (e[:, 0] <= POSITION_TOLERANCE) & (e[:, 1] <= ANGLE_TOLERANCE)
+            reached = bool(ok[-1])
+            # Time to reach: the first time after which the target stays within tolerance.
+            bad = np.flatnonzero(~ok)
+            first_ok = 0 if bad.size == 0 else bad[-1] + 1
+            ttr = float(t_phase[first_ok] - t_phase[0]) if reached else math.nan
+            angle = float(e[-1, 1]) if target.rpy_WT else math.nan
+            reports.append(
+                TargetReport(target.name, target.arm, phase, reached, ttr, float(e[-1, 0]), angle)
+            )
+    result = DemoResult(
+        times, states[:, :14], states[:, 14:], min_distance, reports, tcp, errors, wall
+    )
+    if plots:
+        from rmp_drake.apps.demo_plots import write_plots
+
+        result.plots = write_plots(result, plant, out)
+    if html:
+        result.html = _record_html(scenario, result, checker, out / "playback.html", meshcat)
+    return result
+
+
+def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, meshcat) -> Path:
+    """Replays the logged motion into Meshcat (recording) and saves the static HTML."""
+    meshcat = meshcat or Meshcat(MeshcatParams(host="localhost"))
+    builder = DiagramBuilder()
+    plant, scene_graph = _plant_and_scene(builder, scenario)
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    # Targets as frames (triads).
+    for target in scenario.targets:
+        _triad(meshcat, f"targets/{target.name}", target_pose(target))
+    # End-effector trails.
+    for arm, points in result.tcp.items():
+        meshcat.SetLine(f"trails/{arm}", points.T.copy(), 2.0, Rgba(0.1, 0.3, 0.9, 1))
+    # Control points, one sphere per distance bin; the visible one shows the bin.
+    points = yumi_control_points()
+    bodies = [plant.GetBodyByName(p.body) for p in points]
+    for i, p in enumerate(points):
+        for b, (_, rgba) in enumerate(_CP_BINS):
+            meshcat.SetObject(f"control_points/{i}/bin{b}", Sphere(p.radius), rgba)
+    rmp_task_maps = _control_point_distances(plant, scene_graph)
+    visualizer.StartRecording(False)
+    stride = max(1, int(round((1 / 30) / scenario.time_step)))  # ~30 frames per second
+    for k in range(0, result.times.size, stride):
+        t = float(result.times[k])
+        context.SetTime(t)
+        plant.SetPositions(plant_context, result.q[k])
+        visualizer.ForcedPublish(visualizer.GetMyContextFromRoot(context))
+        distances = rmp_task_maps(plant_context)
+        for i, (p, body) in enumerate(zip(points, bodies, strict=True)):
+            X_WC = body.EvalPoseInWorld(plant_context) @ RigidTransform(np.asarray(p.p_BC))
+            active = next(b for b, (limit, _) in enumerate(_CP_BINS) if distances[i] < limit)
+            for b in range(len(_CP_BINS)):
+                node = f"control_points/{i}/bin{b}"
+                meshcat.SetTransform(node, X_WC, t)
+                meshcat.SetProperty(node, "visible", b == active, t)
+    visualizer.StopRecording()
+    visualizer.PublishRecording()
+    path.write_text(meshcat.StaticHtml())
+    return path
+
+
+def _control_point_distances(plant, scene_graph):
+    """Returns ``plant_context -> (C,)``: each control point's distance to its nearest obstacle."""
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_control_points(yumi_control_points())
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    maps = rmp.task_maps
+    C, O = len(maps.control_points), len(maps.obstacles)
+
+    def distances(plant_context):
+        return maps.compute(plant_context)["distance"].y.reshape(C, O).min(axis=1)
+
+    return distances
+
+
+def _triad(meshcat: Meshcat, path: str, X_WT: RigidTransform, length=0.06, radius=0.004):
+    colors = (Rgba(1, 0, 0, 1), Rgba(0, 0.8, 0, 1), Rgba(0, 0, 1, 1))
+    rotations = (
+        RotationMatrix.MakeYRotation(np.pi / 2),
+        RotationMatrix.MakeXRotation(-np.pi / 2),
+        RotationMatrix(),
+    )
+    for name, color, R in zip("xyz", colors, rotations, strict=True):
+        meshcat.SetObject(f"{path}/{name}", DrakeCylinder(radius, length), color)
+        offset = R.matrix()[:, 2] * length / 2
+        meshcat.SetTransform(f"{path}/{name}", X_WT @ RigidTransform(R, offset))
+
+
+def print_report(result: DemoResult, scenario: Scenario) -> None:
+    """Prints the per-target report and the collision summary."""
+    print(
+        f"scenario {scenario.name}: {len(result.targets)} targets, "
+        f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall"
+    )
+    print(
+        f"{'target':12s} {'arm':5s} {'ph':>2s} {'reached':7s} {'t_reach[s]':>10s} "
+        f"{'pos err[mm]':>11s} {'ang err[deg]':>12s}"
+    )
+    for r in result.targets:
+        angle = "-" if math.isnan(r.angle_error) else f"{math.degrees(r.angle_error):.2f}"
+        ttr = "-" if math.isnan(r.time_to_reach) else f"{r.time_to_reach:.2f}"
+        print(
+            f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
+            f"{1000 * r.position_error:11.2f} {angle:>12s}"
+        )
+    print(
+        f"minimum robot-obstacle distance (SceneGraph, every step): "
+        f"{1000 * result.min_distance.min():.1f} mm"
+    )
+    print(f"collision: {'none' if result.collision_free else 'YES'}")
+
+
+def load_demo_scenario(path: str | Path | None) -> Scenario:
+    """Loads ``path`` or the default demo scenario."""
+    return load_scenario(path or default_scenario_path())

@@ -1,0 +1,143 @@
+"""The dual-arm YuMi RMPflow controller: the leaves of Fig. 6 with parameters tuned for it.
+
+:func:`build_yumi_rmpflow` declares, through :class:`~rmp_drake.drake.builder.RmpFlowBuilder`,
+one target per arm that has one (a pose target when the scenario gives ``rpy_WT``,
+else a position target on the TCP), collision avoidance between every control point
+and every scene obstacle (table and cylinders), joint limits, posture and damping.
+Its parameters are :class:`YumiRmpParams`' fields, in SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from rmp_drake.core.leaves.attractor import AttractorRmp
+from rmp_drake.core.leaves.axis import AxisTargetRmp
+from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.kinematics import ControlPoint
+from rmp_drake.scenario import Target
+from rmp_drake.yumi import OBSTACLE_PREFIX, load_control_points, tcp_frame_name
+
+
+@dataclass(frozen=True)
+class YumiRmpParams:
+    """Leaf parameters of the YuMi tree (defaults tuned on the benchmark scenes).
+
+    Attributes:
+        attractor_gain: γ_p of the TCP attractors (m/s²).
+        attractor_damping: γ_d of the TCP attractors (1/s).
+        attractor_eta: softmax sharpness η (1/m): the pull saturates beyond ~1/η.
+        attractor_w_u: metric weight near the target.
+        attractor_w_l: metric weight far from the target.
+        attractor_sigma: length scale of the weight blend (m).
+        axis_gain: γ_p of the axis attractors.
+        axis_damping: γ_d of the axis attractors.
+        collision_r_w: distance at which collision RMPs switch on (m).
+        collision_sigma: velocity scale of the collision metric gate (m/s).
+        collision_alpha: repulsive-field gain.
+        collision_eta: collision damping gain.
+        joint_limit_sigma: velocity scale of the joint-limit gates (rad/s).
+        joint_limit_lam: joint-limit metric scale.
+        posture_gain: γ_p of the C-space posture (per unit metric).
+        posture_damping: γ_d of the C-space posture.
+        posture_lam: C-space posture metric λ_C.
+        damping_gamma: C-space damping rate (1/s).
+        damping_weight: C-space damping metric weight.
+    """
+
+    attractor_gain: float = 10.0
+    attractor_damping: float = 6.0
+    attractor_eta: float = 10.0
+    attractor_w_u: float = 10.0
+    attractor_w_l: float = 1.0
+    attractor_sigma: float = 0.2
+    axis_gain: float = 6.0
+    axis_damping: float = 5.0
+    collision_r_w: float = 0.12
+    collision_sigma: float = 0.5
+    collision_alpha: float = 2.0
+    collision_eta: float = 1.0
+    joint_limit_sigma: float = 0.3
+    joint_limit_lam: float = 0.1
+    posture_gain: float = 0.5
+    posture_damping: float = 1.5
+    posture_lam: float = 0.1
+    damping_gamma: float = 1.0
+    damping_weight: float = 0.01
+
+
+def yumi_control_points() -> list[ControlPoint]:
+    """The YuMi's collision control points (``models/yumi/control_points.yaml``)."""
+    return [
+        ControlPoint(p.body, tuple(float(c) for c in p.p_BC), float(p.radius))
+        for p in load_control_points()
+    ]
+
+
+def build_yumi_rmpflow(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    targets: list[Target],
+    q0: np.ndarray,
+    params: YumiRmpParams | None = None,
+    builder: DiagramBuilder | None = None,
+) -> tuple[RmpFlowBuilder, Diagram]:
+    """Builds the RMPflow controller for the YuMi in its scene.
+
+    Args:
+        plant: The finalized plant with the YuMi and the scene (``add_yumi``, ``add_scene``).
+        scene_graph: Its SceneGraph; every geometry named ``obstacle::*`` is an obstacle.
+        targets: At most one target per arm (the arms pursued now).
+        q0: The posture (14 values).
+        params: Leaf parameters (default :class:`YumiRmpParams`).
+        builder: Add the controller to this builder when given.
+
+    Returns:
+        The RMP builder (for its task maps) and the controller Diagram, whose goal
+        inputs are ``X_WT_<arm>`` (pose targets) or ``p_WT_<arm>`` (position targets).
+
+    Raises:
+        ValueError: if an arm has two targets.
+    """
+    p = params or YumiRmpParams()
+    arms = [t.arm for t in targets]
+    if len(set(arms)) != len(arms):
+        raise ValueError(f"at most one target per arm at a time; got arms {arms}")
+    rmp = RmpFlowBuilder(plant)
+    attractor = AttractorRmp(
+        3,
+        gain=p.attractor_gain,
+        damping=p.attractor_damping,
+        eta=p.attractor_eta,
+        w_u=p.attractor_w_u,
+        w_l=p.attractor_w_l,
+        sigma=p.attractor_sigma,
+        sigma_alpha=p.attractor_sigma,
+    )
+    axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
+    for target in targets:
+        frame = tcp_frame_name(target.arm)
+        if target.rpy_WT:
+            rmp.add_pose_target(target.arm, frame, ("x", "z"), leaf=attractor, axis_leaf=axis)
+        else:
+            rmp.add_position_target(target.arm, frame, leaf=attractor)
+    collision = CollisionAvoidanceRmp(
+        r_w=p.collision_r_w, sigma=p.collision_sigma, alpha=p.collision_alpha, eta=p.collision_eta
+    )
+    rmp.add_control_points(yumi_control_points(), leaf=collision)
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    rmp.add_joint_limits(sigma=p.joint_limit_sigma, lam=p.joint_limit_lam)
+    rmp.add_posture(
+        np.asarray(q0, dtype=float),
+        gamma_p=p.posture_gain,
+        gamma_d=p.posture_damping,
+        lam=p.posture_lam,
+    )
+    rmp.add_damping(p.damping_gamma, p.damping_weight)
+    return rmp, rmp.build(builder)

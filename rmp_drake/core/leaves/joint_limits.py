@@ -1,0 +1,228 @@
+"""Joint-limit RMPs: a velocity-dependent metric per joint (spec §5.4, eqs. 33, 39, Lemma 8).
+
+Each instance is one joint; its task space is the joint coordinate ``q ∈ [l_l, l_u]``
+itself (task map: the joint's row of the identity). With ``s = (q − l_l)/(l_u − l_l)``,
+``d = 4 s (1 − s)`` and the velocity gates ``α_u = 1 − e_u``, ``α_l = 1 − e_l``,
+``e_u = exp(−(q̇)₊²/(2σ²))``, ``e_l = exp(−min(q̇, 0)²/(2σ²))``, eq. 33 reads
+
+    b = s (α_u d + 1 − α_u) + (1 − s)(α_l d + 1 − α_l)
+      = d + (1 − 2s)² (s e_u + (1 − s) e_l)              (using 1 − d = (1 − 2s)²)
+
+and ``a = b⁻²``. The second form has no cancellation and shows ``0 ≤ b ≤ 1``, ``b = 1``
+at rest (``q̇ = 0``) and ``b → 0`` only at a limit while moving fast toward it
+(``b = e_u`` at ``s = 1``). Two documented modifications keep everything finite:
+
+- ``a = ((1 + ε)/(b + ε))²`` with ``ε = 1/(√a_max − 1)``: equal to ``b⁻²`` up to
+  ``O(ε)`` relative, ``a = 1`` at rest, ``a ≤ a_max``; still ``∂a/∂b < 0``, so Lemma 8
+  (``q̇ ∂a/∂q̇ ≥ 0``) is unchanged.
+- ``s`` is clamped to ``[0, 1]``: beyond a limit the metric is that at the limit and
+  ``∂a/∂q = 0`` (so ``ξ_A = 0``, a jump of the force at the limit); the potential keeps
+  pulling toward ``q₀``. No smoother continuation exists: at ``s = 1`` moving back
+  (``q̇ < 0``) ``∂b/∂s = 1 − e_l > 0``, so any C¹ continuation has
+  ``∂b/∂q̇ ≈ −(s − 1) ∂e_l/∂q̇ < 0`` just past the limit, violating Lemma 8 there.
+
+The metric is finite for finite speed (``a ≤ exp(q̇²/σ²)`` at a limit), so the leaf
+alone slows a joint approaching a limit (to a few ``σ``) but does not stop it; its job
+is to make the joint heavy in the tree (Lemma 7: it scales the columns of every task
+Jacobian), the centring and damping terms do the rest.
+
+GDS formulation (default). Eq. 39's force ``A(η_p(q₀ − q) − η_d q̇) − ξ_A`` is not a GDS:
+the potential term is multiplied by the velocity-dependent ``A``. This leaf uses the GDS
+
+    G = A = λ a(q, q̇),   Φ = ½ λ η_p (q − q₀)²,   B = λ η_d a(q, q̇) ⪰ 0
+
+with natural form ``[λ η_p (q₀ − q) − λ η_d a q̇ − ξ_A, A + Ξ_A]``,
+``ξ_A = ½ λ ∂a/∂q q̇²``, ``Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0``. It differs from eq. 39 only in the
+potential gain, ``λ η_p = A(q, 0) η_p`` (the metric at rest) instead of ``A(q, q̇) η_p``:
+the damping and curvature terms are eq. 39's. Eq. 39 adds the force
+``λ η_p (q₀ − q)(a − 1)``, whose power ``q̇ λ η_p (q₀ − q)(a − 1)`` is positive when the
+joint moves from the centre side toward a limit, so eq. 39 can raise
+``V = ½ A q̇² + Φ``; the GDS form has ``V̇ = −B q̇² ≤ 0`` (Proposition 1).
+``literal_eq39=True`` gives eq. 39's force (then :meth:`JointLimitRmp.gds` raises).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.generic import (
+    check_instance,
+    check_state,
+    common_batch_size,
+    instance_value,
+    leaf_parameter,
+)
+from rmp_drake.core.rmp import Rmp
+
+
+def _unit_interval(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``s = (q − l_l)/(l_u − l_l)`` clamped to ``[0, 1]``, complex-safe."""
+    s = (q - lower) / (upper - lower)
+    return np.where(np.real(s) < 0, 0.0, np.where(np.real(s) > 1, 1.0, s))
+
+
+def _gates(qd: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``e_u = 1 − α_u`` and ``e_l = 1 − α_l`` of eq. 33, complex-safe."""
+    up = np.where(np.real(qd) > 0, qd, 0.0)
+    down = np.where(np.real(qd) < 0, qd, 0.0)
+    return np.exp(-(up**2) / (2.0 * sigma**2)), np.exp(-(down**2) / (2.0 * sigma**2))
+
+
+def _b(s: np.ndarray, e_u: np.ndarray, e_l: np.ndarray) -> np.ndarray:
+    """Eq. 33 as ``b = d + (1 − 2s)² (s e_u + (1 − s) e_l)``."""
+    return 4.0 * s * (1.0 - s) + (1.0 - 2.0 * s) ** 2 * (s * e_u + (1.0 - s) * e_l)
+
+
+class JointLimitRmp(LeafRmp):
+    """Joint-limit avoidance, one instance per joint (eqs. 33, 39; Lemma 8).
+
+    Metric ``A = λ a(q, q̇)`` with ``a`` from eq. 33 (softened, see the module
+    docstring): 1 at rest or mid-range, growing when the joint nears a limit **and**
+    moves toward it. The policy pulls toward ``q₀`` and damps, as the GDS
+    ``(A, Φ = ½ λ η_p (q − q₀)², B = η_d A)``:
+
+        f = λ η_p (q₀ − q) − λ η_d a q̇ − ξ_A,     M = A + Ξ_A
+
+    whose resolved acceleration is ``(η_p(q₀ − q) − η_d a q̇ − ξ_A/λ)/(a + Ξ_A/λ)``:
+    eq. 39 with the potential gain taken at rest (module docstring).
+
+    Args:
+        lower: Lower limit ``l_l`` [rad or m].
+        upper: Upper limit ``l_u > l_l`` [rad or m].
+        q0: Rest/centre position in ``[l_l, l_u]``; default the mid-range.
+        sigma: Velocity-gate width ``σ > 0`` [rad/s]: the metric reacts to approach
+            speeds of a few ``σ`` (``a = exp(q̇²/σ²)`` at a limit before softening).
+        eta_p: Centring gain ``η_p ≥ 0`` [1/s²].
+        eta_d: Damping gain ``η_d ≥ 0`` [1/s].
+        lam: Metric scale ``λ > 0`` (priority relative to other leaves).
+        a_max: Cap of ``a`` (``> 1``), the metric's value at ``b = 0``.
+        literal_eq39: Use eq. 39's force ``A(η_p(q₀ − q) − η_d q̇) − ξ_A`` instead of the
+            GDS force (not a GDS: no :meth:`gds`, no Proposition 1).
+
+    Every numeric parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
+
+    Raises:
+        ValueError: naming the parameter if it is non-finite, mis-shaped or out of range
+            (``upper ≤ lower``, ``q0`` outside the limits, negative gains, ...).
+    """
+
+    dim = 1
+
+    def __init__(
+        self,
+        lower: float | np.ndarray,
+        upper: float | np.ndarray,
+        q0: float | np.ndarray | None = None,
+        sigma: float | np.ndarray = 0.1,
+        eta_p: float | np.ndarray = 1.0,
+        eta_d: float | np.ndarray = 2.0,
+        lam: float | np.ndarray = 1.0,
+        a_max: float | np.ndarray = 1e6,
+        literal_eq39: bool = False,
+    ) -> None:
+        name = type(self).__name__
+        lower = leaf_parameter(name, "lower", lower)
+        upper = leaf_parameter(name, "upper", upper)
+        common_batch_size(name, {}, lower=lower, upper=upper)
+        q0 = 0.5 * (lower + upper) if q0 is None else leaf_parameter(name, "q0", q0)
+        a_max = leaf_parameter(name, "a_max", a_max, minimum=1.0, strict=True)
+        self._params = dict(
+            lower=lower,
+            upper=upper,
+            q0=q0,
+            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
+            eta_p=leaf_parameter(name, "eta_p", eta_p, minimum=0.0),
+            eta_d=leaf_parameter(name, "eta_d", eta_d, minimum=0.0),
+            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+            eps=1.0 / (np.sqrt(a_max) - 1.0),
+        )
+        self.batch_size = common_batch_size(name, {}, **self._params)
+        if np.any(upper <= lower):
+            raise ValueError(f"{name}: upper must be > lower; got lower={lower}, upper={upper}")
+        if np.any(q0 < lower) or np.any(q0 > upper):
+            raise ValueError(f"{name}: q0 must lie within [lower, upper]; got q0={q0}")
+        self.literal_eq39 = bool(literal_eq39)
+
+    @staticmethod
+    def _metric(q, qd, p):
+        """``a(q, q̇) = ((1 + ε)/(b + ε))²``, complex-safe."""
+        b = _b(_unit_interval(q, p["lower"], p["upper"]), *_gates(qd, p["sigma"]))
+        return ((1.0 + p["eps"]) / (b + p["eps"])) ** 2
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs of the joints.
+
+        Args:
+            x: Joint positions ``q``, shape ``(K, 1)``.
+            xd: Joint velocities ``q̇``, shape ``(K, 1)``.
+
+        Returns:
+            ``K`` RMPs ``[f, A + Ξ_A]`` with ``f`` per the class docstring.
+
+        Raises:
+            ValueError: on non-finite or mis-shaped input.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        p = self._params
+        q, qd = x[:, 0], xd[:, 0]
+        lam, eps, sigma2, span = p["lam"], p["eps"], p["sigma"] ** 2, p["upper"] - p["lower"]
+        s = _unit_interval(q, p["lower"], p["upper"])
+        ds_dq = np.where((q < p["lower"]) | (q > p["upper"]), 0.0, 1.0 / span)
+        e_u, e_l = _gates(qd, p["sigma"])
+        b = _b(s, e_u, e_l)  # eq. 33
+        a = ((1.0 + eps) / (b + eps)) ** 2
+        da_db = -2.0 * a / (b + eps)
+        # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
+        c = 1.0 - 2.0 * s
+        de_u = np.where(qd > 0, -qd / sigma2 * e_u, 0.0)
+        de_l = np.where(qd < 0, -qd / sigma2 * e_l, 0.0)
+        db_dqd = c**2 * (s * de_u + (1.0 - s) * de_l)  # q̇ ∂b/∂q̇ ≤ 0
+        db_ds = 4.0 * c * (1.0 - s * e_u - (1.0 - s) * e_l) + c**2 * (e_u - e_l)
+        Xi = 0.5 * lam * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
+        xi = 0.5 * lam * qd**2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
+        A = lam * a
+        if self.literal_eq39:
+            f = A * (p["eta_p"] * (p["q0"] - q) - p["eta_d"] * qd) - xi  # eq. 39 · A
+        else:
+            f = lam * p["eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
+        return Rmp(f[:, None], (A + Xi)[:, None, None])
+
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``V = ½ A(q, q̇) q̇² + ½ λ η_p (q − q₀)²`` (Proposition 1), shape ``(K,)``.
+
+        Args:
+            x: Joint positions, shape ``(K, 1)``.
+            xd: Joint velocities, shape ``(K, 1)``.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        p = self._params
+        q, qd = x[:, 0], xd[:, 0]
+        A = p["lam"] * self._metric(q, qd, p)
+        return 0.5 * A * qd**2 + 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Joint ``k`` as the GDS ``G = λ a``, ``B = λ η_d a``, ``Φ = ½ λ η_p (q − q₀)²``.
+
+        Raises:
+            NotImplementedError: with ``literal_eq39=True`` (eq. 39 is not a GDS).
+            ValueError: if ``k`` is out of range.
+        """
+        if self.literal_eq39:
+            raise NotImplementedError(
+                "JointLimitRmp(literal_eq39=True) is not a GDS: its potential force is "
+                "scaled by the velocity-dependent metric (see the module docstring)"
+            )
+        check_instance(type(self).__name__, k, self.batch_size)
+        p = {name: instance_value(value, k) for name, value in self._params.items()}
+
+        def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            return np.reshape(p["lam"] * self._metric(x[0], xd[0], p), (1, 1))
+
+        def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            return p["eta_d"] * G(x, xd)
+
+        def Phi(x: np.ndarray) -> np.ndarray:
+            return 0.5 * p["lam"] * p["eta_p"] * (x[0] - p["q0"]) ** 2
+
+        return GdsSpec(G=G, B=B, Phi=Phi)

@@ -1,0 +1,166 @@
+"""C-space posture and damping RMPs (spec §5.5).
+
+Both are GDSs with constant metrics, so their curvature terms vanish (``ξ = 0``,
+``Ξ = 0``) and the natural form is ``[−∇Φ − Bẋ, G]``.
+
+- :class:`PostureRmp`: ``f_C = γ_p (q₀ − q) − γ_d q̇`` is the **force** (as the paper
+  writes it) with the isotropic metric ``λ_C I``; the GDS is ``G = λ_C I``,
+  ``Φ = ½ γ_p ‖q − q₀‖²``, ``B = γ_d I``. Alone it resolves to the acceleration
+  ``f_C / λ_C``; in a tree it adds the force ``f_C`` and the weight ``λ_C I``.
+- :class:`DampingRmp`: ``[−γ B ẋ, B]``, the GDS ``G = B``, damping ``γ B``, ``Φ = 0``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.generic import (
+    check_instance,
+    check_state,
+    common_batch_size,
+    instance_value,
+    leaf_parameter,
+)
+from rmp_drake.core.rmp import Rmp
+
+
+def _per_row(p: np.ndarray) -> np.ndarray:
+    """A per-instance scalar parameter shaped to broadcast against ``(K, n)``."""
+    return p[:, None] if p.ndim == 1 else p
+
+
+class PostureRmp(LeafRmp):
+    """C-space posture: ``[γ_p (q₀ − q) − γ_d q̇, λ_C I]`` on an ``n``-D space.
+
+    Args:
+        q0: Posture ``q₀``, shape ``(n,)`` (shared) or ``(K, n)`` (per instance).
+        gamma_p: Stiffness ``γ_p ≥ 0`` [force/rad], scalar or ``(K,)``.
+        gamma_d: Damping ``γ_d ≥ 0`` [force·s/rad], scalar or ``(K,)``; critically
+            damped alone for ``γ_d = 2√(γ_p λ_C)``.
+        lam: Metric scale ``λ_C > 0``, scalar or ``(K,)``. Small values (0.01–0.1) let the
+            posture fill only the directions other leaves leave free.
+
+    Raises:
+        ValueError: naming the parameter if it is non-finite, mis-shaped or negative.
+    """
+
+    def __init__(
+        self,
+        q0: np.ndarray,
+        gamma_p: float | np.ndarray = 1.0,
+        gamma_d: float | np.ndarray = 2.0,
+        lam: float | np.ndarray = 1.0,
+    ) -> None:
+        name = type(self).__name__
+        q0 = leaf_parameter(name, "q0", q0, item_ndim=1)
+        self._params = dict(
+            q0=q0,
+            gamma_p=leaf_parameter(name, "gamma_p", gamma_p, minimum=0.0),
+            gamma_d=leaf_parameter(name, "gamma_d", gamma_d, minimum=0.0),
+            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+        )
+        self.dim = q0.shape[-1]
+        if self.dim < 1:
+            raise ValueError(f"{name}: q0 must have at least one coordinate")
+        self.batch_size = common_batch_size(name, {"q0": 1}, **self._params)
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs ``[γ_p (q₀ − q) − γ_d q̇, λ_C I]``.
+
+        Args:
+            x: Positions ``q``, shape ``(K, n)``.
+            xd: Velocities ``q̇``, shape ``(K, n)``.
+
+        Raises:
+            ValueError: on non-finite or mis-shaped input.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
+        p = self._params
+        f = _per_row(p["gamma_p"]) * (p["q0"] - x) - _per_row(p["gamma_d"]) * xd
+        lam = np.broadcast_to(p["lam"], x.shape[:1])
+        return Rmp(f, lam[:, None, None] * np.eye(self.dim))
+
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``V = ½ λ_C ‖q̇‖² + ½ γ_p ‖q − q₀‖²`` (Proposition 1), shape ``(K,)``."""
+        x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
+        p = self._params
+        return 0.5 * p["lam"] * np.sum(xd**2, axis=1) + 0.5 * p["gamma_p"] * np.sum(
+            (x - p["q0"]) ** 2, axis=1
+        )
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Instance ``k`` as the GDS ``G = λ_C I``, ``B = γ_d I``, ``Φ = ½ γ_p ‖q − q₀‖²``."""
+        check_instance(type(self).__name__, k, self.batch_size)
+        p = self._params
+        q0 = instance_value(p["q0"], k, item_ndim=1)
+        gamma_p, gamma_d, lam = (instance_value(p[n], k) for n in ("gamma_p", "gamma_d", "lam"))
+        eye = np.eye(self.dim)
+        return GdsSpec(
+            G=lambda x, xd: lam * eye,
+            B=lambda x, xd: gamma_d * eye,
+            Phi=lambda x: 0.5 * gamma_p * np.sum((x - q0) ** 2),
+        )
+
+
+class DampingRmp(LeafRmp):
+    """Damping: ``[−γ B ẋ, B]`` with a constant ``B ⪰ 0`` on an ``n``-D space.
+
+    Resolves alone to ``ẍ = −γ ẋ`` on the range of ``B``.
+
+    Args:
+        B: The metric: shape ``(n,)`` (a diagonal, entries ``≥ 0``) or ``(n, n)``
+            (symmetric positive semi-definite), shared by all instances.
+        gamma: Damping rate ``γ ≥ 0`` [1/s], scalar or ``(K,)``.
+
+    Raises:
+        ValueError: naming the parameter if ``B`` is not symmetric ``⪰ 0`` or mis-shaped,
+            or ``gamma`` is negative or non-finite.
+    """
+
+    def __init__(self, B: np.ndarray, gamma: float | np.ndarray = 1.0) -> None:
+        name = type(self).__name__
+        if np.ndim(B) not in (1, 2):
+            raise ValueError(f"{name}: B must be (n,) or (n, n); got shape {np.shape(B)}")
+        B = leaf_parameter(name, "B", B, item_ndim=1)
+        if B.ndim == 1:
+            if np.any(B < 0):
+                raise ValueError(f"{name}: B's diagonal must be ≥ 0; got {B}")
+            B = np.diag(B)
+        if B.shape[0] != B.shape[1] or B.shape[0] < 1:
+            raise ValueError(f"{name}: B must be (n,) or (n, n); got shape {B.shape}")
+        scale = max(float(np.max(np.abs(B))), np.finfo(float).tiny)
+        if not np.allclose(B, B.T, rtol=0.0, atol=1e-12 * scale):
+            raise ValueError(f"{name}: B must be symmetric")
+        if np.min(np.linalg.eigvalsh(B)) < -1e-12 * scale:
+            raise ValueError(f"{name}: B must be positive semi-definite")
+        self.B = 0.5 * (B + B.T)
+        self.dim = self.B.shape[0]
+        self.gamma = leaf_parameter(name, "gamma", gamma, minimum=0.0)
+        self.batch_size = common_batch_size(name, {}, gamma=self.gamma)
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs ``[−γ B ẋ, B]``.
+
+        Args:
+            x: Positions, shape ``(K, n)`` (unused but checked).
+            xd: Velocities, shape ``(K, n)``.
+
+        Raises:
+            ValueError: on non-finite or mis-shaped input.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
+        # Row-wise B ẋ by an elementwise product and sum: no shape-dependent BLAS kernels.
+        f = -_per_row(self.gamma) * np.sum(self.B[None] * xd[:, None, :], axis=2)
+        return Rmp(f, np.repeat(self.B[None], x.shape[0], axis=0))
+
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``V = ½ ẋᵀ B ẋ`` (Proposition 1 with ``Φ = 0``), shape ``(K,)``."""
+        x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
+        return 0.5 * np.einsum("ki,ij,kj->k", xd, self.B, xd)
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Instance ``k`` as the GDS ``G = B``, damping ``γ B``, ``Φ = 0``."""
+        check_instance(type(self).__name__, k, self.batch_size)
+        gamma, B = instance_value(self.gamma, k), self.B
+        return GdsSpec(G=lambda x, xd: B, B=lambda x, xd: gamma * B, Phi=lambda x: 0.0 * x[0])

@@ -1,0 +1,478 @@
+"""Scenario files: the table, the cylindrical obstacles, the targets and the controller.
+
+A scenario is a YAML file read with pydrake's typed YAML
+(:func:`pydrake.common.yaml.yaml_load_typed`) into the dataclasses below, and
+written with :func:`pydrake.common.yaml.yaml_dump_typed`.
+
+pydrake's loader alone names the field for an unknown key and for most scalar
+type mismatches, but it fills a *missing* field silently with its default and
+fails without naming the field for e.g. ``radius: abc`` (a bare ``ValueError``
+from ``float()``) or a scalar where a list is expected (``TypeError``). So
+:func:`load_scenario` first checks the raw YAML tree against the dataclass
+schema (unknown keys, missing required fields, types), reporting the full path
+of the field (e.g. ``targets[3].p_WT``), then loads it with pydrake, then runs
+the semantic checks of :func:`validate_scenario`. Every error is a
+:class:`ScenarioError` (a ``ValueError``).
+
+The module deliberately does not use ``from __future__ import annotations``:
+pydrake's typed YAML reads ``dataclasses.fields(...).type``, which must be real
+types, not strings.
+
+Every dataclass field has a Python default (pydrake's loader default-constructs
+the classes), but fields marked *required* (see :func:`required_fields`) must be
+present in a file; the others may be omitted.
+
+World frame conventions: z up, the table top at z = 0, the robot at the origin
+facing +x, its right arm on the y < 0 side.
+"""
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+
+__all__ = [
+    "ARM_NAMES",
+    "ARM_POSITIONS",
+    "Box",
+    "CONTROLLER_KINDS",
+    "ControllerConfig",
+    "Cylinder",
+    "MODES",
+    "NUM_POSITIONS",
+    "SCALINGS",
+    "Scenario",
+    "ScenarioError",
+    "Target",
+    "load_scenario",
+    "required_fields",
+    "save_scenario",
+    "scenario_from_yaml",
+    "scenario_to_yaml",
+    "targets_by_phase",
+    "validate_scenario",
+]
+
+#: Valid ``Target.arm`` values.
+ARM_NAMES: tuple[str, ...] = ("right", "left")
+#: Valid ``ControllerConfig.kind`` values.
+CONTROLLER_KINDS: tuple[str, ...] = ("rmpflow", "pf_basic", "pf_nonlinear")
+#: Valid ``ControllerConfig.scaling`` values (experiment protocol: none, low (3, 10),
+#: med (5, 50), high (10, 100)).
+SCALINGS: tuple[str, ...] = ("none", "low", "med", "high")
+#: Valid ``Scenario.mode`` values: ``"trials"``: every phase is an independent trial
+#: started from ``q0`` (the benchmark); ``"sequence"``: the phases are pursued one
+#: after another in one run (the demo).
+MODES: tuple[str, ...] = ("trials", "sequence")
+#: Length of ``Scenario.q0`` (the YuMi's 14 arm joints).
+NUM_POSITIONS = 14
+#: Joints per arm.
+ARM_POSITIONS = 7
+
+
+class ScenarioError(ValueError):
+    """A scenario file or object is malformed; the message names the field."""
+
+
+def _required(**kwargs: Any) -> Any:
+    """A dataclass field that must be present in a YAML file."""
+    return field(metadata={"required": True}, **kwargs)
+
+
+@dataclass
+class Box:
+    """An axis-aligned box welded to world (the table).
+
+    Attributes:
+        name: unique object name (geometry name ``obstacle::<name>``). Required.
+        p_WB: centre of the box in world (m), 3 values. Required.
+        size: edge lengths along world x, y, z (m), 3 positive values. Required.
+    """
+
+    name: str = _required(default="")
+    p_WB: list[float] = _required(default_factory=list)
+    size: list[float] = _required(default_factory=list)
+
+
+@dataclass
+class Cylinder:
+    """A vertical cylinder (axis = world z) welded to world.
+
+    Attributes:
+        name: unique object name (geometry name ``obstacle::<name>``). Required.
+        p_WC: centre of the cylinder in world (m), 3 values. Required.
+        radius: radius (m), > 0. Required.
+        length: length along z (m), > 0. Required. A cylinder standing on the
+            table has ``p_WC[2] == length / 2``.
+    """
+
+    name: str = _required(default="")
+    p_WC: list[float] = _required(default_factory=list)
+    radius: float = _required(default=0.0)
+    length: float = _required(default=0.0)
+
+
+@dataclass
+class Target:
+    """A target for one arm's tool-centre-point (TCP) frame.
+
+    Attributes:
+        name: unique target name. Required.
+        arm: ``"right"`` or ``"left"``. Required.
+        p_WT: target position of the TCP in world (m), 3 values. Required.
+        rpy_WT: empty for a position-only target, or 3 values: roll-pitch-yaw
+            (fixed X-Y-Z, rad) of the desired TCP orientation in world.
+        phase: targets of the same phase are pursued simultaneously (at most one
+            per arm); see ``Scenario.mode``.
+        q_ik: empty, or a reachability certificate written by the generator: 7
+            joint values of the target's arm (chain order) that put its TCP on
+            the target without collision, with the arms without a target in this
+            phase at ``q0`` (checked by ``rmp_drake.scenario_check``). Not an
+            input of the controllers.
+    """
+
+    name: str = _required(default="")
+    arm: str = _required(default="")
+    p_WT: list[float] = _required(default_factory=list)
+    rpy_WT: list[float] = field(default_factory=list)
+    phase: int = 0
+    q_ik: list[float] = field(default_factory=list)
+
+
+@dataclass
+class ControllerConfig:
+    """Which controller drives the robot.
+
+    Attributes:
+        kind: one of :data:`CONTROLLER_KINDS` (``rmpflow``, ``pf_basic``,
+            ``pf_nonlinear``).
+        scaling: potential-field weight scaling, one of :data:`SCALINGS`.
+    """
+
+    kind: str = "rmpflow"
+    scaling: str = "none"
+
+
+@dataclass
+class Scenario:
+    """A complete scene + task description.
+
+    Attributes:
+        name: scenario name. Required.
+        seed: the seed it was generated from (reproducibility). Required.
+        table: the table (a box whose top is the z = 0 plane). Required.
+        obstacles: the cylinders (may be an empty list). Required.
+        targets: the targets (at least one). Required.
+        q0: initial (ready) posture, 14 values in the plant's position order
+            (``rmp_drake.yumi.YUMI_POSITION_NAMES``). Required.
+        controller: controller selection.
+        mode: ``"trials"`` or ``"sequence"`` (see :data:`MODES`).
+        duration: time limit of one trial / phase (s), > 0.
+        time_step: simulation / control time step (s), 0 < time_step <= duration.
+        description: free text.
+    """
+
+    name: str = _required(default="")
+    seed: int = _required(default=0)
+    table: Box = _required(default_factory=Box)
+    obstacles: list[Cylinder] = _required(default_factory=list)
+    targets: list[Target] = _required(default_factory=list)
+    q0: list[float] = _required(default_factory=list)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    mode: str = "trials"
+    duration: float = 5.0
+    time_step: float = 0.002
+    description: str = ""
+
+
+def required_fields(cls: type) -> list[str]:
+    """Return the names of the fields of a scenario dataclass that a file must give.
+
+    Args:
+        cls: one of :class:`Scenario`, :class:`Box`, :class:`Cylinder`,
+            :class:`Target`, :class:`ControllerConfig`.
+    """
+    return [f.name for f in dataclasses.fields(cls) if f.metadata.get("required", False)]
+
+
+# ----------------------------------------------------------------------------
+# Structural check of the raw YAML tree.
+
+
+def _type_name(value: Any) -> str:
+    return type(value).__name__
+
+
+def _check_tree(value: Any, schema: Any, path: str) -> None:
+    """Raise ScenarioError if the raw YAML ``value`` does not fit ``schema``."""
+    if schema is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{path}: expected a string, got {_type_name(value)} {value!r}")
+        return
+    if schema in (int, float):
+        ok = False
+        if isinstance(value, bool):
+            ok = False
+        elif isinstance(value, int):
+            ok = True
+        elif isinstance(value, float):
+            ok = schema is float or value.is_integer()
+        elif isinstance(value, str):
+            try:
+                schema(value)
+                ok = True
+            except ValueError:
+                ok = False
+        if not ok:
+            raise ScenarioError(
+                f"{path}: expected {'an integer' if schema is int else 'a number'},"
+                f" got {_type_name(value)} {value!r}"
+            )
+        return
+    origin = typing.get_origin(schema)
+    if origin is list:
+        (item,) = typing.get_args(schema)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{path}: expected a list, got {_type_name(value)} {value!r}")
+        for k, sub in enumerate(value):
+            _check_tree(sub, item, f"{path}[{k}]")
+        return
+    if dataclasses.is_dataclass(schema):
+        if not isinstance(value, dict):
+            raise ScenarioError(
+                f"{path or 'the document'}: expected a mapping ({schema.__name__}),"
+                f" got {_type_name(value)} {value!r}"
+            )
+        hints = typing.get_type_hints(schema)
+        names = [f.name for f in dataclasses.fields(schema)]
+        prefix = f"{path}." if path else ""
+        for key in value:
+            if key not in names:
+                raise ScenarioError(
+                    f"{prefix}{key}: unknown field of {schema.__name__}; valid fields: {names}"
+                )
+        for name in required_fields(schema):
+            if name not in value:
+                raise ScenarioError(
+                    f"{prefix}{name}: missing required field of {schema.__name__}"
+                    f" (required: {required_fields(schema)})"
+                )
+        for key, sub in value.items():
+            _check_tree(sub, hints[key], f"{prefix}{key}")
+        return
+    raise TypeError(f"unsupported schema type {schema!r} at {path}")  # pragma: no cover
+
+
+# ----------------------------------------------------------------------------
+# Semantic validation.
+
+
+def _finite_vector(values: list[float], n: int | tuple[int, ...], path: str) -> None:
+    sizes = (n,) if isinstance(n, int) else n
+    if len(values) not in sizes:
+        want = " or ".join(str(s) for s in sizes)
+        raise ScenarioError(f"{path}: expected {want} values, got {len(values)}: {values}")
+    for k, v in enumerate(values):
+        if not math.isfinite(v):
+            raise ScenarioError(f"{path}[{k}]: must be finite, got {v}")
+
+
+def _choice(value: str, valid: tuple[str, ...], path: str) -> None:
+    if value not in valid:
+        raise ScenarioError(f"{path}: {value!r} is not valid; valid values: {list(valid)}")
+
+
+def _positive(value: float, path: str) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"{path}: must be a finite number > 0, got {value}")
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Check a scenario's values (not its geometry or reachability).
+
+    Checks: non-empty unique names; vector lengths (3 for positions and sizes,
+    0 or 3 for ``rpy_WT``, 0 or 7 for ``q_ik``, :data:`NUM_POSITIONS` for ``q0``);
+    finite numbers;
+    radius, length, sizes, duration and time_step > 0 and time_step <= duration;
+    arm, controller kind, scaling and mode among their valid values; phase >= 0;
+    at most one target per arm and phase; at least one target.
+
+    Args:
+        scenario: the scenario.
+
+    Raises:
+        ScenarioError: naming the first offending field (e.g. ``targets[2].arm``)
+            and, for names, listing the valid values.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}")
+    if not scenario.name:
+        raise ScenarioError("name: must be a non-empty string")
+    if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int):
+        raise ScenarioError(f"seed: expected an integer, got {scenario.seed!r}")
+    names: dict[str, str] = {}
+
+    def unique(name: str, path: str) -> None:
+        if not name:
+            raise ScenarioError(f"{path}: must be a non-empty string")
+        if "::" in name:
+            raise ScenarioError(f"{path}: must not contain '::', got {name!r}")
+        if name in names:
+            raise ScenarioError(f"{path}: duplicate name {name!r} (also {names[name]})")
+        names[name] = path
+
+    t = scenario.table
+    unique(t.name, "table.name")
+    _finite_vector(t.p_WB, 3, "table.p_WB")
+    _finite_vector(t.size, 3, "table.size")
+    for k, s in enumerate(t.size):
+        _positive(s, f"table.size[{k}]")
+    for k, c in enumerate(scenario.obstacles):
+        p = f"obstacles[{k}]"
+        unique(c.name, f"{p}.name")
+        _finite_vector(c.p_WC, 3, f"{p}.p_WC")
+        _positive(c.radius, f"{p}.radius")
+        _positive(c.length, f"{p}.length")
+    if not scenario.targets:
+        raise ScenarioError("targets: at least one target is required")
+    target_names: dict[str, str] = {}
+    slots: dict[tuple[int, str], str] = {}
+    for k, tg in enumerate(scenario.targets):
+        p = f"targets[{k}]"
+        if not tg.name:
+            raise ScenarioError(f"{p}.name: must be a non-empty string")
+        if tg.name in target_names:
+            raise ScenarioError(
+                f"{p}.name: duplicate target name {tg.name!r} (also {target_names[tg.name]})"
+            )
+        target_names[tg.name] = p
+        _choice(tg.arm, ARM_NAMES, f"{p}.arm")
+        _finite_vector(tg.p_WT, 3, f"{p}.p_WT")
+        _finite_vector(tg.rpy_WT, (0, 3), f"{p}.rpy_WT")
+        _finite_vector(tg.q_ik, (0, ARM_POSITIONS), f"{p}.q_ik")
+        if isinstance(tg.phase, bool) or not isinstance(tg.phase, int) or tg.phase < 0:
+            raise ScenarioError(f"{p}.phase: must be an integer >= 0, got {tg.phase!r}")
+        slot = (tg.phase, tg.arm)
+        if slot in slots:
+            raise ScenarioError(
+                f"{p}.phase: a second target for the {tg.arm} arm in phase {tg.phase}"
+                f" (also {slots[slot]}); at most one target per arm and phase"
+            )
+        slots[slot] = p
+    _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
+    _choice(scenario.controller.kind, CONTROLLER_KINDS, "controller.kind")
+    _choice(scenario.controller.scaling, SCALINGS, "controller.scaling")
+    _choice(scenario.mode, MODES, "mode")
+    _positive(scenario.duration, "duration")
+    _positive(scenario.time_step, "time_step")
+    if scenario.time_step > scenario.duration:
+        raise ScenarioError(
+            f"time_step: must be <= duration ({scenario.duration}), got {scenario.time_step}"
+        )
+
+
+def targets_by_phase(scenario: Scenario) -> dict[int, list[Target]]:
+    """Group a scenario's targets by phase.
+
+    Args:
+        scenario: the scenario.
+
+    Returns:
+        Map phase -> targets of that phase (file order), phases in increasing order.
+    """
+    out: dict[int, list[Target]] = {}
+    for tg in sorted(scenario.targets, key=lambda t: t.phase):
+        out.setdefault(tg.phase, []).append(tg)
+    return out
+
+
+# ----------------------------------------------------------------------------
+# I/O.
+
+
+def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
+    """Parse and validate a scenario from YAML text.
+
+    Args:
+        text: the YAML document.
+        source: a name for error messages (e.g. the file name).
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        ScenarioError: for malformed YAML, an unknown, missing or mistyped
+            field, or an invalid value; the message starts with ``source`` and
+            names the field.
+    """
+    try:
+        raw = yaml_load(data=text)
+    except Exception as e:  # yaml.YAMLError and friends
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from e
+    try:
+        _check_tree(raw, Scenario, "")
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except Exception as e:  # pragma: no cover - the tree check should catch these
+        raise ScenarioError(f"{source}: {e}") from e
+    try:
+        validate_scenario(scenario)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    return scenario
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """Load and validate a scenario file.
+
+    Args:
+        path: the YAML file.
+
+    Returns:
+        The scenario.
+
+    Raises:
+        FileNotFoundError: if the file does not exist.
+        ScenarioError: for an unknown, missing or mistyped field or an invalid
+            value, naming the file and the field.
+    """
+    path = Path(path)
+    return scenario_from_yaml(path.read_text(), source=str(path))
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """Validate a scenario and return it as YAML text (pydrake's ``yaml_dump_typed``).
+
+    Args:
+        scenario: the scenario.
+
+    Raises:
+        ScenarioError: if :func:`validate_scenario` fails.
+    """
+    validate_scenario(scenario)
+    return yaml_dump_typed(scenario)
+
+
+def save_scenario(scenario: Scenario, path: Path | str, *, header: str = "") -> None:
+    """Validate and write a scenario file.
+
+    Args:
+        scenario: the scenario.
+        path: the output file (parent directories are created).
+        header: optional comment text written first (each line prefixed ``# ``).
+
+    Raises:
+        ScenarioError: if :func:`validate_scenario` fails (nothing is written).
+    """
+    text = scenario_to_yaml(scenario)
+    if header:
+        text = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines()) + text
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)

@@ -1,0 +1,231 @@
+"""Tests of the joint-limit leaf (spec §5.4: eqs. 33, 39, Lemma 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+
+from rmp_drake.core.derivatives import directional_derivative, gradient
+from rmp_drake.core.gds import curvature_xi
+from rmp_drake.core.leaves.joint_limits import JointLimitRmp
+
+SETTINGS = settings(max_examples=60, deadline=None)
+LOWER, UPPER = -1.2, 0.8
+
+
+def positions():
+    """Joint positions: anywhere, at and just inside/outside each limit, far outside."""
+    edges = [LOWER, UPPER, LOWER + 1e-9, UPPER - 1e-9, LOWER + 1e-4, UPPER - 1e-4]
+    edges += [LOWER - 1e-9, UPPER + 1e-9, LOWER - 1.0, UPPER + 5.0, -0.2]
+    return st.one_of(st.floats(LOWER - 0.3, UPPER + 0.3), st.sampled_from(edges))
+
+
+#: Rates; tiny non-zero ones are left out because the complex-step reference (step
+#: 1e-30) underflows there: its imaginary parts scale like ṡ²·1e-30 (< 1e-308 for
+#: |ṡ| < 1e-139). ṡ = 0 and ±1e-8 stay in.
+rates = st.one_of(
+    st.floats(-3.0, 3.0).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.sampled_from([0.0, 1e-9, -1e-9, 0.05, -0.05, 40.0, -40.0]),
+)
+states = st.lists(st.tuples(positions(), rates), min_size=1, max_size=6).map(
+    lambda p: (np.array(p)[:, :1], np.array(p)[:, 1:])
+)
+LEAVES = {
+    "default": lambda: JointLimitRmp(LOWER, UPPER),
+    "tuned": lambda: JointLimitRmp(
+        LOWER, UPPER, q0=0.5, sigma=0.5, eta_p=3.0, eta_d=0.7, lam=2.5, a_max=1e4
+    ),
+}
+
+
+def _eq33(q, qd, lower, upper, sigma):
+    """``b`` of eq. 33 exactly as the paper writes it (with s clamped to [0, 1])."""
+    s = np.clip((q - lower) / (upper - lower), 0.0, 1.0)
+    d = 4 * s * (1 - s)
+    alpha_u = 1 - np.exp(-(np.maximum(qd, 0) ** 2) / (2 * sigma**2))
+    alpha_l = 1 - np.exp(-(np.minimum(qd, 0) ** 2) / (2 * sigma**2))
+    return s * (alpha_u * d + (1 - alpha_u)) + (1 - s) * (alpha_l * d + (1 - alpha_l))
+
+
+@pytest.mark.parametrize("name", LEAVES)
+@SETTINGS
+@given(state=states)
+def test_natural_form_matches_generic_gds(name, state):
+    leaf = LEAVES[name]()
+    x, xd = state
+    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
+    assert_rel_close(rmp.f, ref.f)
+    assert_rel_close(rmp.M, ref.M)
+
+
+@pytest.mark.parametrize("name", LEAVES)
+@SETTINGS
+@given(state=states)
+def test_lemma8_and_theorem2(name, state):
+    # Lemma 8: q̇ ∂a/∂q̇ ≥ 0 (complex step on the GDS metric), so Ξ_A ≥ 0 and M > 0.
+    leaf = LEAVES[name]()
+    x, xd = state
+    rmp = leaf(x, xd)
+    for k in range(x.shape[0]):
+        G = leaf.gds(k).G
+        A = np.real(G(x[k], xd[k]))[0, 0]
+        dA = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
+        assert xd[k, 0] * dA >= 0.0
+        assert rmp.M[k, 0, 0] - A >= -1e-12 * rmp.M[k, 0, 0]  # Ξ_A ≥ 0
+        assert rmp.M[k, 0, 0] >= A > 0.0
+
+
+@SETTINGS
+@given(state=states, sigma=st.floats(0.05, 2.0), a_max=st.floats(10.0, 1e8))
+def test_metric_is_eq33_softened(state, sigma, a_max):
+    x, xd = state
+    leaf = JointLimitRmp(LOWER, UPPER, sigma=sigma, eta_p=0.0, eta_d=0.0, lam=1.0, a_max=a_max)
+    A = np.real([leaf.gds(k).G(x[k], xd[k])[0, 0] for k in range(x.shape[0])])
+    b = _eq33(x[:, 0], xd[:, 0], LOWER, UPPER, sigma)
+    eps = 1 / (np.sqrt(a_max) - 1)
+    np.testing.assert_allclose(A, ((1 + eps) / (b + eps)) ** 2, rtol=1e-8)
+    assert np.all(A <= a_max * (1 + 1e-12)) and np.all(A >= 1 - 1e-12)
+    # Where b is not tiny the softening is O(ε): a = b⁻² up to 3ε/b relative.
+    big = b > 0.1
+    np.testing.assert_allclose(A[big], b[big] ** -2.0, rtol=30 * eps + 1e-12)
+
+
+def test_metric_grows_only_near_a_limit_and_moving_toward_it():
+    leaf = JointLimitRmp(-1.0, 1.0, sigma=0.1, eta_p=0.0, eta_d=0.0)
+
+    def A(q, qd):
+        return leaf(np.array([[q]]), np.array([[qd]])).M[0, 0, 0]
+
+    assert A(0.99, 0.0) == 1.0 and A(0.0, 5.0) == 1.0  # at rest; mid-range (s = ½)
+    assert A(0.99, 0.5) > 1e3  # near the upper limit, toward it
+    assert A(0.99, -0.5) < 1.01  # near the upper limit, away from it
+    assert A(-0.99, -0.5) > 1e3 and A(-0.99, 0.5) < 1.01
+
+
+def test_energy_never_increases():
+    def limits(x):
+        return np.concatenate([x - LOWER, x - UPPER], axis=1)
+
+    rng = np.random.default_rng(4)
+    x = rng.uniform(LOWER + 0.05, UPPER - 0.05, (100, 1))
+    xd = rng.uniform(-1.5, 1.5, (100, 1))
+    for leaf in (JointLimitRmp(LOWER, UPPER, eta_d=0.5), LEAVES["tuned"]()):
+        # Alone, the leaf slows a joint but does not stop it at a limit (its metric is
+        # finite for finite speed); past a limit ξ_A is 0 (s is clamped), so the force
+        # jumps there: the integrator locates those crossings.
+        run = integrate_alone(leaf, x, xd, T=3.0, events=limits)
+        assert run.unfinished == 0
+        assert run.excess <= 0.0, run.excess
+
+
+def _power(leaf, k, x, xd, f):
+    """``V̇ = q̇ (f + ξ_A + ∂Φ)`` of the GDS energy along ``M q̈ = f`` (1-D), ``ξ_A`` numerical."""
+    spec = leaf.gds(k)
+    xi = curvature_xi(spec.G, x, xd)[0]
+    grad_phi = gradient(spec.Phi, x)[0]
+    return xd[0] * (f + xi + grad_phi)
+
+
+@SETTINGS
+@given(state=states)
+def test_power_balance_and_literal_eq39(state):
+    # GDS form: V̇ = −B q̇² = −η_d A q̇² ≤ 0. Eq. 39 adds λ η_p (q₀ − q)(a − 1) to f.
+    x, xd = state
+    params = dict(lower=LOWER, upper=UPPER, q0=0.1, sigma=0.2, eta_p=2.0, eta_d=0.3, lam=1.5)
+    gds_form, literal = JointLimitRmp(**params), JointLimitRmp(**params, literal_eq39=True)
+    rmp, rmp39 = gds_form(x, xd), literal(x, xd)
+    np.testing.assert_array_equal(rmp.M, rmp39.M)
+    for k in range(x.shape[0]):
+        A = np.real(gds_form.gds(k).G(x[k], xd[k]))[0, 0]
+        power = _power(gds_form, k, x[k], xd[k], rmp.f[k, 0])
+        np.testing.assert_allclose(power, -0.3 * A * xd[k, 0] ** 2, rtol=1e-6, atol=1e-9)
+        extra = 1.5 * 2.0 * (0.1 - x[k, 0]) * (A / 1.5 - 1.0)
+        np.testing.assert_allclose(rmp39.f[k, 0] - rmp.f[k, 0], extra, rtol=1e-9, atol=1e-12)
+    with pytest.raises(NotImplementedError):
+        literal.gds(0)
+
+
+def test_literal_eq39_can_inject_energy_while_the_gds_form_cannot():
+    # From the centre side toward the upper limit, eq. 39's extra force does positive work.
+    kw = dict(lower=-1.0, upper=1.0, q0=0.0, sigma=0.2, eta_p=1.0, eta_d=0.05)
+    gds_form, literal = JointLimitRmp(**kw), JointLimitRmp(**kw, literal_eq39=True)
+    x, xd = np.array([[-0.5]]), np.array([[0.3]])
+    power_gds = _power(gds_form, 0, x[0], xd[0], gds_form(x, xd).f[0, 0])
+    power_39 = _power(gds_form, 0, x[0], xd[0], literal(x, xd).f[0, 0])
+    assert power_gds < 0.0 < power_39
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**32 - 1), K=st.integers(1, 8))
+def test_vectorized_equals_single(seed, K):
+    rng = np.random.default_rng(seed)
+    lower = rng.uniform(-2.0, -0.5, K)
+    upper = rng.uniform(0.5, 2.0, K)
+    params = dict(
+        lower=lower,
+        upper=upper,
+        q0=rng.uniform(lower, upper),
+        sigma=rng.uniform(0.05, 1.0, K),
+        eta_p=rng.uniform(0.0, 3.0, K),
+        eta_d=rng.uniform(0.0, 3.0, K),
+        lam=rng.uniform(0.1, 3.0, K),
+        a_max=rng.uniform(2.0, 1e8, K),
+    )
+    x, xd = rng.uniform(-2.5, 2.5, (K, 1)), rng.uniform(-3.0, 3.0, (K, 1))
+    for literal in (False, True):
+        batch = JointLimitRmp(**params, literal_eq39=literal)(x, xd)
+        for k in range(K):
+            one = JointLimitRmp(**{n: v[k] for n, v in params.items()}, literal_eq39=literal)
+            rmp = one(x[k : k + 1], xd[k : k + 1])
+            assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
+
+
+def test_finite_at_and_beyond_limits_and_at_extreme_speeds():
+    leaf = JointLimitRmp(-1.0, 1.0, sigma=0.01)
+    q = np.array([[-5.0], [-1.0], [-1.0 + 1e-12], [0.0], [1.0 - 1e-12], [1.0], [7.0]])
+    for v in (-1e8, -1.0, 0.0, 1.0, 1e8):
+        rmp = leaf(q, np.full_like(q, v))
+        assert np.all(np.isfinite(rmp.f)) and np.all(np.isfinite(rmp.M))
+        assert np.all(rmp.M[:, 0, 0] >= 1.0)
+    # Beyond a limit the metric is the limit's (s clamped) and ξ_A = 0 there.
+    out = leaf(np.array([[1.0], [3.0]]), np.array([[0.02], [0.02]]))
+    np.testing.assert_array_equal(out.M[0], out.M[1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        (dict(lower=1.0, upper=1.0), "upper"),
+        (dict(lower=1.0, upper=0.0), "upper"),
+        (dict(lower=np.nan, upper=1.0), "lower"),
+        (dict(lower=0.0, upper=np.inf), "upper"),
+        (dict(lower=0.0, upper=1.0, q0=2.0), "q0"),
+        (dict(lower=0.0, upper=1.0, sigma=0.0), "sigma"),
+        (dict(lower=0.0, upper=1.0, eta_p=-1.0), "eta_p"),
+        (dict(lower=0.0, upper=1.0, eta_d=-1.0), "eta_d"),
+        (dict(lower=0.0, upper=1.0, lam=0.0), "lam"),
+        (dict(lower=0.0, upper=1.0, a_max=1.0), "a_max"),
+        (dict(lower=np.zeros((2, 2)), upper=1.0), "lower"),
+        (dict(lower=np.zeros(2), upper=np.ones(3)), "K"),
+    ],
+)
+def test_bad_parameters_raise(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        JointLimitRmp(**kwargs)
+
+
+def test_bad_input_raises():
+    leaf = JointLimitRmp(np.zeros(2), np.ones(2))
+    with pytest.raises(ValueError, match="non-finite"):
+        leaf(np.array([[0.1], [np.nan]]), np.zeros((2, 1)))
+    with pytest.raises(ValueError, match="non-finite"):
+        leaf(np.zeros((2, 1)), np.array([[np.inf], [0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        leaf(np.zeros((2, 2)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="K"):
+        leaf(np.zeros((3, 1)), np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="out of range"):
+        leaf.gds(2)
