@@ -205,24 +205,27 @@ def make_demo() -> Scenario:
     targets (the left one a full pose). Fixed numbers (no sampling); ``seed`` is
     recorded for the record only.
     """
-    h = (0.42, 0.30, 0.36)
+    # Placed so that RMPflow, a reactive (local) method, reaches every target from q0:
+    # the right hand passes the 15 cm gap between cylinder_0 and cylinder_1.
+    h = (0.30, 0.30, 0.24)
     return Scenario(
         name="demo",
         seed=SEEDS["demo"],
         table=TABLE,
         obstacles=[
-            Cylinder("cylinder_0", [0.53, -0.20, h[0] / 2], 0.035, h[0]),
-            Cylinder("cylinder_1", [0.55, -0.04, h[1] / 2], 0.04, h[1]),
-            Cylinder("cylinder_2", [0.54, 0.16, h[2] / 2], 0.06, h[2]),
+            Cylinder("cylinder_0", [0.45, -0.27, h[0] / 2], 0.04, h[0]),
+            Cylinder("cylinder_1", [0.48, -0.02, h[1] / 2], 0.04, h[1]),
+            Cylinder("cylinder_2", [0.46, 0.24, h[2] / 2], 0.05, h[2]),
         ],
         targets=[
             # Phase 0: right hand behind the gap between cylinder_0 and cylinder_1,
             # a top grasp: approach axis (TCP z) pointing down (rpy (pi, 0, 0)).
-            Target("right_grasp", "right", [0.66, -0.12, 0.22], [math.pi, 0.0, 0.0], phase=0),
-            Target("left_reach", "left", [0.66, 0.30, 0.25], phase=0),
-            # Phase 1: other targets; the left one a full pose, pointing down, yawed.
-            Target("right_reach", "right", [0.64, -0.32, 0.30], phase=1),
-            Target("left_grasp", "left", [0.68, 0.02, 0.40], [math.pi, 0.0, math.pi / 2], phase=1),
+            Target("right_grasp", "right", [0.58, -0.15, 0.17], [math.pi, 0.0, 0.0], phase=0),
+            Target("left_reach", "left", [0.40, 0.40, 0.28], phase=0),
+            # Phase 1: other targets; the left one a full pose between cylinder_1 and
+            # cylinder_2, pointing down, yawed.
+            Target("right_reach", "right", [0.40, -0.42, 0.25], phase=1),
+            Target("left_grasp", "left", [0.58, 0.10, 0.20], [math.pi, 0.0, math.pi / 2], phase=1),
         ],
         q0=_round(YUMI_Q0),
         mode="sequence",

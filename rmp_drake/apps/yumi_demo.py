@@ -38,6 +38,10 @@ from rmp_drake.yumi import (
 #: Reach tolerances of the report (and the acceptance of the demo).
 POSITION_TOLERANCE = 0.01  # m
 ANGLE_TOLERANCE = math.radians(5.0)
+#: Control period of the kinematic drive (s); 0 = continuous, error-controlled.
+CONTROL_PERIOD = 0.0
+#: Target accuracy of the simulator's error-controlled integrator (RK3).
+INTEGRATION_ACCURACY = 1e-3
 #: A phase ends early once every target is within tolerance and the robot is still.
 SETTLED_SPEED = 0.02  # rad/s, max |v|
 
@@ -142,10 +146,13 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     plant, scene_graph = _plant_and_scene(builder, scenario, in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
-    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, scenario.time_step)
+    # Continuous closed loop with an error-controlled integrator (see KinematicIntegrator);
+    # the scenario's time_step is the logging (and checking) period.
+    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, CONTROL_PERIOD)
     logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, scenario.time_step)
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
     context = simulator.get_mutable_context()
     context.SetTime(t0)
     integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])

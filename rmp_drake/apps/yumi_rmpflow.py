@@ -53,16 +53,16 @@ class YumiRmpParams:
 
     attractor_gain: float = 10.0
     attractor_damping: float = 6.0
-    attractor_eta: float = 10.0
+    attractor_eta: float = 30.0
     attractor_w_u: float = 10.0
     attractor_w_l: float = 1.0
     attractor_sigma: float = 0.2
-    axis_gain: float = 6.0
-    axis_damping: float = 5.0
+    axis_gain: float = 20.0
+    axis_damping: float = 8.0
     collision_r_w: float = 0.12
     collision_sigma: float = 0.5
-    collision_alpha: float = 2.0
-    collision_eta: float = 1.0
+    collision_alpha: float = 10.0
+    collision_eta: float = 2.0
     joint_limit_sigma: float = 0.3
     joint_limit_lam: float = 0.1
     posture_gain: float = 0.5

@@ -19,7 +19,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 
 class KinematicIntegrator(LeafSystem):
-    """Integrates ``q̈`` exactly: ``q⁺ = q + h v + ½h²q̈``, ``v⁺ = v + h q̈`` (zero-order hold).
+    """Integrates ``q̈`` exactly: the plant is a double integrator ``(q, v)' = (v, q̈)``.
 
     .. pydrake_system::
 
@@ -29,28 +29,42 @@ class KinematicIntegrator(LeafSystem):
         output_ports:
         - state
 
-    The state ``[q; v]`` is discrete with period ``time_step``; ``q̈`` is sampled at the
-    start of each step and held, and the update is the exact solution for a constant
-    acceleration (no integration error beyond the hold).
+    With ``time_step > 0`` the state ``[q; v]`` is discrete: ``q̈`` is sampled at the start
+    of each step and held, and ``q⁺ = q + h v + ½h²q̈``, ``v⁺ = v + h q̈`` is the exact
+    solution for the held acceleration (a controller running at ``1/h`` Hz). With
+    ``time_step = 0`` the state is continuous and the simulator's (error-controlled)
+    integrator solves the closed loop ``q̈ = RMPflow(q, q̇)`` itself, so the result
+    approaches the continuous-time system the stability theory is about; stiff leaves
+    (barrier metrics near contact) then get small steps only where they need them.
 
     Args:
         nq: Number of positions (``= nv``).
-        time_step: Update period (s), > 0.
+        time_step: Update period (s), ``≥ 0`` (0: continuous).
         q0: Initial positions (default zeros).
     """
 
     def __init__(self, nq: int, time_step: float, q0: np.ndarray | None = None) -> None:
         super().__init__()
-        if not time_step > 0:
-            raise ValueError(f"KinematicIntegrator: time_step must be > 0, got {time_step}")
+        if not time_step >= 0:
+            raise ValueError(f"KinematicIntegrator: time_step must be ≥ 0, got {time_step}")
         self.nq, self.time_step = nq, time_step
         x0 = np.zeros(2 * nq)
         if q0 is not None:
             x0[:nq] = np.asarray(q0, dtype=float).reshape(nq)
         self._qdd = self.DeclareVectorInputPort("desired_acceleration", nq)
-        self._state = self.DeclareDiscreteState(BasicVector(x0))
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("state", self._state)
+        if time_step > 0:
+            self._state = self.DeclareDiscreteState(BasicVector(x0))
+            self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+            self.DeclareStateOutputPort("state", self._state)
+        else:
+            self._state = self.DeclareContinuousState(BasicVector(x0), nq, nq, 0)
+            self.DeclareStateOutputPort("state", self._state)
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        """``(q, v)' = (v, q̈)`` (continuous mode)."""
+        x = context.get_continuous_state_vector().CopyToVector()
+        a = self._qdd.Eval(context)
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate([x[self.nq :], a]))
 
     def _update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
@@ -64,7 +78,11 @@ class KinematicIntegrator(LeafSystem):
     def set_state(self, context, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Sets ``[q; v]`` in this system's context (``v`` defaults to zeros)."""
         v = np.zeros(self.nq) if v is None else v
-        context.get_mutable_discrete_state(self._state).SetFromVector(np.concatenate([q, v]))
+        x = np.concatenate([q, v])
+        if self.time_step > 0:
+            context.get_mutable_discrete_state(self._state).SetFromVector(x)
+        else:
+            context.get_mutable_continuous_state_vector().SetFromVector(x)
 
 
 def add_kinematic_drive(
