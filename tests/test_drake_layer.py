@@ -206,7 +206,7 @@ def test_non_finite_state_raises_naming_the_port(arm, bad):
         controller.GetOutputPort("desired_acceleration").Eval(context)
 
 
-def reach(dynamic: bool):
+def reach(dynamic: bool, time_step: float = 1e-3):
     """Simulates the arm reaching a goal position; returns (tool error, q trajectory)."""
     builder, plant, scene_graph = make_arm_plant(time_step=0.0)
     rmp = RmpFlowBuilder(plant)
@@ -224,7 +224,7 @@ def reach(dynamic: bool):
         add_computed_torque_drive(builder, plant, controller)
         state_port = plant.get_state_output_port()
     else:
-        integrator = add_kinematic_drive(builder, plant, scene_graph, controller, 1e-3)
+        integrator = add_kinematic_drive(builder, plant, scene_graph, controller, time_step)
         state_port = integrator.GetOutputPort("state")
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -252,6 +252,11 @@ def test_kinematic_and_dynamic_drives_reach_the_goal():
     # drives are in the same state; they differ only by the 1 ms zero-order hold of the
     # kinematic drive against the plant's error-controlled continuous integration.
     np.testing.assert_allclose(x_kin, x_dyn, atol=1e-2)
+    # The continuous kinematic drive integrates the same closed loop as the plant does
+    # under exact computed torque: only the two error-controlled integrations differ.
+    err_cont, x_cont = reach(dynamic=False, time_step=0.0)
+    assert err_cont < 0.01
+    np.testing.assert_allclose(x_cont, x_dyn, atol=5e-3)
 
 
 def _newton_euler_bias(M_B: np.ndarray, V_B: np.ndarray) -> np.ndarray:

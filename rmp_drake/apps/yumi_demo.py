@@ -24,6 +24,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
+from rmp_drake.apps.browser import frame_camera
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.drive import add_kinematic_drive
@@ -45,11 +46,14 @@ INTEGRATION_ACCURACY = 1e-3
 #: A phase ends early once every target is within tolerance and the robot is still.
 SETTLED_SPEED = 0.02  # rad/s, max |v|
 
+#: Control-point colours by distance to the nearest obstacle (upper bound of each bin, m):
+#: magenta < 2 cm, orange < 5 cm, yellow < 12 cm, green beyond; translucent so the
+#: links stay visible.
 _CP_BINS = (
-    (0.02, Rgba(0.9, 0.1, 0.1, 1)),
-    (0.05, Rgba(1.0, 0.55, 0.0, 1)),
-    (0.12, Rgba(0.95, 0.9, 0.1, 1)),
-    (math.inf, Rgba(0.2, 0.75, 0.3, 1)),
+    (0.02, Rgba(0.9, 0.1, 0.9, 0.6)),
+    (0.05, Rgba(1.0, 0.55, 0.0, 0.45)),
+    (0.12, Rgba(0.95, 0.9, 0.1, 0.35)),
+    (math.inf, Rgba(0.2, 0.75, 0.3, 0.3)),
 )
 
 
@@ -242,7 +246,8 @@ def run_scenario(
     """Simulates ``scenario`` phase by phase, checks it, and writes its outputs.
 
     Args:
-        scenario: A scenario in ``"sequence"`` mode (every phase run in order).
+        scenario: The scenario. Its phases run in order; in ``"sequence"`` mode each
+            starts where the previous ended, in ``"trials"`` mode each starts from ``q0``.
         out_dir: Folder for ``playback.html`` and the PNG plots.
         params: Leaf parameters (default :class:`YumiRmpParams`).
         quiet: No progress bar.
@@ -275,7 +280,10 @@ def run_scenario(
     t = 0.0
     all_t, all_x, phase_of = [], [], []
     start = time.perf_counter()
+    start_state = x.copy()
     for phase, targets in phases.items():
+        if scenario.mode == "trials":
+            x = start_state  # every trial starts from q0 at rest; time runs on
         times, states = _simulate_phase(scenario, targets, x, t, params, progress)
         all_t.append(times)
         all_x.append(states)
@@ -331,6 +339,7 @@ def run_scenario(
 def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, meshcat) -> Path:
     """Replays the logged motion into Meshcat (recording) and saves the static HTML."""
     meshcat = meshcat or Meshcat(MeshcatParams(host="localhost"))
+    frame_camera(meshcat)
     builder = DiagramBuilder()
     plant, scene_graph = _plant_and_scene(builder, scenario)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)

@@ -61,7 +61,9 @@ class KinematicIntegrator(LeafSystem):
             self.DeclareStateOutputPort("state", self._state)
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
-        """``(q, v)' = (v, q̈)`` (continuous mode)."""
+        """``(q, v)' = (v, q̈)`` (continuous mode; nothing in discrete mode)."""
+        if self.time_step > 0:
+            return
         x = context.get_continuous_state_vector().CopyToVector()
         a = self._qdd.Eval(context)
         derivatives.get_mutable_vector().SetFromVector(np.concatenate([x[self.nq :], a]))
