@@ -70,7 +70,11 @@ import numpy as np
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp, CollisionBarrierRmp
+from rmp_drake.core.leaves.collision import (
+    CollisionAvoidanceRmp,
+    CollisionBarrierRmp,
+    _SeparableDistanceRmp,
+)
 from rmp_drake.core.leaves.generic import check_state
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.core.task_map import (
@@ -657,6 +661,11 @@ class VelocityFreeCollisionRmp(CollisionAvoidanceRmp):
 
     def _gate_slope(self, sd, p):
         return 0.0 * np.real(sd)
+
+    def _terms(self, s, sd, p):
+        # The parent's fused fast path inlines its own gate; go through the hooks so
+        # the gate above is the one used.
+        return _SeparableDistanceRmp._terms(self, s, sd, p)
 
 
 class CurvatureFreeAttractorRmp(AttractorRmp):

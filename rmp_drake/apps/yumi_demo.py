@@ -149,7 +149,16 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     builder = DiagramBuilder()
     plant, scene_graph = _plant_and_scene(builder, scenario, in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
-    _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+    kind = scenario.controller.kind
+    if kind == "rmpflow":
+        _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+    else:
+        from rmp_drake.apps.baselines import build_baseline
+
+        scaling = scenario.controller.scaling
+        _, controller = build_baseline(
+            kind, scaling, plant, scene_graph, targets, q0, params, builder
+        )
     # Continuous closed loop with an error-controlled integrator (see KinematicIntegrator);
     # the scenario's time_step is the logging (and checking) period.
     integrator = add_kinematic_drive(builder, plant, scene_graph, controller, CONTROL_PERIOD)
@@ -259,14 +268,9 @@ def run_scenario(
     Returns:
         The measurements (see :class:`DemoResult`).
 
-    Raises:
-        ValueError: for a controller kind this command cannot run.
+    The controller is the scenario's ``controller.kind``: ``rmpflow``, or the
+    baselines ``pf_basic`` / ``pf_nonlinear`` at ``controller.scaling``.
     """
-    if scenario.controller.kind != "rmpflow":
-        raise ValueError(
-            f"scenario {scenario.name!r}: controller.kind {scenario.controller.kind!r} is not "
-            "available yet (valid: 'rmpflow'); the PF baselines come with the benchmark"
-        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     phases = targets_by_phase(scenario)

@@ -7,6 +7,7 @@ one ``m``-dimensional task space are stored together, ``f`` with shape ``(K, m)`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,8 @@ import numpy as np
 #: 1e-12 keeps every direction a float64 metric can still resolve to ~4 digits while
 #: discarding round-off-sized eigenvalues of a rank-deficient metric.
 RESOLVE_RCOND = 1e-12
+
+_EPS = float(np.finfo(float).eps)
 
 
 def check_finite(name: str, value: np.ndarray) -> np.ndarray:
@@ -29,7 +32,9 @@ def check_finite(name: str, value: np.ndarray) -> np.ndarray:
         ValueError: naming ``name`` and the first non-finite index.
     """
     array = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(array)):
+    # Fast path: the sum of the entries is finite only if every entry is (a NaN or ±inf
+    # makes it NaN or ±inf); a non-finite sum (or an overflowing one) is checked exactly.
+    if not math.isfinite(array.sum()) and not np.all(np.isfinite(array)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
         raise ValueError(f"{name} has a non-finite entry at index {bad}: {array[bad]}")
     return array
@@ -102,6 +107,18 @@ class Rmp:
         return Rmp(self.f + other.f, self.M + other.M)
 
     @classmethod
+    def _trusted(cls, f: np.ndarray, M: np.ndarray) -> Rmp:
+        """An Rmp from float arrays already shaped ``(K, m)`` and ``(K, m, m)``, unchecked.
+
+        For the shipped leaves, whose outputs have these shapes by construction: skips
+        the conversions and shape checks of the constructor (same object otherwise).
+        """
+        rmp = object.__new__(cls)
+        object.__setattr__(rmp, "f", f)
+        object.__setattr__(rmp, "M", M)
+        return rmp
+
+    @classmethod
     def concatenate(cls, rmps: list[Rmp]) -> Rmp:
         """Stacks RMPs of one task-space dimension along the batch axis."""
         return cls(np.concatenate([r.f for r in rmps], axis=0), np.concatenate([r.M for r in rmps]))
@@ -115,6 +132,10 @@ def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.nd
     singular or ill-conditioned metric gives the Moore–Penrose (minimum-norm)
     acceleration instead of NaN or inf: directions that no RMP weights get zero
     acceleration. The result is finite for every finite input.
+
+    Fast path: when a Cholesky factorization *proves* that no eigenvalue would be cut
+    (see :func:`_resolve_definite`), ``M⁺ = M⁻¹`` and ``a`` is found by a linear solve
+    instead (the same acceleration, to rounding, at about half the cost).
 
     Args:
         f: Force, shape ``(n,)``.
@@ -131,10 +152,56 @@ def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.nd
     M = check_finite("resolve: M", M)
     if f.ndim != 1 or M.shape != (f.size, f.size):
         raise ValueError(f"resolve needs f (n,) and M (n, n); got {f.shape} and {M.shape}")
-    eigenvalues, eigenvectors = np.linalg.eigh(0.5 * (M + M.T))
+    return _resolve_valid(f, M, rcond)
+
+
+def _resolve_valid(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
+    """:func:`resolve` for inputs already known finite, float and of matching shapes."""
+    S = 0.5 * (M + M.T)
+    a = _resolve_definite(f, S, rcond)
+    if a is not None:
+        return a
+    eigenvalues, eigenvectors = np.linalg.eigh(S)
     largest = np.max(np.abs(eigenvalues), initial=0.0)
     keep = np.abs(eigenvalues) > rcond * largest
     if largest == 0.0 or not np.any(keep):
         return np.zeros_like(f)
     V = eigenvectors[:, keep]
     return V @ ((V.T @ f) / eigenvalues[keep])
+
+
+def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray | None:
+    """``S⁻¹ f`` if a Cholesky factorization proves that :func:`resolve` cuts nothing.
+
+    With ``N = ‖S‖_∞ ≥ λ_max`` (an induced norm bounds the spectral radius), factor
+    ``S − τI`` with ``τ = max(rcond, 0)·N + δ``. If that succeeds, ``S − τI + E ≻ 0``
+    for the factorization's backward error ``E``, ``‖E‖₂ ≤ γ_{n+1}/(1 − γ_{n+1})·tr S``
+    (Higham, *Accuracy and Stability of Numerical Algorithms*, Thm. 10.5, with
+    ``‖r_i‖² ≤ a_ii/(1 − γ)``), plus ``u(N + τ)`` for rounding ``S − τI``. ``δ`` covers
+    both, ``(n + 1)·eps·tr S + eps·N``, and twice an eigen-solver error bound
+    ``10·n·eps·N``; so ``λ_min(S) > rcond·λ_max + 10·n·eps·N·(1 + rcond)``: every
+    eigenvalue the eigen-decomposition of ``S`` would compute exceeds the cut-off, no
+    direction is cut, ``S⁺ = S⁻¹``, and the solve gives the same acceleration as the
+    eigen-decomposition (to rounding). Otherwise (singular, indefinite or
+    ill-conditioned ``S``: ``λ_min ≲ 1.1·rcond·λ_max`` for ``n = 14``) returns ``None``.
+
+    Args:
+        f: Force, ``(n,)``, finite.
+        S: Symmetric metric, ``(n, n)``, finite.
+        rcond: The cut-off of :func:`resolve`.
+    """
+    n = f.size
+    if n == 0:
+        return None
+    N = float(np.abs(S).sum(axis=1).max())
+    trace = float(S.trace())
+    tau = max(rcond, 0.0) * N + 20.0 * n * _EPS * N + (n + 1) * _EPS * abs(trace) + _EPS * N
+    if not tau > 0.0:  # S = 0 (or all but zero): nothing to prove
+        return None
+    shifted = S.copy()
+    shifted.flat[:: n + 1] -= tau
+    try:
+        np.linalg.cholesky(shifted)
+    except np.linalg.LinAlgError:
+        return None
+    return np.linalg.solve(S, f)

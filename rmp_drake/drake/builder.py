@@ -258,7 +258,8 @@ class RmpFlowBuilder:
 
         Args:
             kind: Name of the new kind.
-            space: ``"origin"``, ``"axis"``, ``"joint"`` or ``"configuration"``.
+            space: ``"origin"``, ``"axis"``, ``"point"``, ``"distance"``, ``"joint"`` or
+                ``"configuration"`` (see :meth:`PlantTaskMaps.compute`).
             indices: Instances of that space.
             leaf: The leaf, vectorized over ``len(indices)`` instances.
         """

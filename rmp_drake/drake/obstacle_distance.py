@@ -31,10 +31,16 @@ overflows: every output is finite for every finite input whose offset
 
 Pure numpy: pydrake is imported only inside :func:`from_drake_shape`, so this module is
 cheap to import. Everything is vectorized over ``K`` (no Python loop over points).
+
+Many obstacles at once: :class:`ObstacleSet` evaluates every (point, obstacle) pair of
+the obstacles of one shape type in one call (the per-call overhead dominates for a few
+dozen points), and :meth:`ObstacleSet.distance_and_curvature` gives what a distance task
+map needs, ``phi``, ``grad`` and ``ṗᵀ hess ṗ``, without forming the Hessians.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -57,6 +63,7 @@ SUPPORTED_DRAKE_SHAPES = ("Box", "Capsule", "Cylinder", "HalfSpace", "Sphere")
 _EYE = np.eye(3)
 _E_X = np.array([1.0, 0.0, 0.0])
 _E_Z = np.array([0.0, 0.0, 1.0])
+_SQRT_HALF = 1.0 / np.sqrt(2.0)  # the inside-tie weights of CylinderObstacle
 
 
 class ObstacleDistance(NamedTuple):
@@ -97,7 +104,8 @@ def _points(p_WQ: Any) -> np.ndarray:
         points = points[None, :]
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"p_WQ must have shape (K, 3) or (3,); got {np.shape(p_WQ)}")
-    if not np.all(np.isfinite(points)):
+    # (A finite sum proves every entry finite; otherwise the exact test.)
+    if not math.isfinite(points.sum()) and not np.all(np.isfinite(points)):
         raise ValueError("p_WQ must be finite")
     return points
 
@@ -126,14 +134,25 @@ def _norm(v: np.ndarray) -> np.ndarray:
 
 def _safe_inverse(n: np.ndarray) -> np.ndarray:
     """``1/n`` where ``n >= DEGENERATE_DISTANCE``, else ``0`` (the degenerate Hessian)."""
-    ok = n >= DEGENERATE_DISTANCE
-    return np.where(ok, 1.0 / np.where(ok, n, 1.0), 0.0)
+    return np.divide(1.0, n, out=np.zeros(np.shape(n)), where=n >= DEGENERATE_DISTANCE)
 
 
 def _unit(d: np.ndarray, n: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """``d/n`` row-wise, or ``fallback`` where ``n < DEGENERATE_DISTANCE``."""
-    ok = (n >= DEGENERATE_DISTANCE)[:, None]
-    return np.where(ok, d / np.where(ok, n[:, None], 1.0), fallback)
+    out = np.array(np.broadcast_to(fallback, d.shape))
+    return np.divide(d, n[:, None], out=out, where=(n >= DEGENERATE_DISTANCE)[:, None])
+
+
+def _divide(a: np.ndarray, n: np.ndarray, ok: np.ndarray, fallback: float) -> np.ndarray:
+    """``a/n`` where ``ok``, else ``fallback``."""
+    return np.divide(a, n, out=np.full(np.shape(a), fallback), where=ok)
+
+
+def _columns(K: int, x, y, z) -> np.ndarray:
+    """The ``(K, 3)`` array with columns ``x``, ``y``, ``z`` (arrays or scalars)."""
+    out = np.empty((K, 3))
+    out[:, 0], out[:, 1], out[:, 2] = x, y, z
+    return out
 
 
 def _outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -198,6 +217,27 @@ class Obstacle(ABC):
             ``ObstacleDistance`` with ``grad`` and ``hess`` expressed in ``O``.
         """
 
+    # Batching hooks for :class:`ObstacleSet`. The shipped shapes implement
+    # ``distance_local`` as ``_local(p_OQ, *_parameters())``, where ``_local`` takes the
+    # parameters per point (arrays with one row per point, or scalars), so obstacles of
+    # one type are evaluated in one call with their parameters stacked. ``_rates(q, v,
+    # *_rate_parameters())`` takes the points and their velocities in ``O``
+    # component-major, ``q`` and ``v`` of shape ``(3, M)`` (rows ``x, y, z``; vector
+    # parameters ``(3, M)`` too), and returns ``(phi (M,), grad (3, M), vᵀ hess v (M,))``:
+    # the same region expressions without forming the ``(M, 3, 3)`` Hessians (what a
+    # distance task map needs). A subclass without the hooks is evaluated on its own
+    # through ``distance_local``.
+    _local: Any = None
+    _rates: Any = None
+
+    def _parameters(self) -> tuple:
+        """The shape parameters ``_local`` takes, as scalars (or ``(3,)`` arrays)."""
+        return ()
+
+    def _rate_parameters(self) -> tuple:
+        """The shape parameters ``_rates`` takes, as scalars (or ``(3,)`` arrays)."""
+        return self._parameters()
+
 
 @dataclass(frozen=True)
 class SphereObstacle(Obstacle):
@@ -222,11 +262,28 @@ class SphereObstacle(Obstacle):
 
     def distance_local(self, p_OQ: np.ndarray) -> ObstacleDistance:
         """See :meth:`Obstacle.distance_local`."""
+        return self._local(p_OQ, self.radius)
+
+    def _parameters(self) -> tuple:
+        return (self.radius,)
+
+    @staticmethod
+    def _local(p_OQ: np.ndarray, radius: np.ndarray) -> ObstacleDistance:
         n = _norm(p_OQ)
         grad = _unit(p_OQ, n, _E_X)
         return ObstacleDistance(
-            n - self.radius, grad, _distance_to_point_hessian(grad, _safe_inverse(n))
+            n - radius, grad, _distance_to_point_hessian(grad, _safe_inverse(n))
         )
+
+    @staticmethod
+    def _rates(q, v, radius):
+        """See :meth:`Obstacle._rates`: ``vᵀ hess v = (‖v‖² − (g·v)²)/n``."""
+        x, y, z = q
+        n = np.hypot(np.hypot(x, y), z)
+        ok = n >= DEGENERATE_DISTANCE
+        g = np.array([_divide(x, n, ok, 1.0), _divide(y, n, ok, 0.0), _divide(z, n, ok, 0.0)])
+        g_v, v2 = np.einsum("im,im->m", g, v), np.einsum("im,im->m", v, v)
+        return n - radius, g, (v2 - g_v * g_v) * _safe_inverse(n)
 
 
 @dataclass(frozen=True)
@@ -262,7 +319,14 @@ class CapsuleObstacle(Obstacle):
 
     def distance_local(self, p_OQ: np.ndarray) -> ObstacleDistance:
         """See :meth:`Obstacle.distance_local`."""
-        half = 0.5 * self.length
+        return self._local(p_OQ, self.radius, self.length)
+
+    def _parameters(self) -> tuple:
+        return (self.radius, self.length)
+
+    @staticmethod
+    def _local(p_OQ: np.ndarray, radius: np.ndarray, length: np.ndarray) -> ObstacleDistance:
+        half = 0.5 * length
         z = p_OQ[:, 2]
         d = p_OQ.copy()
         d[:, 2] = z - np.clip(z, -half, half)  # q − c; exactly 0 in the side region
@@ -273,7 +337,21 @@ class CapsuleObstacle(Obstacle):
         # change along e_z (grad ⟂ e_z there): remove that direction too.
         side = np.abs(z) < half
         hess[side, 2, 2] -= _safe_inverse(n[side])
-        return ObstacleDistance(n - self.radius, grad, hess)
+        return ObstacleDistance(n - radius, grad, hess)
+
+    @staticmethod
+    def _rates(q, v, radius, length):
+        """See :meth:`Obstacle._rates`: ``vᵀ hess v = (‖v‖² − (g·v)² − side·v_z²)/n``."""
+        x, y, z = q
+        half = 0.5 * length
+        dz = z - np.clip(z, -half, half)
+        n = np.hypot(np.hypot(x, y), dz)
+        ok = n >= DEGENERATE_DISTANCE
+        g = np.array([_divide(x, n, ok, 1.0), _divide(y, n, ok, 0.0), _divide(dz, n, ok, 0.0)])
+        g_v, v2 = np.einsum("im,im->m", g, v), np.einsum("im,im->m", v, v)
+        v_z2 = np.where(np.abs(z) < half, v[2] * v[2], 0.0)
+        curvature = (v2 - g_v * g_v - v_z2) * _safe_inverse(n)
+        return n - radius, g, curvature
 
 
 @dataclass(frozen=True)
@@ -320,48 +398,102 @@ class CylinderObstacle(Obstacle):
 
     def distance_local(self, p_OQ: np.ndarray) -> ObstacleDistance:
         """See :meth:`Obstacle.distance_local`."""
-        r, half = self.radius, 0.5 * self.length
+        return self._local(p_OQ, self.radius, self.length)
+
+    def _parameters(self) -> tuple:
+        return (self.radius, self.length)
+
+    @staticmethod
+    def _local(p_OQ: np.ndarray, radius: np.ndarray, length: np.ndarray) -> ObstacleDistance:
+        # Every region's expression is evaluated for every point and the right one
+        # selected with ``where`` (no boolean indexing): fewer, larger numpy calls.
         K = p_OQ.shape[0]
         x, y, z = p_OQ[:, 0], p_OQ[:, 1], p_OQ[:, 2]
         rho = np.hypot(x, y)
         inv_rho = _safe_inverse(rho)
-        on_axis = rho < DEGENERATE_DISTANCE
-        zeros = np.zeros(K)
         # Unit radial and tangential directions (fallback r̂ = +x, t̂ = +y on the axis).
-        r_hat = np.stack([np.where(on_axis, 1.0, x * inv_rho), y * inv_rho, zeros], axis=1)
-        t_hat = np.stack([-r_hat[:, 1], r_hat[:, 0], zeros], axis=1)
-        sigma = _sign(z)
-        cap_normal = np.stack([zeros, zeros, sigma], axis=1)
-        u = rho - r  # > 0 outside the infinite cylinder
-        w = np.abs(z) - half  # > 0 outside the slab between the caps
+        rx, ry = np.where(rho < DEGENERATE_DISTANCE, 1.0, x * inv_rho), y * inv_rho
+        r_hat = _columns(K, rx, ry, 0.0)
+        t_hat = _columns(K, -ry, rx, 0.0)
+        cap_normal = _columns(K, 0.0, 0.0, _sign(z))
+        u = rho - radius  # > 0 outside the infinite cylinder
+        w = np.abs(z) - 0.5 * length  # > 0 outside the slab between the caps
 
-        radial = (u > 0.0) & (w <= 0.0)
-        cap = (w > 0.0) & (u <= 0.0)
-        rim = (u > 0.0) & (w > 0.0)
-        inside = (u <= 0.0) & (w <= 0.0)
-        wall = radial | (inside & (u > w))  # nearest feature: the curved wall
-        cap_face = cap | (inside & (u < w))  # nearest feature: a flat cap
+        out_u, out_w = u > 0.0, w > 0.0
+        rim = out_u & out_w
+        inside = ~(out_u | out_w)
+        wall = (out_u & ~out_w) | (inside & (u > w))  # nearest feature: the curved wall
+        cap_face = (out_w & ~out_u) | (inside & (u < w))  # nearest feature: a flat cap
 
         phi = np.where(rim, np.hypot(u, w), np.maximum(u, w))
         # Rim: distance to the circle {ρ = r, z = σL/2}; phi > 0 there.
-        rim_d = u[:, None] * r_hat + w[:, None] * cap_normal
-        rim_grad = _unit(rim_d, phi, (r_hat + cap_normal) / np.sqrt(2.0))
-        grad = np.select(
-            [wall[:, None], cap_face[:, None], rim[:, None]],
-            [r_hat, cap_normal, rim_grad],
-            default=(r_hat + cap_normal) / np.sqrt(2.0),  # the inside tie
+        tie = (r_hat + cap_normal) / np.sqrt(2.0)  # also the inside tie's gradient
+        rim_grad = _unit(u[:, None] * r_hat + w[:, None] * cap_normal, phi, tie)
+        grad = np.where(
+            wall[:, None],
+            r_hat,
+            np.where(cap_face[:, None], cap_normal, np.where(rim[:, None], rim_grad, tie)),
         )
 
-        hess = np.zeros((K, 3, 3))
-        t_outer = _outer(t_hat, t_hat)
-        # Wall (inside or out): phi = ρ − r, Hessian of ρ = t̂t̂ᵀ/ρ (0 on the axis).
-        hess[wall] = t_outer[wall] * inv_rho[wall, None, None]
-        # Rim: ∇(d/‖d‖) with d = q − c(q), ∂d/∂q = I − (r/ρ) t̂t̂ᵀ and (I − ggᵀ) t̂ = t̂.
-        g = grad[rim]
-        rim_hess = _EYE - _outer(g, g) - (r * inv_rho[rim])[:, None, None] * t_outer[rim]
-        hess[rim] = rim_hess * _safe_inverse(phi[rim])[:, None, None]
-        # Cap faces and exact inside ties (u = w, where the Hessian is undefined): 0.
+        # hess = (rim·(I − ggᵀ) + k t̂t̂ᵀ)·c:
+        # - wall (inside or out): phi = ρ − r, Hessian of ρ = t̂t̂ᵀ/ρ (0 on the axis):
+        #   k = 1, c = 1/ρ;
+        # - rim: ∇(d/‖d‖) with d = q − c(q), ∂d/∂q = I − (r/ρ) t̂t̂ᵀ and (I − ggᵀ) t̂ = t̂,
+        #   so (I − ggᵀ − (r/ρ) t̂t̂ᵀ)/phi: k = −r/ρ, c = 1/phi;
+        # - cap faces and exact inside ties (u = w, where the Hessian is undefined): 0.
+        k = np.where(wall, 1.0, np.where(rim, -radius * inv_rho, 0.0))
+        c = np.where(wall, inv_rho, np.where(rim, _safe_inverse(phi), 0.0))
+        hess = rim[:, None, None] * (_EYE - _outer(grad, grad)) + k[:, None, None] * _outer(
+            t_hat, t_hat
+        )
+        hess *= c[:, None, None]
         return ObstacleDistance(phi, grad, hess)
+
+    def _rate_parameters(self) -> tuple:
+        return (self.radius, 0.5 * self.length)
+
+    @staticmethod
+    def _rates(q, v, radius, half):
+        """See :meth:`Obstacle._rates`; the regions and values of :meth:`_local`.
+
+        ``half`` is half the length. ``grad = α r̂ + β σ e_z`` with ``(α, β)``: wall
+        ``(1, 0)``, cap ``(0, 1)``, rim ``(u, w)/phi``, inside tie ``(1, 1)/√2``;
+        ``vᵀ hess v = (t̂·v)²/ρ`` on the wall, ``(‖v‖² − (g·v)² − (r/ρ)(t̂·v)²)/phi`` on
+        the rim, 0 elsewhere.
+        """
+        x, y, z = q
+        vx, vy = v[0], v[1]
+        rho = np.hypot(x, y)
+        inv_rho = _safe_inverse(rho)
+        rx, ry = np.where(rho < DEGENERATE_DISTANCE, 1.0, x * inv_rho), y * inv_rho
+        sigma = _sign(z)
+        u = rho - radius
+        w = np.abs(z) - half
+        out_u, out_w = u > 0.0, w > 0.0
+        rim = out_u & out_w
+        wall, cap_face = out_u ^ rim, out_w ^ rim  # outside: radial and cap regions
+        outside = out_u | out_w
+        if not bool(outside.all()):  # inside: the nearer face (ties: neither)
+            inside = ~outside
+            wall |= inside & (u > w)
+            cap_face |= inside & (u < w)
+        phi = np.where(rim, np.hypot(u, w), np.maximum(u, w))
+        inv_phi = _safe_inverse(phi)
+        rim_ok = rim & (phi >= DEGENERATE_DISTANCE)  # (else the rim takes the tie's value)
+        alpha = np.where(
+            wall, 1.0, np.where(rim_ok, u * inv_phi, np.where(cap_face, 0.0, _SQRT_HALF))
+        )
+        beta = np.where(
+            wall, 0.0, np.where(rim_ok, w * inv_phi, np.where(cap_face, 1.0, _SQRT_HALF))
+        )
+        g = np.array([alpha * rx, alpha * ry, beta * sigma])
+        t_v = rx * vy - ry * vx
+        k = np.where(wall, inv_rho, np.where(rim, -radius * inv_rho * inv_phi, 0.0))
+        curvature = k * (t_v * t_v)
+        if bool(rim.any()):
+            g_v, v2 = np.einsum("im,im->m", g, v), np.einsum("im,im->m", v, v)
+            curvature = curvature + np.where(rim, (v2 - g_v * g_v) * inv_phi, 0.0)
+        return phi, g, curvature
 
 
 @dataclass(frozen=True)
@@ -405,34 +537,81 @@ class BoxObstacle(Obstacle):
 
     def distance_local(self, p_OQ: np.ndarray) -> ObstacleDistance:
         """See :meth:`Obstacle.distance_local`."""
-        half = 0.5 * np.asarray(self.size)
+        return self._local(p_OQ, np.asarray(self.size))
+
+    def _parameters(self) -> tuple:
+        return (np.asarray(self.size),)
+
+    def _rate_parameters(self) -> tuple:
+        return (np.asarray(self.size),)
+
+    @staticmethod
+    def _local(p_OQ: np.ndarray, size: np.ndarray) -> ObstacleDistance:
+        half = 0.5 * size  # (3,), or (K, 3): one box per point
         s = _sign(p_OQ)
         e = np.abs(p_OQ) - half
         out_axes = e > 0.0
-        outside = np.any(out_axes, axis=1)
+        e_max = e.max(axis=1)
+        outside = e_max > 0.0  # some e_i > 0
 
         # Outside: d = q − clamp(q, −h, h), nonzero only on the axes outside their slab.
         d = np.where(out_axes, s * e, 0.0)
         n = _norm(d)
         # Fallback (only for a denormal distance): the average of the outside faces' normals.
-        avg_out = s * out_axes
-        avg_out = avg_out / np.maximum(_norm(avg_out), 1.0)[:, None]
-        g_out = _unit(d, n, avg_out)
+        # Inside (d = 0) that average is 0, as is g_out; formed only when needed.
+        all_outside = bool(outside.all())
+        if bool((outside & (n < DEGENERATE_DISTANCE)).any()):
+            avg_out = s * out_axes
+            avg_out = avg_out / np.maximum(_norm(avg_out), 1.0)[:, None]
+            g_out = _unit(d, n, avg_out)
+        else:
+            g_out = _unit(d, n, 0.0)
 
-        # Inside: the nearest face(s) maximize e.
-        e_max = np.max(e, axis=1)
-        active = e == e_max[:, None]
-        g_in = s * active / np.sqrt(np.sum(active, axis=1))[:, None]
-
-        phi = np.where(outside, n, e_max)
-        grad = np.where(outside[:, None], g_out, g_in)
-        hess = np.zeros((p_OQ.shape[0], 3, 3))
-        # (M − ggᵀ)/phi: 0 on faces (g = ±e_i exactly), distance-to-line on edges,
-        # distance-to-point at corners.
-        M = out_axes[:, :, None] * _EYE
-        g = g_out[outside]
-        hess[outside] = (M[outside] - _outer(g, g)) * _safe_inverse(n[outside])[:, None, None]
+        if all_outside:  # (the common case: the inside branch is not needed)
+            phi, grad, c = n, g_out, _safe_inverse(n)
+        else:
+            # Inside: the nearest face(s) maximize e.
+            active = e == e_max[:, None]
+            g_in = s * active / np.sqrt(active.sum(axis=1))[:, None]
+            phi = np.where(outside, n, e_max)
+            grad = np.where(outside[:, None], g_out, g_in)
+            c = np.where(outside, _safe_inverse(n), 0.0)
+        # Outside: (M − ggᵀ)/phi: 0 on faces (g = ±e_i exactly), distance-to-line on
+        # edges, distance-to-point at corners. Inside M = 0 and g_out = 0, so the same
+        # expression with the factor 0 gives the inside Hessian 0 (no boolean indexing).
+        hess = out_axes[:, :, None] * _EYE - _outer(g_out, g_out)
+        hess *= c[:, None, None]
         return ObstacleDistance(phi, grad, hess)
+
+    @staticmethod
+    def _rates(q, v, size):
+        """See :meth:`Obstacle._rates`; the regions and values of :meth:`_local`.
+
+        ``size`` is ``(3, M)`` (a box per point). Outside ``vᵀ hess v = (Σ_{e_i > 0} v_i²
+        − (g·v)²)/phi``; inside 0. Computed on ``(3, M)`` arrays (all axes per call).
+        """
+        s = _sign(q)
+        e = np.abs(q) - 0.5 * size
+        out_axes = e > 0.0
+        e_max = e.max(axis=0)
+        outside = e_max > 0.0  # some e_i > 0
+        d = np.where(out_axes, s * e, 0.0)
+        n = np.hypot(np.hypot(d[0], d[1]), d[2])
+        ok = n >= DEGENERATE_DISTANCE
+        if bool((outside & ~ok).any()):  # the denormal fallback: average outside normal
+            avg = s * out_axes
+            avg = avg / np.maximum(np.hypot(np.hypot(avg[0], avg[1]), avg[2]), 1.0)
+            g_out = np.where(ok, d / np.where(ok, n, 1.0), avg)
+        else:
+            g_out = np.divide(d, n, out=np.zeros(d.shape), where=ok)
+        g_v = np.einsum("im,im->m", g_out, v)
+        v2_out = np.einsum("im,im->m", out_axes * v, v)
+        if bool(outside.all()):  # (the common case: the inside branch is not needed)
+            return n, g_out, (v2_out - g_v * g_v) * _safe_inverse(n)
+        active = e == e_max
+        g = np.where(outside, g_out, s * active / np.sqrt(active.sum(axis=0)))
+        c = np.where(outside, _safe_inverse(n), 0.0)
+        return np.where(outside, n, e_max), g, (v2_out - g_v * g_v) * c
 
 
 @dataclass(frozen=True)
@@ -444,8 +623,231 @@ class HalfSpaceObstacle(Obstacle):
 
     def distance_local(self, p_OQ: np.ndarray) -> ObstacleDistance:
         """See :meth:`Obstacle.distance_local`."""
+        return self._local(p_OQ)
+
+    @staticmethod
+    def _local(p_OQ: np.ndarray) -> ObstacleDistance:
         K = p_OQ.shape[0]
         return ObstacleDistance(p_OQ[:, 2].copy(), np.tile(_E_Z, (K, 1)), np.zeros((K, 3, 3)))
+
+    @staticmethod
+    def _rates(q, v):
+        """See :meth:`Obstacle._rates`: linear, no curvature."""
+        g = np.zeros(np.shape(q))
+        g[2] = 1.0
+        return q[2].copy(), g, np.zeros(np.shape(q[2]))
+
+
+# ---------------------------------------------------------------------------------------
+# Several obstacles at once.
+
+
+def _poses(R_WO: Any, p_WO: Any, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validates ``count`` obstacle poses at once (the checks of :func:`_pose`)."""
+    R = np.asarray(R_WO, dtype=float)
+    p = np.asarray(p_WO, dtype=float)
+    if R.shape != (count, 3, 3):
+        raise ValueError(f"R_WO must have shape ({count}, 3, 3); got {np.shape(R_WO)}")
+    if p.shape != (count, 3):
+        raise ValueError(f"p_WO must have shape ({count}, 3); got {np.shape(p_WO)}")
+    if not np.isfinite(R).all():
+        raise ValueError("R_WO must be finite")
+    if not np.isfinite(p).all():
+        raise ValueError("p_WO must be finite")
+    orthonormal = np.abs(np.matmul(np.swapaxes(R, 1, 2), R) - _EYE).max(initial=0.0)
+    if orthonormal > ROTATION_TOLERANCE or (count and np.linalg.det(R).min() <= 0.0):
+        raise ValueError("R_WO must be rotation matrices (orthonormal, det = +1)")
+    return R, p
+
+
+class ObstacleSet:
+    """Several obstacles evaluated together: one vectorized call per shape type.
+
+    Gives what each obstacle's :meth:`Obstacle.distance` gives (equal up to rounding),
+    but the ``K × O`` (point, obstacle) pairs of all the obstacles of one type (e.g.
+    every cylinder) go through that type's closed form in one call, with the shape
+    parameters repeated per pair. That removes the per-call overhead, which dominates
+    for a few dozen points. Obstacles of a type without the batching hooks (a user
+    subclass) are evaluated one by one through their ``distance_local``.
+
+    Args:
+        obstacles: The obstacles, in the order of the pose arrays and of the outputs.
+        R_WO: Default rotations in world, ``(O, 3, 3)`` (default: identities); used
+            when a method gets ``R_WO=None``. Validated once, here.
+        p_WO: Default origins in world, ``(O, 3)`` (default: zeros).
+
+    Raises:
+        ValueError: naming ``R_WO`` or ``p_WO`` if a default pose is invalid.
+    """
+
+    def __init__(
+        self,
+        obstacles: list[Obstacle],
+        R_WO: np.ndarray | None = None,
+        p_WO: np.ndarray | None = None,
+    ) -> None:
+        self.obstacles = tuple(obstacles)
+        O = len(self.obstacles)
+        R = np.tile(_EYE, (O, 1, 1)) if R_WO is None else R_WO
+        p = np.zeros((O, 3)) if p_WO is None else p_WO
+        R, p = (np.array(a) for a in _poses(R, p, O))
+        R.flags.writeable = p.flags.writeable = False
+        self._default_poses = (R, p)
+        self._default_transforms = (R, *self._transforms(R, p))
+        by_type: dict[object, list[int]] = {}
+        for o, obstacle in enumerate(self.obstacles):
+            batched = type(obstacle)._local is not None and type(obstacle)._rates is not None
+            by_type.setdefault(type(obstacle) if batched else id(obstacle), []).append(o)
+        # Per group: members (a slice when contiguous), their number, the shape class
+        # (None: a user shape), the parameters of _local and _rates (one row per
+        # obstacle), and the first obstacle.
+        self._groups: list[tuple] = []
+        for members in by_type.values():
+            first = self.obstacles[members[0]]
+            index = np.array(members)
+            if members == list(range(members[0], members[-1] + 1)):
+                index = slice(members[0], members[-1] + 1)
+            if type(first)._local is None or type(first)._rates is None:
+                self._groups.append((index, 1, None, (), (), first))
+                continue
+            local = [self.obstacles[o]._parameters() for o in members]
+            rates = [self.obstacles[o]._rate_parameters() for o in members]
+            self._groups.append(
+                (
+                    index,
+                    len(members),
+                    type(first),
+                    tuple(np.array(c, dtype=float) for c in zip(*local, strict=True)),
+                    tuple(np.array(c, dtype=float) for c in zip(*rates, strict=True)),
+                    first,
+                )
+            )
+        self._per_point: dict[int, tuple[list, list]] = {}
+
+    def _params_for(self, K: int) -> tuple[list, list]:
+        """The groups' parameters repeated for ``K`` points, cached per ``K``: point major
+        for ``_local`` (pair ``k·n + o``), obstacle major for ``_rates`` (pair ``o·K + k``)."""
+        cached = self._per_point.get(K)
+        if cached is None:
+            local = [
+                tuple(np.tile(q, (K,) + (1,) * (q.ndim - 1)) for q in group[3])
+                for group in self._groups
+            ]
+            rates = [
+                tuple(np.repeat(q, K, axis=0).T.copy() for q in group[4])  # (M,) or (3, M)
+                for group in self._groups
+            ]
+            cached = self._per_point[K] = (local, rates)
+        return cached
+
+    @staticmethod
+    def _transforms(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``R_rows`` ``(3O, 3)`` and ``offset`` ``(3, O, 1)`` with, component-major,
+        ``(R_rows pᵀ)[i·O + o, k] − offset[i, o] = (R_WO[o]ᵀ (p_k − p_WO[o]))_i``: row
+        ``i·O + o`` of ``R_rows`` is ``(R_WO[o] e_i)ᵀ``, ``offset[:, o] = R_WO[o]ᵀ p_WO[o]``."""
+        O = R.shape[0]
+        R_rows = np.swapaxes(R, 1, 2).transpose(1, 0, 2).reshape(3 * O, 3)
+        offset = np.matmul(p[:, None, :], R)[:, 0, :].T[:, :, None]
+        return R_rows, offset
+
+    def _poses_or_default(self, R_WO, p_WO) -> tuple[np.ndarray, np.ndarray]:
+        if R_WO is None and p_WO is None:
+            return self._default_poses
+        return _poses(R_WO, p_WO, len(self.obstacles))
+
+    def distance(
+        self, p_WQ: np.ndarray, R_WO: np.ndarray | None = None, p_WO: np.ndarray | None = None
+    ) -> ObstacleDistance:
+        """Signed distances of ``K`` world points to each of the ``O`` obstacles.
+
+        Args:
+            p_WQ: Query points in world, shape ``(K, 3)``.
+            R_WO: The obstacles' rotations in world, shape ``(O, 3, 3)`` (None with
+                ``p_WO`` None: the default poses).
+            p_WO: The obstacles' origins in world, shape ``(O, 3)``.
+
+        Returns:
+            ``ObstacleDistance(phi (K, O), grad (K, O, 3), hess (K, O, 3, 3))`` in world:
+            entry ``[k, o]`` is what ``obstacles[o].distance`` gives for point ``k``.
+
+        Raises:
+            ValueError: naming ``p_WQ``, ``R_WO`` or ``p_WO`` (as :meth:`Obstacle.distance`).
+        """
+        points = _points(p_WQ)
+        R, p = self._poses_or_default(R_WO, p_WO)
+        K, O = points.shape[0], len(self.obstacles)
+        p_OQ = np.matmul((points[:, None, :] - p[None])[:, :, None, :], R)[:, :, 0, :]
+        phi, grad_O, hess_O = np.empty((K, O)), np.empty((K, O, 3)), np.empty((K, O, 3, 3))
+        for (members, n, shape, *_, first), params in zip(
+            self._groups, self._params_for(K)[0], strict=True
+        ):
+            local = shape._local if shape is not None else first.distance_local
+            result = local(p_OQ[:, members].reshape(K * n, 3), *params)
+            phi[:, members] = result.phi.reshape(K, n)
+            grad_O[:, members] = result.grad.reshape(K, n, 3)
+            hess_O[:, members] = result.hess.reshape(K, n, 3, 3)
+        # Back to world: grad_W = R_WO grad_O, hess_W = R_WO hess_O R_WOᵀ (symmetrized).
+        grad = np.matmul(R, grad_O[..., None])[..., 0]
+        hess = np.matmul(np.matmul(R, hess_O), np.swapaxes(R, 1, 2))
+        return ObstacleDistance(phi, grad, 0.5 * (hess + np.swapaxes(hess, -1, -2)))
+
+    def distance_and_curvature(
+        self,
+        p_WQ: np.ndarray,
+        v_WQ: np.ndarray,
+        R_WO: np.ndarray | None = None,
+        p_WO: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``phi``, ``grad`` (in world) and the curvature term ``v_WQᵀ hess v_WQ`` per pair.
+
+        What a distance task map needs (``s̈ = gradᵀ p̈ + ṗᵀ hess ṗ``), without forming
+        the Hessians: ``ṗᵀ hess_W ṗ = v_Oᵀ hess_O v_O`` with ``v_O = R_WOᵀ ṗ``, and each
+        shape evaluates ``v_Oᵀ hess_O v_O`` from its region expressions directly.
+        Evaluated component-major (an array per coordinate, contiguous over the pairs).
+
+        Args:
+            p_WQ: Query points in world, shape ``(K, 3)``.
+            v_WQ: Their velocities in world, shape ``(K, 3)``.
+            R_WO: The obstacles' rotations in world, shape ``(O, 3, 3)`` (None with
+                ``p_WO`` None: the default poses).
+            p_WO: The obstacles' origins in world, shape ``(O, 3)``.
+
+        Returns:
+            ``(phi (K, O), grad (K, O, 3), curvature (K, O))``.
+
+        Raises:
+            ValueError: naming ``p_WQ``, ``R_WO`` or ``p_WO`` (as :meth:`Obstacle.distance`);
+                ``v_WQ`` if it is not of the shape of ``p_WQ``.
+        """
+        points = _points(p_WQ)
+        velocities = np.asarray(v_WQ, dtype=float)
+        if velocities.shape != points.shape:
+            raise ValueError(f"v_WQ must have shape {points.shape}; got {velocities.shape}")
+        K, O = points.shape[0], len(self.obstacles)
+        if R_WO is None and p_WO is None:
+            R, R_rows, offset = self._default_transforms
+        else:
+            R, p = _poses(R_WO, p_WO, O)
+            R_rows, offset = self._transforms(R, p)
+        q_O = (R_rows @ points.T).reshape(3, O, K) - offset
+        v_O = (R_rows @ velocities.T).reshape(3, O, K)
+        phi, grad_O, curvature = np.empty((O, K)), np.empty((3, O, K)), np.empty((O, K))
+        for (members, n, shape, *_, first), params in zip(
+            self._groups, self._params_for(K)[1], strict=True
+        ):
+            q = q_O[:, members].reshape(3, n * K)  # pair o·K + k (a view for a slice)
+            v = v_O[:, members].reshape(3, n * K)
+            if shape is not None:
+                phi_g, g, curvature_g = shape._rates(q, v, *params)
+            else:  # a user shape: from its Hessians
+                result = first.distance_local(q.T)
+                phi_g, g = result.phi, result.grad.T
+                curvature_g = np.einsum("ki,kij,kj->k", v.T, result.hess, v.T)
+            phi[members] = phi_g.reshape(n, K)
+            grad_O[:, members] = g.reshape(3, n, K)
+            curvature[members] = curvature_g.reshape(n, K)
+        grad = np.einsum("oij,jok->koi", R, grad_O)  # grad_W = R_WO grad_O
+        return phi.T, grad, curvature.T
 
 
 def from_drake_shape(shape: Any) -> Obstacle:
@@ -495,6 +897,7 @@ __all__ = [
     "HalfSpaceObstacle",
     "Obstacle",
     "ObstacleDistance",
+    "ObstacleSet",
     "SphereObstacle",
     "from_drake_shape",
 ]

@@ -11,10 +11,17 @@ Data flow inside an RMPflow controller (see :mod:`rmp_drake.drake.builder`)::
 Kinematics are computed once per state by :class:`RmpKinematics`'s cached output and
 read by every leaf system; the combiner pulls back every leaf kind's RMPs (spec §1) in
 one cache entry that both of its outputs read.
+
+NaN guarantees: a non-finite ``state`` raises ``RuntimeError`` naming the port (in the
+kinematics and in the combiner), a non-finite goal names its goal port, and a leaf
+kind whose RMPs are non-finite raises naming its ``task_spaces`` input, so no system
+outputs NaN. The checks are one cheap sum per array (:func:`_all_finite`); the exact
+location is searched only after one fails.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +30,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from rmp_drake.core.leaves.base import LeafRmp
-from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, resolve
+from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, _resolve_valid, resolve
 from rmp_drake.drake.kinematics import PlantTaskMaps, TaskSpaceBatch
 
 
@@ -53,7 +60,22 @@ class RootRmp:
     qdd: np.ndarray
 
 
+def _all_finite(*arrays: np.ndarray) -> bool:
+    """Whether every entry of the arrays is finite, by one sum per array.
+
+    A NaN or ±inf entry makes the sum NaN or ±inf, so a finite total proves every entry
+    finite; a non-finite total (which a sum of huge finite entries may also give) falls
+    back to the exact test.
+    """
+    total = 0.0
+    for array in arrays:
+        total += float(array.sum())
+    return math.isfinite(total) or all(bool(np.isfinite(a).all()) for a in arrays)
+
+
 def _raise_if_non_finite(system: str, port: str, **arrays: np.ndarray) -> None:
+    if _all_finite(*arrays.values()):
+        return
     for name, array in arrays.items():
         if not np.all(np.isfinite(array)):
             index = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
@@ -144,6 +166,33 @@ class LeafGroup:
     goal_axes: tuple[int, ...] = ()
 
 
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """A contiguous increasing range as a slice (a view, no copy); else the indices."""
+    indices = np.asarray(indices, dtype=int)
+    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice(int(indices[0]), int(indices[0]) + indices.size)
+    return indices
+
+
+@dataclass
+class _Batch:
+    """Groups evaluated by one leaf call: same space and same (shared-parameter) leaf.
+
+    Attributes:
+        space: Task-space key.
+        leaf: The leaf RMP.
+        groups: The groups, in their order.
+        rows: The instances of ``space`` of all the groups (a slice when contiguous).
+        goal_rows: Per instance, its goal's row in the goal matrix (``None``: no goals).
+    """
+
+    space: str
+    leaf: LeafRmp
+    groups: list[LeafGroup]
+    rows: slice | np.ndarray
+    goal_rows: np.ndarray | None = None
+
+
 class RmpLeafSystem(LeafSystem):
     """One kind of leaf RMP, vectorized over its instances: outputs their RMPs.
 
@@ -156,10 +205,15 @@ class RmpLeafSystem(LeafSystem):
         output_ports:
         - rmp
 
-    The output is a :class:`TaskSpaceRmp` with every group's instances stacked. A
-    group's coordinate is ``y − goal``: position goals are 3-vector inputs ``p_WT_*``,
-    pose goals abstract ``RigidTransform`` inputs ``X_WT_*`` (origin ``p_WT``, axis
-    ``R_WT e_i``).
+    The output is a :class:`TaskSpaceRmp` with every group's instances stacked in group
+    order. A group's coordinate is ``y − goal``: position goals are 3-vector inputs
+    ``p_WT_*``, pose goals abstract ``RigidTransform`` inputs ``X_WT_*`` (origin
+    ``p_WT``, axis ``R_WT e_i``).
+
+    Groups on the same space whose leaf is the same object with shared parameters
+    (``batch_size is None``, e.g. one attractor for both arms' targets) are evaluated
+    in one call of the leaf on their stacked instances; a leaf evaluates each instance
+    independently, so this gives the same RMPs with fewer calls.
 
     Args:
         kind: The kind's name (used in errors and the system name).
@@ -176,7 +230,9 @@ class RmpLeafSystem(LeafSystem):
         self.groups = groups
         self._spaces = self.DeclareAbstractInputPort("task_spaces", AbstractValue.Make({}))
         self._goals = {}
+        self._goal_is_pose = {}
         for name, goal_kind in (goal_ports or {}).items():
+            self._goal_is_pose[name] = goal_kind == "pose"
             if goal_kind == "position":
                 self._goals[name] = self.DeclareVectorInputPort(name, 3)
             elif goal_kind == "pose":
@@ -185,55 +241,141 @@ class RmpLeafSystem(LeafSystem):
                 )
             else:
                 raise ValueError(f"goal port {name!r}: kind must be 'position' or 'pose'")
+        self._batches = self._make_batches(groups)
+        # Rows of the stacked batch outputs in group order (None: already in order).
+        position = {id(g): i for i, g in enumerate(groups)}
+        order = np.argsort(
+            np.concatenate(
+                [[position[id(g)]] * len(g.indices) for b in self._batches for g in b.groups]
+            )
+            if groups
+            else np.zeros(0),
+            kind="stable",
+        )
+        self._order = None if np.array_equal(order, np.arange(order.size)) else order
+        self._same_dim = len({g.leaf.dim for g in groups}) <= 1
+        self._goal_ports, self._zero_goal = self._plan_goals(), np.zeros((1, 3))
         self.DeclareAbstractOutputPort("rmp", lambda: AbstractValue.Make(None), self._calc_rmp)
 
-    def _goal(self, context, group: LeafGroup, m: int) -> np.ndarray:
-        port = self._goals[group.goal_port]
-        value = port.Eval(context)
-        if isinstance(value, RigidTransform):
-            R, p = value.rotation().matrix(), value.translation()
-            goal = np.stack([p if axis < 0 else R[:, axis] for axis in group.goal_axes])
-        else:
-            goal = np.broadcast_to(np.asarray(value, dtype=float), (len(group.indices), m))
-        _raise_if_non_finite(self.kind, group.goal_port, goal=goal)
-        return goal
+    def _plan_goals(self) -> list[tuple[str, bool]]:
+        """Maps every goal to a row of the goal matrix, evaluated once per step.
+
+        The matrix stacks a zero row (for instances without a goal), then per goal port
+        in use its rows: ``[R_WT | p_WT]ᵀ`` for a pose (rows ``R_WT e_x, e_y, e_z, p_WT``)
+        or ``p_WTᵀ`` for a position. Returns the ports in use, ``(name, is_pose)``.
+        """
+        ports, offsets, next_row = [], {}, 1
+        for group in self.groups:
+            name = group.goal_port
+            if name is not None and name not in offsets:
+                is_pose = self._goal_is_pose[name]
+                ports.append((name, is_pose))
+                offsets[name] = next_row
+                next_row += 4 if is_pose else 1
+        for batch in self._batches:
+            if all(g.goal_port is None for g in batch.groups):
+                continue
+            rows = []
+            for group in batch.groups:
+                n = len(group.indices)
+                if group.goal_port is None:
+                    rows += [0] * n
+                elif self._goal_is_pose[group.goal_port]:  # the origin (-1) or an axis
+                    if len(group.goal_axes) != n:
+                        raise ValueError(
+                            f"group {group.name!r}: a pose goal needs one goal axis per instance"
+                        )
+                    start = offsets[group.goal_port]
+                    rows += [start + (3 if axis < 0 else axis) for axis in group.goal_axes]
+                else:
+                    rows += [offsets[group.goal_port]] * n
+            batch.goal_rows = np.array(rows, dtype=int)
+        return ports
+
+    def _goal_matrix(self, context) -> np.ndarray:
+        """The goal matrix (see :meth:`_plan_goals`); a non-finite goal names its port."""
+        values = []
+        for name, is_pose in self._goal_ports:
+            raw = self._goals[name].Eval(context)
+            if is_pose:
+                values.append(raw.GetAsMatrix34().T)
+            else:
+                values.append(np.asarray(raw, dtype=float).reshape(1, 3))
+        if not _all_finite(*values):
+            for (name, _), value in zip(self._goal_ports, values, strict=True):
+                _raise_if_non_finite(self.kind, name, goal=value)
+        return np.concatenate([self._zero_goal, *values])
+
+    @staticmethod
+    def _make_batches(groups: list[LeafGroup]) -> list[_Batch]:
+        batches: list[_Batch] = []
+        by_key: dict[tuple, _Batch] = {}
+        for group in groups:
+            shared = getattr(group.leaf, "batch_size", None) is None
+            key = (group.space, id(group.leaf)) if shared else (id(group),)
+            batch = by_key.get(key)
+            if batch is None:
+                batch = by_key[key] = _Batch(group.space, group.leaf, [], slice(0, 0))
+                batches.append(batch)
+            batch.groups.append(group)
+        for batch in batches:
+            batch.rows = _as_slice(np.concatenate([g.indices for g in batch.groups]))
+        return batches
 
     def _calc_rmp(self, context, output) -> None:
         spaces: dict[str, TaskSpaceBatch] = self._spaces.Eval(context)
-        parts = []
-        for group in self.groups:
-            space = spaces[group.space]
-            idx = group.indices
-            y, yd = space.y[idx], space.yd[idx]
-            if group.goal_port is not None:
-                y = y - self._goal(context, group, y.shape[1])
-            rmp: Rmp = group.leaf(y, yd)
-            _raise_if_non_finite(self.kind, "task_spaces", f=rmp.f, M=rmp.M)
-            parts.append((rmp, space.J[idx], space.Jdot_v[idx]))
-        output.set_value(self._stack(parts))
-
-    @staticmethod
-    def _stack(parts) -> TaskSpaceRmp:
+        goals = self._goal_matrix(context) if self._goal_ports else None
+        parts = []  # (f, M, J, Jdot_v) per batch
+        for batch in self._batches:
+            space = spaces[batch.space]
+            rows = batch.rows
+            y = space.y[rows]
+            if batch.goal_rows is not None:
+                y = y - goals[batch.goal_rows]
+            rmp: Rmp = batch.leaf(y, space.yd[rows])
+            parts.append((rmp.f, rmp.M, space.J[rows], space.Jdot_v[rows]))
+        if not self._same_dim:  # groups of different dimensions: keep them apart
+            output.set_value(self._split(parts))
+            return
         if len(parts) == 1:
-            rmp, J, b = parts[0]
-            return TaskSpaceRmp(rmp.f, rmp.M, J, b)
-        dims = {p[0].dim for p in parts}
-        if len(dims) != 1:  # groups of different dimensions: keep them apart
-            return [TaskSpaceRmp(r.f, r.M, J, b) for r, J, b in parts]
-        return TaskSpaceRmp(
-            np.concatenate([p[0].f for p in parts]),
-            np.concatenate([p[0].M for p in parts]),
-            np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]),
-        )
+            f, M, J, b = parts[0]
+        else:
+            f, M, J, b = (np.concatenate([p[i] for p in parts]) for i in range(4))
+        if self._order is not None:
+            f, M, J, b = f[self._order], M[self._order], J[self._order], b[self._order]
+        _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
+        output.set_value(TaskSpaceRmp(f, M, J, b))
+
+    def _split(self, parts) -> list[TaskSpaceRmp]:
+        """One :class:`TaskSpaceRmp` per group, in group order (mixed dimensions)."""
+        by_group = {}
+        for batch, (f, M, J, b) in zip(self._batches, parts, strict=True):
+            _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
+            start = 0
+            for group in batch.groups:
+                k = slice(start, start + len(group.indices))
+                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k])
+                start = k.stop
+        return [by_group[id(g)] for g in self.groups]
+
+
+def _pullback_terms(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(J, f − M J̇v, M J)`` of one leaf kind's RMPs, flattened to ``K·m`` rows."""
+    K, m, _ = rmp.J.shape
+    if m == 1:  # 1×1 metrics: the products M J̇v and M J are elementwise
+        M = rmp.M[:, :, 0]  # (K, 1)
+        g = rmp.f - M * rmp.Jdot_v
+        MJ = M[:, :, None] * rmp.J
+    else:
+        g = rmp.f - np.matmul(rmp.M, rmp.Jdot_v[:, :, None])[:, :, 0]
+        MJ = np.matmul(rmp.M, rmp.J)
+    return rmp.J.reshape(K * m, nv), g.reshape(K * m), MJ.reshape(K * m, nv)
 
 
 def pullback_to_root(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray]:
     """``Σ Jᵀ(f − M J̇v)`` and ``Σ JᵀMJ`` of one leaf kind's stacked RMPs (spec §1)."""
-    K, m, _ = rmp.J.shape
-    g = rmp.f - np.matmul(rmp.M, rmp.Jdot_v[:, :, None])[:, :, 0]
-    J_flat = rmp.J.reshape(K * m, nv)
-    return J_flat.T @ g.reshape(K * m), J_flat.T @ np.matmul(rmp.M, rmp.J).reshape(K * m, nv)
+    J_flat, g, MJ = _pullback_terms(rmp, nv)
+    return J_flat.T @ g, J_flat.T @ MJ
 
 
 class PullbackCombiner(LeafSystem):
@@ -295,13 +437,22 @@ class PullbackCombiner(LeafSystem):
 
     def _calc_root(self, context, cache_value) -> None:
         _raise_if_non_finite("PullbackCombiner", "state", state=self._state.Eval(context))
-        f, M = np.zeros(self.nv), np.zeros((self.nv, self.nv))
+        inputs, terms = [], []
         for kind, port in self._rmps.items():
             value = port.Eval(context)
             for rmp in value if isinstance(value, list) else [value]:
+                inputs.append((kind, rmp))
+                terms.append(_pullback_terms(rmp, self.nv))
+        # Σ_kinds Jᵀg and Σ_kinds JᵀMJ as one product each over all the kinds' rows.
+        J_all, g_all, MJ_all = (np.concatenate(parts) for parts in zip(*terms, strict=True))
+        f, M = J_all.T @ g_all, J_all.T @ MJ_all
+        # One check of the sums instead of one per input: a non-finite input makes them
+        # non-finite (NaN and inf propagate through the pullback); only then is the
+        # offending input looked for, to name its port.
+        if _all_finite(f, M):
+            qdd = _resolve_valid(f, M, self.rcond)  # (resolve without re-checking)
+        else:
+            for kind, rmp in inputs:
                 _raise_if_non_finite("PullbackCombiner", f"rmp_{kind}", f=rmp.f, M=rmp.M)
-                df, dM = pullback_to_root(rmp, self.nv)
-                f += df
-                M += dM
-        qdd = resolve(f, M, self.rcond)
+            qdd = resolve(f, M, self.rcond)  # finite inputs that overflowed: it raises
         cache_value.set_value(RootRmp(f, M, qdd))

@@ -82,11 +82,36 @@ def _tanh_ratio(u: np.ndarray) -> np.ndarray:
     """
     u = np.asarray(u)
     small = np.real(u) < _SERIES_BELOW
-    series = np.zeros_like(u)
-    for c in reversed(_TANH_RATIO_SERIES):
+    # Each branch is evaluated only if some entry takes it (the result is the same).
+    any_small = bool(small.any())
+    if any_small and bool(small.all()):
+        return _tanh_ratio_series(u)
+    z = np.sqrt(np.where(small, 1.0, u) if any_small else u)
+    ratio = np.tanh(z) / z
+    return np.where(small, _tanh_ratio_series(u), ratio) if any_small else ratio
+
+
+def _tanh_ratio_series(u: np.ndarray) -> np.ndarray:
+    """The Taylor series of :func:`_tanh_ratio` by Horner's rule (for ``u < 0.01``)."""
+    # Starting from the leading coefficient is the same arithmetic as starting from
+    # 0·u + c (a zero array), without allocating it.
+    coefficients = _TANH_RATIO_SERIES[::-1]
+    series = coefficients[0]
+    for c in coefficients[1:]:
         series = series * u + c
-    z = np.sqrt(np.where(small, 1.0, u))
-    return np.where(small, series, np.tanh(z) / z)
+    return series
+
+
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(m: int) -> np.ndarray:
+    """``I_m`` as a read-only ``(1, m, m)`` array, cached per ``m``."""
+    eye = _EYES.get(m)
+    if eye is None:
+        eye = _EYES[m] = np.eye(m)[None, :, :]
+        eye.flags.writeable = False
+    return eye
 
 
 def _log_cosh(z: np.ndarray) -> np.ndarray:
@@ -165,8 +190,15 @@ class _BatchedParameters:
             raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[name]}")
 
     def broadcast(self) -> dict[str, np.ndarray]:
-        """The parameters shaped to broadcast against ``(K, m)`` states: ``(K, 1)`` or ``()``."""
-        return {n: v[:, None] if v.ndim else v for n, v in self.values.items()}
+        """The parameters shaped to broadcast against ``(K, m)`` states: ``(K, 1)`` or ``()``.
+
+        Built once and cached (the parameters do not change after construction).
+        """
+        cached = self.__dict__.get("_broadcast")
+        if cached is None:
+            cached = {n: v[:, None] if v.ndim else v for n, v in self.values.items()}
+            self._broadcast = cached
+        return cached
 
     def instance(self, k: int) -> dict[str, float]:
         """The parameters of instance ``k`` as floats."""
@@ -308,28 +340,53 @@ class AttractorRmp(_RadialLeaf):
         cancels catastrophically once ``tanh`` saturates).
         """
         eta = p["eta"]
-        u = eta**2 * rho
-        T = _tanh_ratio(u)
+        k = self._constants(p)  # parameter expressions, computed once (same values)
+        T = _tanh_ratio(k["eta2"] * rho)
         S = eta * T  # tanh(η‖x‖)/‖x‖: ∇Φ̃ = S x (eq. 25)
-        beta = np.exp(-rho / (2.0 * p["sigma"] ** 2))
-        w = (p["w_u"] - p["w_l"]) * beta + p["w_l"]
-        dw = -(p["w_u"] - p["w_l"]) * beta / (2.0 * p["sigma"] ** 2)
+        beta = np.exp(-rho / k["two_sigma2"])
+        w = k["w_diff"] * beta + p["w_l"]
+        dw = k["neg_w_diff"] * beta / k["two_sigma2"]
         if self.metric_name == "uniform":  # eq. (27)
             zero = np.zeros_like(rho)
             return w, zero, zero, dw, zero, S
         # eq. (26): a = w(α + ε), b = w(1 − α) S² (∇Φ̃∇Φ̃ᵀ = S² xxᵀ), c = bρ = w(1 − α) t².
-        alpha = np.exp(-rho / (2.0 * p["sigma_alpha"] ** 2))
-        dalpha = -alpha / (2.0 * p["sigma_alpha"] ** 2)
-        e = np.exp(-2.0 * eta * np.sqrt(rho))
+        alpha = np.exp(-rho / k["two_sigma_alpha2"])
+        dalpha = -alpha / k["two_sigma_alpha2"]
+        e = np.exp(k["neg_two_eta"] * np.sqrt(rho))
         t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
         sech2 = 4.0 * e / (1.0 + e) ** 2
-        a = w * (alpha + p["epsilon"])
-        da = dw * (alpha + p["epsilon"]) + w * dalpha
-        b = w * (1.0 - alpha) * S * S
-        c = w * (1.0 - alpha) * t * t
+        alpha_eps = alpha + p["epsilon"]
+        one_alpha = 1.0 - alpha
+        a = w * alpha_eps
+        da = dw * alpha_eps + w * dalpha
+        w_one_alpha = w * one_alpha
+        b = w_one_alpha * S * S
+        c = w_one_alpha * t * t
         # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
-        dc = (dw * (1.0 - alpha) - w * dalpha) * t * t + w * (1.0 - alpha) * eta**2 * T * sech2
+        dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * k["eta2"] * T * sech2
         return a, b, c, da, dc, S
+
+    def _uniform_coefficients(self, rho, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(a, a′, S) = (w, w′, S)`` of :meth:`_coefficients` for ``M_uni`` (eq. 27)."""
+        k = self._constants(p)
+        S = p["eta"] * _tanh_ratio(k["eta2"] * rho)
+        beta = np.exp(-rho / k["two_sigma2"])
+        return k["w_diff"] * beta + p["w_l"], k["neg_w_diff"] * beta / k["two_sigma2"], S
+
+    def _constants(self, p: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Parameter expressions of :meth:`_coefficients`, cached for the cached ``p``."""
+        cached = self.__dict__.get("_constants_cache")
+        if cached is None or cached[0] is not p:
+            constants = {
+                "eta2": p["eta"] ** 2,
+                "two_sigma2": 2.0 * p["sigma"] ** 2,
+                "two_sigma_alpha2": 2.0 * p["sigma_alpha"] ** 2,
+                "w_diff": p["w_u"] - p["w_l"],
+                "neg_w_diff": -(p["w_u"] - p["w_l"]),
+                "neg_two_eta": -2.0 * p["eta"],
+            }
+            cached = self._constants_cache = (p, constants)
+        return cached[1]
 
     @staticmethod
     def _xi(
@@ -341,18 +398,20 @@ class AttractorRmp(_RadialLeaf):
         c: np.ndarray,
         da: np.ndarray,
         dc: np.ndarray,
+        pv: np.ndarray | None = None,
     ) -> np.ndarray:
         """``ξ_M = 2a′pẋ + (c′p²/ρ + b‖ẋ_⊥‖² − a′‖ẋ‖²) x`` (module doc, with ``c = bρ``).
 
         Equal to ``2a′pẋ + (b′p² + (b − a′)‖ẋ‖²)x``; ``ẋ_⊥ = ẋ − (p/ρ)x`` is formed
         explicitly so nothing cancels when ``ẋ`` is radial. Zero at ``x = 0``.
         """
-        pv = np.sum(x * xd, axis=1, keepdims=True)  # p = xᵀẋ
-        v2 = np.sum(xd * xd, axis=1, keepdims=True)  # ‖ẋ‖²
+        if pv is None:
+            pv = (x * xd).sum(axis=1, keepdims=True)  # p = xᵀẋ
+        v2 = (xd * xd).sum(axis=1, keepdims=True)  # ‖ẋ‖²
         nonzero = rho > 0.0
         safe_rho = np.where(nonzero, rho, 1.0)
         xd_perp = xd - (pv / safe_rho) * x
-        perp2 = np.sum(xd_perp * xd_perp, axis=1, keepdims=True)
+        perp2 = (xd_perp * xd_perp).sum(axis=1, keepdims=True)
         radial2 = np.where(nonzero, pv * pv / safe_rho, 0.0)  # (x̂ᵀẋ)²
         return 2.0 * da * pv * xd + (dc * radial2 + b * perp2 - da * v2) * x
 
@@ -369,21 +428,33 @@ class AttractorRmp(_RadialLeaf):
             ValueError: on non-finite input or wrong shapes.
         """
         x, xd, p = self._check_state(x, xd)
-        rho = np.sum(x * x, axis=1, keepdims=True)  # (K, 1)
-        pv = np.sum(x * xd, axis=1, keepdims=True)  # p = xᵀẋ
+        rho = (x * x).sum(axis=1, keepdims=True)  # (K, 1)
+        pv = (x * xd).sum(axis=1, keepdims=True)  # p = xᵀẋ
+        if self.metric_name == "uniform":
+            return self._call_uniform(x, xd, rho, pv, p)
         a, b, c, da, dc, S = self._coefficients(rho, p)
         M = self._assemble(x, a, b)  # eq. (26) or (27)
         M_grad = (a + c) * S * x  # M∇Φ̃ = (a + bρ)∇Φ̃: radial, a gradient (Lemma 6)
         M_xd = a * xd + b * pv * x  # B̃ = γ_d I ⇒ Bẋ = γ_d Mẋ
-        xi = self._xi(x, xd, rho, a, b, c, da, dc)  # ξ_M (module doc)
+        xi = self._xi(x, xd, rho, a, b, c, da, dc, pv)  # ξ_M (module doc)
         f = -p["gain"] * M_grad - p["damping"] * M_xd - xi
-        return Rmp(f, M)
+        return Rmp._trusted(f, M)  # (K, dim) and (K, dim, dim) float arrays
+
+    def _call_uniform(self, x, xd, rho, pv, p) -> Rmp:
+        """:meth:`__call__` for ``M_uni = wI`` (eq. 27): ``b = c = c′ = 0``, so the terms
+        they multiply are left out (the same values, fewer operations): ``M = wI``,
+        ``M∇Φ̃ = wSx``, ``Mẋ = wẋ``, ``ξ_M = 2w′pẋ − w′‖ẋ‖²x``."""
+        a, da, S = self._uniform_coefficients(rho, p)
+        M = a[:, :, None] * _eye(x.shape[1])
+        v2 = (xd * xd).sum(axis=1, keepdims=True)  # ‖ẋ‖²
+        xi = 2.0 * da * pv * xd + -(da * v2) * x
+        f = -p["gain"] * (a * S * x) - p["damping"] * (a * xd) - xi
+        return Rmp._trusted(f, M)
 
     @staticmethod
     def _assemble(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """``a I + b x xᵀ`` of shape ``(K, m, m)``."""
-        eye = np.eye(x.shape[1])[None, :, :]
-        return a[:, :, None] * eye + b[:, :, None] * (x[:, :, None] * x[:, None, :])
+        return a[:, :, None] * _eye(x.shape[1]) + b[:, :, None] * (x[:, :, None] * x[:, None, :])
 
     def metric(self, x: np.ndarray) -> np.ndarray:
         """The metrics ``M(x)`` (eq. 26 or 27), shape ``(K, dim, dim)``.

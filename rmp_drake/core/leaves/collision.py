@@ -123,14 +123,23 @@ class _SeparableDistanceRmp(LeafRmp):
         s, sd = x[:, 0], xd[:, 0]
         inside = s < p["s_min"]
         s_c = np.where(inside, p["s_min"], s)
-        w = self._weight(s_c, p)
-        dw = np.where(inside, 0.0, self._weight_slope(s_c, p))  # frozen metric below s_min
-        u, du = self._gate(sd, p), self._gate_slope(sd, p)
+        w, dw, u, du, dPhi = self._terms(s_c, sd, p)
+        dw = np.where(inside, 0.0, dw)  # frozen metric below s_min
         g = w * u
         Xi = 0.5 * w * sd * du  # eq. 12: Ξ = ½ w ṡ u′ ≥ 0
         xi = 0.5 * u * dw * sd**2  # eq. 16: ξ = ½ u w′ ṡ²
-        f = -self._potential_slope(s_c, p) - p["eta"] * g * sd - xi
-        return Rmp(f[:, None], (g + Xi)[:, None, None])
+        f = -dPhi - p["eta"] * g * sd - xi
+        return Rmp._trusted(f[:, None], (g + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
+
+    def _terms(self, s, sd, p):
+        """``(w, w′, u, u′, ∂ₛΦ)`` at real ``s ≥ s_min`` and ``ṡ`` (a subclass may fuse them)."""
+        return (
+            self._weight(s, p),
+            self._weight_slope(s, p),
+            self._gate(sd, p),
+            self._gate_slope(sd, p),
+            self._potential_slope(s, p),
+        )
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """The Lyapunov function ``V = ½ g(s, ṡ) ṡ² + Φ(s)`` (Proposition 1), shape ``(K,)``.
@@ -229,6 +238,32 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
 
     def _weight(self, s, p):
         return _positive_part(p["r_w"] - s) ** 2 / s  # eq. 17
+
+    def _terms(self, s, sd, p):
+        # The hooks' expressions below for real inputs, with their shared terms formed
+        # once (r_w − s and its positive part, ṡ², ṡ²/(2σ²)): the same operations.
+        r_w = p["r_w"]
+        k = self._constants(p)
+        d = r_w - s
+        d_pos = np.where(d > 0, d, 0.0)
+        w = d_pos**2 / s
+        dw = np.where(s < r_w, -d * (r_w + s) / s**2, 0.0)
+        arg = -(sd**2) / k["two_sigma2"]
+        u = np.where(sd < 0, -np.expm1(arg), 0.0)
+        du = np.where(sd < 0, sd / k["sigma2"] * np.exp(arg), 0.0)
+        dPhi = k["neg_alpha"] * d_pos**3 / (r_w * s)
+        return w, dw, u, du, dPhi
+
+    def _constants(self, p) -> dict[str, np.ndarray]:
+        """Parameter expressions of :meth:`_terms`, computed once (parameters are fixed)."""
+        cached = self.__dict__.get("_constants_cache")
+        if cached is None:
+            cached = self._constants_cache = {
+                "sigma2": p["sigma"] ** 2,
+                "two_sigma2": 2.0 * p["sigma"] ** 2,
+                "neg_alpha": -p["alpha"],
+            }
+        return cached
 
     def _weight_slope(self, s, p):
         # w′ = 1 − r_w²/s² (eq. 17), factored so that it keeps its digits near r_w.

@@ -165,28 +165,54 @@ class JointLimitRmp(LeafRmp):
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
         p = self._params
+        k = self._constants()  # parameter expressions, computed once (same values)
         q, qd = x[:, 0], xd[:, 0]
-        lam, eps, sigma2, span = p["lam"], p["eps"], p["sigma"] ** 2, p["upper"] - p["lower"]
-        s = _unit_interval(q, p["lower"], p["upper"])
-        ds_dq = np.where((q < p["lower"]) | (q > p["upper"]), 0.0, 1.0 / span)
-        e_u, e_l = _gates(qd, p["sigma"])
-        b = _b(s, e_u, e_l)  # eq. 33
-        a = ((1.0 + eps) / (b + eps)) ** 2
-        da_db = -2.0 * a / (b + eps)
-        # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
+        lam, eps = p["lam"], p["eps"]
+        # _unit_interval, _gates and _b inlined (the same operations, shared terms once).
+        s = (q - p["lower"]) / k["span"]
+        s = np.where(s < 0, 0.0, np.where(s > 1, 1.0, s))
+        ds_dq = np.where((q < p["lower"]) | (q > p["upper"]), 0.0, k["inv_span"])
+        up, down = np.where(qd > 0, qd, 0.0), np.where(qd < 0, qd, 0.0)
+        e_u = np.exp(-(up**2) / k["two_sigma2"])
+        e_l = np.exp(-(down**2) / k["two_sigma2"])
+        one_s = 1.0 - s
         c = 1.0 - 2.0 * s
-        de_u = np.where(qd > 0, -qd / sigma2 * e_u, 0.0)
-        de_l = np.where(qd < 0, -qd / sigma2 * e_l, 0.0)
-        db_dqd = c**2 * (s * de_u + (1.0 - s) * de_l)  # q̇ ∂b/∂q̇ ≤ 0
-        db_ds = 4.0 * c * (1.0 - s * e_u - (1.0 - s) * e_l) + c**2 * (e_u - e_l)
-        Xi = 0.5 * lam * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
-        xi = 0.5 * lam * qd**2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
+        c2 = c**2
+        b = 4.0 * s * one_s + c2 * (s * e_u + one_s * e_l)  # eq. 33
+        b_eps = b + eps
+        a = (k["one_eps"] / b_eps) ** 2
+        da_db = -2.0 * a / b_eps
+        # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
+        neg_qd_s2 = -qd / k["sigma2"]
+        de_u = np.where(qd > 0, neg_qd_s2 * e_u, 0.0)
+        de_l = np.where(qd < 0, neg_qd_s2 * e_l, 0.0)
+        db_dqd = c2 * (s * de_u + one_s * de_l)  # q̇ ∂b/∂q̇ ≤ 0
+        db_ds = 4.0 * c * (1.0 - s * e_u - one_s * e_l) + c2 * (e_u - e_l)
+        Xi = k["half_lam"] * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
+        xi = k["half_lam"] * qd**2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
         A = lam * a
         if self.literal_eq39:
             f = A * (p["eta_p"] * (p["q0"] - q) - p["eta_d"] * qd) - xi  # eq. 39 · A
         else:
-            f = lam * p["eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
-        return Rmp(f[:, None], (A + Xi)[:, None, None])
+            f = k["lam_eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
+        return Rmp._trusted(f[:, None], (A + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
+
+    def _constants(self) -> dict[str, np.ndarray]:
+        """Parameter expressions of :meth:`__call__`, computed once (parameters are fixed)."""
+        cached = self.__dict__.get("_constants_cache")
+        if cached is None:
+            p = self._params
+            span = p["upper"] - p["lower"]
+            cached = self._constants_cache = {
+                "span": span,
+                "inv_span": 1.0 / span,
+                "sigma2": p["sigma"] ** 2,
+                "two_sigma2": 2.0 * p["sigma"] ** 2,
+                "one_eps": 1.0 + p["eps"],
+                "half_lam": 0.5 * p["lam"],
+                "lam_eta_p": p["lam"] * p["eta_p"],
+            }
+        return cached
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``V = ½ A(q, q̇) q̇² + ½ λ η_p (q − q₀)²`` (Proposition 1), shape ``(K,)``.
