@@ -24,7 +24,14 @@ from rmp_drake.core.task_map import (
     TaskMap,
     TaskMapValue,
 )
-from rmp_drake.core.tree import LeafPolicy, RmpNode, RmpRoot, RootSolution, pullback
+from rmp_drake.core.tree import (
+    LeafPolicy,
+    RmpNode,
+    RmpRoot,
+    RootSolution,
+    pullback,
+    pullback_terms,
+)
 
 __all__ = [
     "RESOLVE_RCOND",
@@ -50,6 +57,7 @@ __all__ = [
     "lyapunov",
     "potential_gradient",
     "pullback",
+    "pullback_terms",
     "resolve",
     "structured_curvature",
 ]

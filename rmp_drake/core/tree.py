@@ -26,6 +26,27 @@ from rmp_drake.core.task_map import TaskMap, TaskMapValue
 LeafPolicy = Callable[[np.ndarray, np.ndarray], Rmp]
 
 
+def pullback_terms(
+    f: np.ndarray, M: np.ndarray, J: np.ndarray, Jdot_xdot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The per-instance pullback terms ``g = f − M J̇ẋ`` and ``M J`` (spec §1).
+
+    Args:
+        f: Child forces, ``(K, m)``.
+        M: Child metrics, ``(K, m, m)``.
+        J: Map Jacobians, ``(K, m, n)``.
+        Jdot_xdot: Map velocity products ``J̇ẋ``, ``(K, m)``.
+
+    Returns:
+        ``g`` of shape ``(K, m)`` and ``M J`` of shape ``(K, m, n)``; the pullback is
+        ``Σ Jᵀg`` and ``Σ JᵀMJ``.
+    """
+    if M.shape[1] == 1:  # 1-D spaces: the products with M are elementwise
+        M1 = M[:, :, 0]
+        return f - M1 * Jdot_xdot, M1[:, :, None] * J
+    return f - np.matmul(M, Jdot_xdot[:, :, None])[:, :, 0], np.matmul(M, J)
+
+
 def pullback(rmp: Rmp, value: TaskMapValue, parent_batch_size: int) -> Rmp:
     """Pulls child RMPs back through their task map (spec §1).
 
@@ -46,8 +67,7 @@ def pullback(rmp: Rmp, value: TaskMapValue, parent_batch_size: int) -> Rmp:
     K, m, n = J.shape
     if rmp.f.shape != (K, m):
         raise ValueError(f"pullback: RMP shape {rmp.f.shape} does not match map {(K, m)}")
-    g = rmp.f - np.matmul(rmp.M, value.Jdot_xdot[:, :, None])[:, :, 0]
-    MJ = np.matmul(rmp.M, J)  # (K, m, n)
+    g, MJ = pullback_terms(rmp.f, rmp.M, J, value.Jdot_xdot)
     if parent_batch_size == 1:
         J_flat = J.reshape(K * m, n)
         # One matmul does Σ_k J_kᵀ (M_k J_k): the batched node's whole pullback.

@@ -31,6 +31,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, _resolve_valid, resolve
+from rmp_drake.core.tree import pullback_terms
 from rmp_drake.drake.kinematics import PlantTaskMaps, TaskSpaceBatch
 
 
@@ -362,20 +363,8 @@ class RmpLeafSystem(LeafSystem):
 def _pullback_terms(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(J, f − M J̇v, M J)`` of one leaf kind's RMPs, flattened to ``K·m`` rows."""
     K, m, _ = rmp.J.shape
-    if m == 1:  # 1×1 metrics: the products M J̇v and M J are elementwise
-        M = rmp.M[:, :, 0]  # (K, 1)
-        g = rmp.f - M * rmp.Jdot_v
-        MJ = M[:, :, None] * rmp.J
-    else:
-        g = rmp.f - np.matmul(rmp.M, rmp.Jdot_v[:, :, None])[:, :, 0]
-        MJ = np.matmul(rmp.M, rmp.J)
+    g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
     return rmp.J.reshape(K * m, nv), g.reshape(K * m), MJ.reshape(K * m, nv)
-
-
-def pullback_to_root(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray]:
-    """``Σ Jᵀ(f − M J̇v)`` and ``Σ JᵀMJ`` of one leaf kind's stacked RMPs (spec §1)."""
-    J_flat, g, MJ = _pullback_terms(rmp, nv)
-    return J_flat.T @ g, J_flat.T @ MJ
 
 
 class PullbackCombiner(LeafSystem):
