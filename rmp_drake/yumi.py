@@ -57,6 +57,7 @@ __all__ = [
     "YumiScene",
     "add_scene",
     "add_yumi",
+    "add_yumi_with_scene",
     "arm_body_names",
     "arm_joint_names",
     "arm_position_indices",
@@ -384,6 +385,33 @@ class YumiScene:
     scene_graph: SceneGraph
     model: ModelInstanceIndex
     obstacle_ids: dict[str, GeometryId]
+
+
+def add_yumi_with_scene(
+    builder: DiagramBuilder, scenario: Scenario, *, plant_in_diagram: bool = True
+) -> tuple[MultibodyPlant, SceneGraph]:
+    """Adds the YuMi and a scenario's scene to ``builder``; returns the finalized plant.
+
+    The plant is continuous (time step 0) with default positions ``scenario.q0``.
+
+    Args:
+        builder: The diagram builder.
+        scenario: The scene (table, cylinders) and posture.
+        plant_in_diagram: ``False`` keeps the plant out of the diagram, only its geometry
+            source in the diagram's SceneGraph (for the kinematic drive, where the plant
+            supplies kinematics and geometry but has no dynamics to simulate).
+    """
+    if plant_in_diagram:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    else:
+        plant = MultibodyPlant(0.0)
+        scene_graph = builder.AddSystem(SceneGraph())
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+    model = add_yumi(plant)
+    add_scene(plant, scenario)
+    plant.Finalize()
+    plant.SetDefaultPositions(model, np.asarray(scenario.q0, dtype=float))
+    return plant, scene_graph
 
 
 def build_yumi_scene(scenario: Scenario | None = None, time_step: float = 0.0) -> YumiScene:

@@ -37,14 +37,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
 from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_scene, add_yumi
+from rmp_drake.yumi import add_yumi_with_scene
 
 DEMO = Path(__file__).resolve().parent / "scenarios" / "demo.yaml"
 #: Orientation given to a scenario target that has none, so both arms get pose targets.
@@ -60,12 +58,7 @@ def build_controller():
     """
     scenario = load_scenario(DEMO)
     builder = DiagramBuilder()
-    plant = MultibodyPlant(0.0)
-    scene_graph = builder.AddSystem(SceneGraph())
-    plant.RegisterAsSourceForSceneGraph(scene_graph)
-    add_yumi(plant)
-    add_scene(plant, scenario)
-    plant.Finalize()
+    plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
     targets = [
         t if t.rpy_WT else dataclasses.replace(t, rpy_WT=list(DEFAULT_RPY))
         for t in targets_by_phase(scenario)[0]

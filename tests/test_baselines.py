@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pydrake.geometry import Cylinder, SceneGraph
+from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake.apps.baselines import KINDS, SCALINGS, PotentialFieldObstacleRmp, build_baseline
 from rmp_drake.apps.yumi_demo import run_scenario, target_pose
 from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_scene, add_yumi
+from rmp_drake.yumi import add_yumi_with_scene
 
 SCENARIO = "sims/scenarios/demo.yaml"
 
@@ -68,13 +67,7 @@ def test_pf_obstacle_bad_parameters(kwargs, name):
 @pytest.fixture(scope="module")
 def yumi():
     scenario = load_scenario(SCENARIO)
-    builder = DiagramBuilder()
-    plant = MultibodyPlant(0.0)
-    scene_graph = builder.AddSystem(SceneGraph())
-    plant.RegisterAsSourceForSceneGraph(scene_graph)
-    add_yumi(plant)
-    add_scene(plant, scenario)
-    plant.Finalize()
+    plant, scene_graph = add_yumi_with_scene(DiagramBuilder(), scenario, plant_in_diagram=False)
     return scenario, plant, scene_graph
 
 

@@ -23,14 +23,20 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, yumi_control_points
+from rmp_drake.apps.yumi_rmpflow import (
+    YumiRmpParams,
+    add_joint_space_leaves,
+    add_tcp_targets,
+    check_one_target_per_arm,
+    yumi_control_points,
+)
 from rmp_drake.core.leaves.attractor import OriginalAttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.obstacle_distance import from_drake_shape
 from rmp_drake.scenario import Target
-from rmp_drake.yumi import OBSTACLE_PREFIX, tcp_frame_name
+from rmp_drake.yumi import OBSTACLE_PREFIX
 
 #: (obstacle metric scale, C-space posture metric scale) per scaling name (spec §6).
 SCALINGS: dict[str, tuple[float, float]] = {
@@ -161,6 +167,7 @@ def build_baseline(
         raise ValueError(f"unknown baseline kind {kind!r}; valid: {list(KINDS)}")
     if scaling not in SCALINGS:
         raise ValueError(f"unknown scaling {scaling!r}; valid: {list(SCALINGS)}")
+    check_one_target_per_arm(targets)
     p = params or YumiRmpParams()
     obstacle_scale, posture_scale = SCALINGS[scaling]
     metric = "constant" if kind == "pf_basic" else "uniform"
@@ -185,12 +192,7 @@ def build_baseline(
         w_l=1.0,
         sigma=0.5,
     )
-    for target in targets:
-        frame = tcp_frame_name(target.arm)
-        if target.rpy_WT:
-            rmp.add_pose_target(target.arm, frame, ("x", "z"), leaf=attractor, axis_leaf=axis)
-        else:
-            rmp.add_position_target(target.arm, frame, leaf=attractor)
+    add_tcp_targets(rmp, targets, attractor, axis)
     points = yumi_control_points()
     rmp.add_control_points(points)
     obstacle_leaf = PotentialFieldObstacleRmp(
@@ -203,12 +205,5 @@ def build_baseline(
         nonlinear=kind == "pf_nonlinear",
     )
     rmp.add_leaf("pf_obstacles", "point", np.arange(len(points)), obstacle_leaf)
-    rmp.add_joint_limits(sigma=p.joint_limit_sigma, lam=p.joint_limit_lam)
-    rmp.add_posture(
-        np.asarray(q0, dtype=float),
-        gamma_p=p.posture_gain,
-        gamma_d=p.posture_damping,
-        lam=posture_scale * p.posture_lam,
-    )
-    rmp.add_damping(p.damping_gamma, p.damping_weight)
+    add_joint_space_leaves(rmp, p, q0, posture_scale)
     return rmp, rmp.build(builder)

@@ -17,9 +17,8 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Cylinder as DrakeCylinder
-from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, Rgba, SceneGraph, Sphere
+from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
@@ -29,12 +28,7 @@ from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.drive import add_kinematic_drive
 from rmp_drake.scenario import Scenario, Target, load_scenario, targets_by_phase
-from rmp_drake.yumi import (
-    OBSTACLE_PREFIX,
-    add_scene,
-    add_yumi,
-    tcp_frame_name,
-)
+from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene, tcp_frame_name
 
 #: Reach tolerances of the report (and the acceptance of the demo).
 POSITION_TOLERANCE = 0.01  # m
@@ -129,19 +123,7 @@ def target_pose(target: Target) -> RigidTransform:
 
 
 def _plant_and_scene(builder: DiagramBuilder, scenario: Scenario, in_diagram: bool = True):
-    """The YuMi and the scene; with ``in_diagram=False`` the plant stays out of the diagram
-    (kinematic drive: only its geometry source and kinematics are used)."""
-    if in_diagram:
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    else:
-        plant = MultibodyPlant(0.0)
-        scene_graph = builder.AddSystem(SceneGraph())
-        plant.RegisterAsSourceForSceneGraph(scene_graph)
-    model = add_yumi(plant)
-    add_scene(plant, scenario)
-    plant.Finalize()
-    plant.SetDefaultPositions(model, np.asarray(scenario.q0, dtype=float))
-    return plant, scene_graph
+    return add_yumi_with_scene(builder, scenario, plant_in_diagram=in_diagram)
 
 
 def _simulate_phase(scenario, targets, x0, t0, params, progress):

@@ -18,6 +18,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
+from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.kinematics import ControlPoint
@@ -80,6 +81,40 @@ def yumi_control_points() -> list[ControlPoint]:
     ]
 
 
+def check_one_target_per_arm(targets: list[Target]) -> None:
+    """Raises ``ValueError`` if an arm has two targets (one per arm at a time)."""
+    arms = [t.arm for t in targets]
+    if len(set(arms)) != len(arms):
+        raise ValueError(f"at most one target per arm at a time; got arms {arms}")
+
+
+def add_tcp_targets(
+    rmp: RmpFlowBuilder, targets: list[Target], attractor: LeafRmp, axis: LeafRmp
+) -> None:
+    """Adds each target on its arm's TCP: a pose target (origin + x, z axes) when it has
+    ``rpy_WT``, else a position target; goal inputs ``X_WT_<arm>`` / ``p_WT_<arm>``."""
+    for target in targets:
+        frame = tcp_frame_name(target.arm)
+        if target.rpy_WT:
+            rmp.add_pose_target(target.arm, frame, ("x", "z"), leaf=attractor, axis_leaf=axis)
+        else:
+            rmp.add_position_target(target.arm, frame, leaf=attractor)
+
+
+def add_joint_space_leaves(
+    rmp: RmpFlowBuilder, p: YumiRmpParams, q0: np.ndarray, posture_scale: float = 1.0
+) -> None:
+    """Adds joint limits, the C-space posture (metric ``posture_scale · λ_C``) and damping."""
+    rmp.add_joint_limits(sigma=p.joint_limit_sigma, lam=p.joint_limit_lam)
+    rmp.add_posture(
+        np.asarray(q0, dtype=float),
+        gamma_p=p.posture_gain,
+        gamma_d=p.posture_damping,
+        lam=posture_scale * p.posture_lam,
+    )
+    rmp.add_damping(p.damping_gamma, p.damping_weight)
+
+
 def build_yumi_rmpflow(
     plant: MultibodyPlant,
     scene_graph: SceneGraph,
@@ -106,9 +141,7 @@ def build_yumi_rmpflow(
         ValueError: if an arm has two targets.
     """
     p = params or YumiRmpParams()
-    arms = [t.arm for t in targets]
-    if len(set(arms)) != len(arms):
-        raise ValueError(f"at most one target per arm at a time; got arms {arms}")
+    check_one_target_per_arm(targets)
     rmp = RmpFlowBuilder(plant)
     attractor = AttractorRmp(
         3,
@@ -121,23 +154,11 @@ def build_yumi_rmpflow(
         sigma_alpha=p.attractor_sigma,
     )
     axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
-    for target in targets:
-        frame = tcp_frame_name(target.arm)
-        if target.rpy_WT:
-            rmp.add_pose_target(target.arm, frame, ("x", "z"), leaf=attractor, axis_leaf=axis)
-        else:
-            rmp.add_position_target(target.arm, frame, leaf=attractor)
+    add_tcp_targets(rmp, targets, attractor, axis)
     collision = CollisionAvoidanceRmp(
         r_w=p.collision_r_w, sigma=p.collision_sigma, alpha=p.collision_alpha, eta=p.collision_eta
     )
     rmp.add_control_points(yumi_control_points(), leaf=collision)
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
-    rmp.add_joint_limits(sigma=p.joint_limit_sigma, lam=p.joint_limit_lam)
-    rmp.add_posture(
-        np.asarray(q0, dtype=float),
-        gamma_p=p.posture_gain,
-        gamma_d=p.posture_damping,
-        lam=p.posture_lam,
-    )
-    rmp.add_damping(p.damping_gamma, p.damping_weight)
+    add_joint_space_leaves(rmp, p, q0)
     return rmp, rmp.build(builder)
