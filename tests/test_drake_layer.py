@@ -28,15 +28,15 @@ def random_state(scale=0.8):
 
 
 def registered_maps(plant, scene_graph):
-    maps = PlantTaskMaps(plant)
+    """Task maps of every kind, registered through the builder (obstacles from SceneGraph)."""
+    rmp = RmpFlowBuilder(plant)
+    maps = rmp.task_maps
     maps.add_frame_origin("arm_tool")
     maps.add_frame_origin("arm_link3")
     for axis in "xyz":
         maps.add_frame_axis("arm_tool", axis)
     maps.add_control_points(arm_control_points())
-    builder = RmpFlowBuilder(plant)
-    builder.task_maps = maps
-    builder.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
     maps.add_joints()
     return maps
 

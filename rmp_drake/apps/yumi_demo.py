@@ -122,14 +122,10 @@ def target_pose(target: Target) -> RigidTransform:
     return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
 
 
-def _plant_and_scene(builder: DiagramBuilder, scenario: Scenario, in_diagram: bool = True):
-    return add_yumi_with_scene(builder, scenario, plant_in_diagram=in_diagram)
-
-
 def _simulate_phase(scenario, targets, x0, t0, params, progress):
     """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states)."""
     builder = DiagramBuilder()
-    plant, scene_graph = _plant_and_scene(builder, scenario, in_diagram=False)
+    plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
     if kind == "rmpflow":
@@ -201,7 +197,7 @@ class _Checker:
 
     def __init__(self, scenario: Scenario) -> None:
         builder = DiagramBuilder()
-        self.plant, self.scene_graph = _plant_and_scene(builder, scenario)
+        self.plant, self.scene_graph = add_yumi_with_scene(builder, scenario)
         self.diagram = builder.Build()
         self.context = self.diagram.CreateDefaultContext()
         self.plant_context = self.plant.GetMyContextFromRoot(self.context)
@@ -327,7 +323,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     meshcat = meshcat or Meshcat(MeshcatParams(host="localhost"))
     frame_camera(meshcat)
     builder = DiagramBuilder()
-    plant, scene_graph = _plant_and_scene(builder, scenario)
+    plant, scene_graph = add_yumi_with_scene(builder, scenario)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
