@@ -31,6 +31,7 @@ from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
+from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.rmp import RESOLVE_RCOND
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
 from rmp_drake.drake.systems import LeafGroup, PullbackCombiner, RmpKinematics, RmpLeafSystem
@@ -223,6 +224,31 @@ class RmpFlowBuilder:
         indices = np.arange(start, start + len(names))
         leaf = JointLimitRmp(lower, upper, **params)
         self._add_group("joint_limits", LeafGroup("joint_limits", "joint", indices, leaf), {})
+
+    def add_velocity_limits(self, joints: list[str] | None = None, **params) -> None:
+        """Adds the joint-velocity-limit RMP (docs/math.md §5.7), limits read from the plant.
+
+        Args:
+            joints: 1-DOF joint names (default: all).
+            **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``lam``, ``damping``).
+
+        Raises:
+            ValueError: for unknown joints or joints without a finite, positive speed limit.
+        """
+        start = len(self.task_maps.joints)
+        names = self.task_maps.add_joints(joints)
+        velocity_indices = [i for _, i in self.task_maps.joints[start:]]
+        limits = np.minimum(
+            self.plant.GetVelocityUpperLimits()[velocity_indices],
+            -self.plant.GetVelocityLowerLimits()[velocity_indices],
+        )
+        bad = [n for n, v in zip(names, limits, strict=True) if not (np.isfinite(v) and v > 0)]
+        if bad:
+            del self.task_maps.joints[start:]
+            raise ValueError(f"joints without a finite, positive velocity limit: {bad}")
+        indices = np.arange(start, start + len(names))
+        leaf = VelocityLimitRmp(limits, **params)
+        self._add_group("velocity_limits", LeafGroup("velocity_limits", "joint", indices, leaf), {})
 
     def add_posture(self, q0: np.ndarray, leaf: LeafRmp | None = None, **params) -> None:
         """Adds the C-space posture RMP pulling toward ``q0`` (spec §5.5).

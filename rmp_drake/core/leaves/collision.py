@@ -56,6 +56,26 @@ def _clamp_below(s: np.ndarray, s_min: np.ndarray) -> np.ndarray:
     return np.where(np.real(s) < s_min, s_min, s)
 
 
+def log_series_tail(y: np.ndarray, neg_log_1my: np.ndarray | None = None) -> np.ndarray:
+    """``T(y) = −ln(1 − y) − y − y²/2 − y³/3 = Σ_{n≥4} yⁿ/n`` for ``0 ≤ y < 1``, complex-safe.
+
+    The closed form loses digits to cancellation for small ``y``; the series (Horner,
+    26 terms, truncation < 1e-16 relative for ``y < ¼``) does not.
+
+    Args:
+        y: The argument.
+        neg_log_1my: ``−ln(1 − y)`` when the caller has it more accurately than
+            ``−log1p(−y)`` (e.g. ``ln(r_w/s)`` as ``s → 0``).
+    """
+    series = 1.0 / 29.0
+    for n in range(28, 3, -1):
+        series = series * y + 1.0 / n
+    if neg_log_1my is None:
+        neg_log_1my = -np.log(1.0 - y) if np.iscomplexobj(y) else -np.log1p(-y)
+    closed = neg_log_1my - y - y**2 / 2.0 - y**3 / 3.0
+    return np.where(np.real(y) < 0.25, y**4 * series, closed)
+
+
 class _SeparableDistanceRmp(LeafRmp):
     """Shared evaluation of a 1-D GDS ``g = w(s) u(ṡ)``, ``B = η g``, ``Φ(s)``.
 
@@ -285,15 +305,8 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
         r_w = p["r_w"]
         s_r = np.where(np.real(s) < r_w, s, r_w)
         y = 1.0 - s_r / r_w  # y ∈ [0, 1): 0 at and beyond r_w
-        # T(y) = Σ_{n≥4} yⁿ/n: the closed form loses digits to cancellation for small y,
-        # the series (Horner, 26 terms, truncation < 1e-16 relative for y < ¼) does not.
-        series = 1.0 / 29.0
-        for n in range(28, 3, -1):
-            series = series * y + 1.0 / n
         # −ln(1 − y) = ln(r_w/s): taken from s itself, which keeps its digits as s → 0.
-        closed = np.log(r_w / s_r) - y - y**2 / 2.0 - y**3 / 3.0
-        T = np.where(np.real(y) < 0.25, y**4 * series, closed)
-        return p["alpha"] * r_w**2 * T
+        return p["alpha"] * r_w**2 * log_series_tail(y, np.log(r_w / s_r))
 
 
 class CollisionBarrierRmp(_SeparableDistanceRmp):

@@ -39,6 +39,22 @@ the damping and curvature terms are eq. 39's. Eq. 39 adds the force
 joint moves from the centre side toward a limit, so eq. 39 can raise
 ``V = ½ A q̇² + Φ``; the GDS form has ``V̇ = −B q̇² ≤ 0`` (Proposition 1).
 ``literal_eq39=True`` gives eq. 39's force (then :meth:`JointLimitRmp.gds` raises).
+
+Position barrier (docs/math.md §5.4). Eq. 33's metric is 1 at rest wherever the joint
+is, so the leaf above resists only *motion* toward a limit: a static pull (an attractor
+whose target needs the joint past its limit) creeps through it. The default leaf adds a
+velocity-free barrier on the distances ``d_l = q − l_l``, ``d_u = l_u − q`` with the
+ramps ``c_l = (1 − d_l/ℓ_b)₊``, ``c_u = (1 − d_u/ℓ_b)₊`` (non-zero only within ``ℓ_b`` of
+a limit, growing past it):
+
+    Φ_b = F_b ℓ_b (c_l³ + c_u³)/3       (force  F_b (c_l² − c_u²), toward the inside)
+    G_b = μ_b (c_l² + c_u²)             (ξ_b = ½ G_b′ q̇²,  Ξ_b = 0)
+    B_b = η_d G_b
+
+so the GDS is ``(λa + G_b, Φ + Φ_b, η_d(λa + G_b))``: still velocity-dependent only
+through eq. 33 (Lemma 8 and Theorem 2 unchanged; ``G_b`` is Theorem 2's ``R(x)``).
+``F_b`` is the largest generalized force the joint resists at its limit; the barrier
+holds the joint inside while the other leaves' pull on it is below ``F_b``.
 """
 
 from __future__ import annotations
@@ -99,6 +115,11 @@ class JointLimitRmp(LeafRmp):
         a_max: Cap of ``a`` (``> 1``), the metric's value at ``b = 0``.
         literal_eq39: Use eq. 39's force ``A(η_p(q₀ − q) − η_d q̇) − ξ_A`` instead of the
             GDS force (not a GDS: no :meth:`gds`, no Proposition 1).
+        barrier_length: Barrier width ``ℓ_b > 0`` [rad or m] next to each limit (module
+            docstring); default ``min(0.2, range/4)``.
+        barrier_force: Barrier force ``F_b ≥ 0`` at a limit (generalized-force units of
+            the tree: metric × acceleration); 0 disables the barrier.
+        barrier_metric: Barrier metric ``μ_b ≥ 0`` at a limit (makes the joint heavy there).
 
     Every numeric parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
 
@@ -120,6 +141,9 @@ class JointLimitRmp(LeafRmp):
         lam: float | np.ndarray = 1.0,
         a_max: float | np.ndarray = 1e6,
         literal_eq39: bool = False,
+        barrier_length: float | np.ndarray | None = None,
+        barrier_force: float | np.ndarray = 0.0,
+        barrier_metric: float | np.ndarray = 0.0,
     ) -> None:
         name = type(self).__name__
         lower = leaf_parameter(name, "lower", lower)
@@ -136,6 +160,15 @@ class JointLimitRmp(LeafRmp):
             eta_d=leaf_parameter(name, "eta_d", eta_d, minimum=0.0),
             lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
             eps=1.0 / (np.sqrt(a_max) - 1.0),
+            barrier_length=(
+                np.minimum(0.2, 0.25 * (upper - lower))
+                if barrier_length is None
+                else leaf_parameter(
+                    name, "barrier_length", barrier_length, minimum=0.0, strict=True
+                )
+            ),
+            barrier_force=leaf_parameter(name, "barrier_force", barrier_force, minimum=0.0),
+            barrier_metric=leaf_parameter(name, "barrier_metric", barrier_metric, minimum=0.0),
         )
         self.batch_size = common_batch_size(name, {}, **self._params)
         if np.any(upper <= lower):
@@ -143,12 +176,23 @@ class JointLimitRmp(LeafRmp):
         if np.any(q0 < lower) or np.any(q0 > upper):
             raise ValueError(f"{name}: q0 must lie within [lower, upper]; got q0={q0}")
         self.literal_eq39 = bool(literal_eq39)
+        self._has_barrier = bool(np.any(self._params["barrier_force"] > 0)) or bool(
+            np.any(self._params["barrier_metric"] > 0)
+        )
 
     @staticmethod
     def _metric(q, qd, p):
         """``a(q, q̇) = ((1 + ε)/(b + ε))²``, complex-safe."""
         b = _b(_unit_interval(q, p["lower"], p["upper"]), *_gates(qd, p["sigma"]))
         return ((1.0 + p["eps"]) / (b + p["eps"])) ** 2
+
+    @staticmethod
+    def _ramps(q, p):
+        """The barrier ramps ``(c_l, c_u)`` (module docstring), complex-safe."""
+        ell = p["barrier_length"]
+        c_l = 1.0 - (q - p["lower"]) / ell
+        c_u = 1.0 - (p["upper"] - q) / ell
+        return np.where(np.real(c_l) > 0, c_l, 0.0), np.where(np.real(c_u) > 0, c_u, 0.0)
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs of the joints.
@@ -195,6 +239,14 @@ class JointLimitRmp(LeafRmp):
             f = A * (p["eta_p"] * (p["q0"] - q) - p["eta_d"] * qd) - xi  # eq. 39 · A
         else:
             f = k["lam_eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
+        if self._has_barrier:
+            c_l, c_u = self._ramps(q, p)
+            G_b = p["barrier_metric"] * (c_l**2 + c_u**2)
+            dG_b = k["two_mu_over_ell"] * (c_u - c_l)
+            # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
+            f = f + p["barrier_force"] * (c_l**2 - c_u**2) - p["eta_d"] * G_b * qd
+            f = f - 0.5 * dG_b * qd**2
+            A = A + G_b
         return Rmp._trusted(f[:, None], (A + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
 
     def _constants(self) -> dict[str, np.ndarray]:
@@ -211,6 +263,7 @@ class JointLimitRmp(LeafRmp):
                 "one_eps": 1.0 + p["eps"],
                 "half_lam": 0.5 * p["lam"],
                 "lam_eta_p": p["lam"] * p["eta_p"],
+                "two_mu_over_ell": 2.0 * p["barrier_metric"] / p["barrier_length"],
             }
         return cached
 
@@ -224,11 +277,21 @@ class JointLimitRmp(LeafRmp):
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
         p = self._params
         q, qd = x[:, 0], xd[:, 0]
-        A = p["lam"] * self._metric(q, qd, p)
-        return 0.5 * A * qd**2 + 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2
+        return 0.5 * self._G(q, qd, p) * qd**2 + self._Phi(q, p)
+
+    def _G(self, q, qd, p):
+        """The GDS metric ``λ a(q, q̇) + G_b(q)``, complex-safe."""
+        c_l, c_u = self._ramps(q, p)
+        return p["lam"] * self._metric(q, qd, p) + p["barrier_metric"] * (c_l**2 + c_u**2)
+
+    def _Phi(self, q, p):
+        """The GDS potential ``½ λ η_p (q − q₀)² + Φ_b(q)``, complex-safe."""
+        c_l, c_u = self._ramps(q, p)
+        barrier = p["barrier_force"] * p["barrier_length"] * (c_l**3 + c_u**3) / 3.0
+        return 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2 + barrier
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Joint ``k`` as the GDS ``G = λ a``, ``B = λ η_d a``, ``Φ = ½ λ η_p (q − q₀)²``.
+        """Joint ``k`` as the GDS ``G = λ a + G_b``, ``B = η_d G``, ``Φ = ½ λ η_p (q − q₀)² + Φ_b``.
 
         Raises:
             NotImplementedError: with ``literal_eq39=True`` (eq. 39 is not a GDS).
@@ -243,12 +306,12 @@ class JointLimitRmp(LeafRmp):
         p = {name: instance_value(value, k) for name, value in self._params.items()}
 
         def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return np.reshape(p["lam"] * self._metric(x[0], xd[0], p), (1, 1))
+            return np.reshape(self._G(x[0], xd[0], p), (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
             return p["eta_d"] * G(x, xd)
 
         def Phi(x: np.ndarray) -> np.ndarray:
-            return 0.5 * p["lam"] * p["eta_p"] * (x[0] - p["q0"]) ** 2
+            return self._Phi(x[0], p)
 
         return GdsSpec(G=G, B=B, Phi=Phi)

@@ -1,0 +1,224 @@
+"""A non-degenerate collision GDS on a distance space ``s`` (docs/math.md §5.6).
+
+Appendix D.3's collision RMP (:class:`~rmp_drake.core.leaves.collision.CollisionAvoidanceRmp`)
+is degenerate as a controller: its weight ``w = (r_w − s)²/s`` and force grow like
+``1/s``, while its metric ``w (u + ½ṡu′)`` is zero whenever ``ṡ ≥ 0``. A control point
+that dips close and turns away leaves a huge force on a zero metric in the root, and
+the closed loop's spectral radius near contact is far beyond what a fixed control
+period can integrate.
+
+:class:`BoundedCollisionRmp` keeps D.3's structure (a separable velocity-gated metric
+``g = w(s) u(ṡ)`` with exact curvature terms, eqs. 12–16) and removes the degeneracy:
+
+    w(s) = κ (1 − s/r_w)₊² / (1 + s/ℓ)              s ≥ 0  (D.3's weight, regularized)
+    w(s) = κ (1 + w₁ s),  w₁ = −(2/r_w + 1/ℓ)       s < 0  (its tangent: C¹ at contact)
+    u(ṡ) = ε + (1 − ε) γ(ṡ),   γ(ṡ) = 1 − exp(−ṡ²/(2σ²)) for ṡ < 0, else 0
+    ∂ₛΦ(s) = −ε α w(s) (1 − s/r_w)₊                (a bounded repulsion)
+    B(s, ṡ) = k_d γ(ṡ) (g + Ξ)                      (approach braking)
+
+- The metric has the floor ``ε w(s)`` (``u ≥ ε``), so force and metric vanish together,
+  at ``s = r_w``; at rest the leaf alone accelerates away with ``α (1 − s/r_w)``.
+- Everything is bounded near contact: ``w(0) = κ`` instead of ``∞``; the curvature
+  braking ``−ξ/m ≈ ½ (|w′|/w) ṡ²`` is ``½ṡ²/ℓ`` at contact instead of D.3's ``ṡ²/(2s)``.
+  Below contact the weight continues along its tangent, so ``w``, ``w′``, the force and
+  the metric are continuous at ``s = 0`` and finite for every finite input.
+- The damping is part of the GDS (Proposition 1 takes any ``B ⪰ 0``): approaching at
+  speed, the leaf brakes at ``≈ k_d |ṡ|``; moving away, ``γ = 0`` and it does not brake.
+- Theorem 2 holds: ``g`` is ``d(s, ṡ) ≥ 0`` with ``ṡ ∂_ṡ d = κ w ṡ (1 − ε) γ′ ≥ 0``.
+
+Curvature terms (eqs. 12–16): ``Ξ = ½ w ṡ u′``, ``ξ = ½ u w′ ṡ²``; natural form
+
+    [ −∂ₛΦ − B ṡ − ξ,  g + Ξ ].
+
+The potential has a closed form: with ``T(y) = −ln(1 − y) − y − y²/2 − y³/3``,
+
+    Φ(s) = ε α κ ℓ (1 + ℓ/r_w)³ T((r_w − s)/(r_w + ℓ))                 0 ≤ s < r_w,
+
+0 beyond ``r_w``, and below contact ``Φ(0) − εακ (s + (w₁ − 1/r_w) s²/2 − (w₁/r_w) s³/3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.collision import log_series_tail
+from rmp_drake.core.leaves.generic import (
+    check_instance,
+    check_state,
+    common_batch_size,
+    instance_value,
+    leaf_parameter,
+)
+from rmp_drake.core.rmp import Rmp
+
+
+def _real_lt(v, bound) -> np.ndarray:
+    """``Re v < bound`` (complex-safe branch test)."""
+    return np.real(v) < bound
+
+
+class BoundedCollisionRmp(LeafRmp):
+    """Collision avoidance on a distance space with bounded force and metric (module doc).
+
+    The default collision RMP of :class:`~rmp_drake.drake.builder.RmpFlowBuilder`: a GDS
+    whose force and metric vanish together at ``r_w``, bounded and continuous through
+    contact, with velocity-gated approach braking, so a fixed control period can
+    integrate it (see docs/policies.md for the evidence).
+
+    Args:
+        r_w: Radius of influence ``r_w > 0`` [m]: beyond it the leaf is exactly zero.
+        ell: Contact length ``ℓ > 0`` [m] regularizing D.3's ``1/s``: the weight halves
+            (times ``(1 − s/r_w)²``) at ``s = ℓ``.
+        kappa: Metric at contact ``κ = w(0) > 0`` (priority against the other leaves).
+        epsilon: Rest fraction ``ε ∈ (0, 1]`` of the metric (its value for ``ṡ ≥ 0``).
+        sigma: Approach-speed scale ``σ > 0`` [m/s] of the velocity gate ``γ``.
+        alpha: Rest repulsion ``α ≥ 0`` [m/s²]: the leaf alone accelerates away with
+            ``α (1 − s/r_w)`` at rest.
+        damping: Approach braking rate ``k_d ≥ 0`` [1/s].
+
+    Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
+
+    Raises:
+        ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
+    """
+
+    dim = 1
+
+    def __init__(
+        self,
+        r_w: float | np.ndarray = 0.05,
+        ell: float | np.ndarray = 0.01,
+        kappa: float | np.ndarray = 100.0,
+        epsilon: float | np.ndarray = 0.1,
+        sigma: float | np.ndarray = 0.1,
+        alpha: float | np.ndarray = 10.0,
+        damping: float | np.ndarray = 50.0,
+    ) -> None:
+        name = type(self).__name__
+        p = dict(
+            r_w=leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True),
+            ell=leaf_parameter(name, "ell", ell, minimum=0.0, strict=True),
+            kappa=leaf_parameter(name, "kappa", kappa, minimum=0.0, strict=True),
+            epsilon=leaf_parameter(name, "epsilon", epsilon, minimum=0.0, strict=True),
+            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
+            damping=leaf_parameter(name, "damping", damping, minimum=0.0),
+        )
+        if np.any(p["epsilon"] > 1.0):
+            raise ValueError(f"{name}: epsilon must be in (0, 1]; got {p['epsilon']}")
+        self.batch_size = common_batch_size(name, {}, **p)
+        self._params = p
+        r_w, ell = p["r_w"], p["ell"]
+        # Parameter expressions, computed once (the parameters are fixed).
+        self._k = dict(
+            w1=-(2.0 / r_w + 1.0 / ell),
+            two_sigma2=2.0 * p["sigma"] ** 2,
+            sigma2=p["sigma"] ** 2,
+            one_eps=1.0 - p["epsilon"],
+            ea=p["epsilon"] * p["alpha"],
+            eak=p["epsilon"] * p["alpha"] * p["kappa"],
+            phi_scale=p["epsilon"] * p["alpha"] * p["kappa"] * ell * (1.0 + ell / r_w) ** 3,
+        )
+
+    # ---- the GDS's functions (complex-safe: gds() differentiates them) --------------------
+    @staticmethod
+    def _weight(s, p, k):
+        """``w(s)`` and ``w′(s)`` (module docstring), complex-safe."""
+        r_w, ell, kappa = p["r_w"], p["ell"], p["kappa"]
+        inside = _real_lt(s, r_w)
+        contact = _real_lt(s, 0.0)
+        s_pos = np.where(contact, 0.0, np.where(inside, s, r_w))  # in [0, r_w]
+        c = 1.0 - s_pos / r_w
+        den = 1.0 + s_pos / ell
+        w_out = kappa * c**2 / den
+        dw_out = -kappa * c * (2.0 / r_w + c / (ell * den)) / den
+        w = np.where(contact, kappa * (1.0 + k["w1"] * s), w_out)
+        dw = np.where(contact, kappa * k["w1"], dw_out)
+        return w, dw
+
+    @staticmethod
+    def _gate(sd, p, k):
+        """``γ(ṡ)`` and ``γ′(ṡ)``, complex-safe: ``1 − exp(−ṡ²/2σ²)`` approaching, else 0."""
+        approaching = _real_lt(sd, 0.0)
+        e = np.exp(-(sd**2) / k["two_sigma2"])
+        gamma = np.where(approaching, 1.0 - e, 0.0)
+        dgamma = np.where(approaching, sd / k["sigma2"] * e, 0.0)
+        return gamma, dgamma
+
+    def _potential(self, s, p, k):
+        """``Φ(s)`` (module docstring), complex-safe."""
+        r_w, ell = p["r_w"], p["ell"]
+        s_c = np.where(_real_lt(s, 0.0), 0.0, np.where(_real_lt(s, r_w), s, r_w))
+        outer = k["phi_scale"] * log_series_tail((r_w - s_c) / (r_w + ell))
+        t = np.where(_real_lt(s, 0.0), s, 0.0)  # the part below contact
+        w1 = k["w1"]
+        below = -k["eak"] * (t + (w1 - 1.0 / r_w) * t**2 / 2.0 - (w1 / r_w) * t**3 / 3.0)
+        return outer + below
+
+    # ---- evaluation --------------------------------------------------------------------
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs ``[−∂ₛΦ − Bṡ − ξ, g + Ξ]`` of the instances.
+
+        Args:
+            x: Distances ``s``, shape ``(K, 1)``.
+            xd: Distance rates ``ṡ``, shape ``(K, 1)``.
+
+        Returns:
+            ``K`` RMPs: ``f`` of shape ``(K, 1)``, ``M`` of shape ``(K, 1, 1)``, finite.
+
+        Raises:
+            ValueError: on non-finite or mis-shaped input.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        p, k = self._params, self._k
+        s, sd = x[:, 0], xd[:, 0]
+        w, dw = self._weight(s, p, k)
+        gamma, dgamma = self._gate(sd, p, k)
+        u = p["epsilon"] + k["one_eps"] * gamma
+        g = w * u
+        Xi = 0.5 * w * sd * k["one_eps"] * dgamma  # eq. 12: ½ w ṡ u′ ≥ 0
+        xi = 0.5 * u * dw * sd**2  # eq. 16: ½ u w′ ṡ²
+        m = g + Xi
+        reach = np.where(s < p["r_w"], 1.0 - s / p["r_w"], 0.0)
+        dPhi = -k["ea"] * w * reach
+        f = -dPhi - p["damping"] * gamma * m * sd - xi
+        return Rmp._trusted(f[:, None], m[:, None, None])
+
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """The Lyapunov function ``V = ½ g(s, ṡ) ṡ² + Φ(s)`` (Proposition 1), shape ``(K,)``.
+
+        Args:
+            x: Distances, shape ``(K, 1)``.
+            xd: Distance rates, shape ``(K, 1)``.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        p, k = self._params, self._k
+        s, sd = x[:, 0], xd[:, 0]
+        w, _ = self._weight(s, p, k)
+        gamma, _ = self._gate(sd, p, k)
+        g = w * (p["epsilon"] + k["one_eps"] * gamma)
+        return 0.5 * g * sd**2 + self._potential(s, p, k)
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Instance ``k`` as the GDS ``(G = w u, B = k_d γ (G + Ξ), Φ)``; complex-safe."""
+        check_instance(type(self).__name__, k, self.batch_size)
+        p = {n: instance_value(v, k) for n, v in self._params.items()}
+        c = {n: instance_value(v, k) for n, v in self._k.items()}
+
+        def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            w, _ = self._weight(x[0], p, c)
+            gamma, _ = self._gate(xd[0], p, c)
+            return np.reshape(w * (p["epsilon"] + c["one_eps"] * gamma), (1, 1))
+
+        def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            s, sd = np.real(x[0]), np.real(xd[0])
+            w, _ = self._weight(s, p, c)
+            gamma, dgamma = self._gate(sd, p, c)
+            m = w * (p["epsilon"] + c["one_eps"] * gamma) + 0.5 * w * sd * c["one_eps"] * dgamma
+            return np.reshape(p["damping"] * gamma * m, (1, 1))
+
+        def Phi(x: np.ndarray) -> np.ndarray:
+            return self._potential(x[0], p, c)
+
+        return GdsSpec(G=G, B=B, Phi=Phi)

@@ -1,0 +1,138 @@
+"""Joint-velocity limits as a GDS on each joint coordinate (docs/math.md §5.7).
+
+Each instance is one joint with speed limit ``v_max``; its task space is the joint
+coordinate ``q`` (task map: the joint's row of the identity), and the leaf acts only
+through ``q̇``. With the onset fraction ``r₀ ∈ [0, 1)`` and the normalized excess speed
+
+    ρ(q̇) = (|q̇|/v_max − r₀)₊ / (1 − r₀)           (0 below r₀ v_max, 1 at v_max)
+
+the GDS is
+
+    G(q̇) = λ ρ²,    Φ = 0,    B(q̇) = k_v (G + Ξ) (|q̇| − r₀ v_max)₊ / |q̇|
+
+so that, with ``Ξ = ½ q̇ ∂G/∂q̇ = λ ρ |q̇| / ((1 − r₀) v_max) ≥ 0`` and ``ξ = 0`` (``G``
+does not depend on ``q``), the natural form is
+
+    [ −k_v (G + Ξ) (|q̇| − r₀ v_max)₊ sign q̇,   G + Ξ ]
+
+- Alone, the leaf brakes the excess speed at the rate ``k_v``: ``q̈ = −k_v (|q̇| − r₀
+  v_max)₊ sign q̇``; below ``r₀ v_max`` it is exactly zero (force and metric).
+- In a tree its metric makes a fast joint heavy (``G + Ξ = λ (ρ² + ρ|q̇|/((1−r₀)v_max))``,
+  ``≈ λ (1 + 1/(1 − r₀))`` at the limit), so the other leaves cannot accelerate it further.
+- Theorem 2: ``G = d(q̇)`` with ``q̇ ∂d/∂q̇ = 2Ξ ≥ 0``; Proposition 1: ``V = ½ G q̇²``,
+  ``V̇ = −q̇ B q̇ ≤ 0``. Everything is C¹ in ``q̇`` and finite for finite input.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.generic import (
+    check_instance,
+    check_state,
+    common_batch_size,
+    instance_value,
+    leaf_parameter,
+)
+from rmp_drake.core.rmp import Rmp
+
+
+class VelocityLimitRmp(LeafRmp):
+    """Keeps each joint's speed within ``v_max`` (module docstring), one instance per joint.
+
+    Args:
+        v_max: Speed limit ``v_max > 0`` [rad/s or m/s].
+        onset: Fraction ``r₀ ∈ [0, 1)`` of ``v_max`` where the leaf starts acting.
+        lam: Metric scale ``λ > 0`` (the metric is ``λ ρ²``, ``ρ = 1`` at ``v_max``).
+        damping: Braking rate ``k_v ≥ 0`` [1/s] of the excess speed.
+
+    Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
+
+    Raises:
+        ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
+    """
+
+    dim = 1
+
+    def __init__(
+        self,
+        v_max: float | np.ndarray,
+        onset: float | np.ndarray = 0.8,
+        lam: float | np.ndarray = 10.0,
+        damping: float | np.ndarray = 50.0,
+    ) -> None:
+        name = type(self).__name__
+        p = dict(
+            v_max=leaf_parameter(name, "v_max", v_max, minimum=0.0, strict=True),
+            onset=leaf_parameter(name, "onset", onset, minimum=0.0),
+            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+            damping=leaf_parameter(name, "damping", damping, minimum=0.0),
+        )
+        if np.any(p["onset"] >= 1.0):
+            raise ValueError(f"{name}: onset must be in [0, 1); got {p['onset']}")
+        self.batch_size = common_batch_size(name, {}, **p)
+        self._params = p
+        # Parameter expressions, computed once (the parameters are fixed).
+        self._k = dict(
+            v_on=p["onset"] * p["v_max"],
+            inv_span=1.0 / ((1.0 - p["onset"]) * p["v_max"]),
+        )
+
+    @staticmethod
+    def _rho(qd, k):
+        """``ρ(q̇)`` of the module docstring and ``|q̇| − r₀ v_max`` (``≥ 0`` where active)."""
+        excess = np.abs(qd) - k["v_on"]
+        return np.where(excess > 0, excess * k["inv_span"], 0.0), excess
+
+    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """Natural-form RMPs of the joints.
+
+        Args:
+            x: Joint positions, shape ``(K, 1)`` (unused but checked).
+            xd: Joint velocities ``q̇``, shape ``(K, 1)``.
+
+        Returns:
+            ``K`` RMPs ``[−k_v (G + Ξ)(|q̇| − r₀ v_max)₊ sign q̇, G + Ξ]``.
+
+        Raises:
+            ValueError: on non-finite or mis-shaped input.
+        """
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        p, k = self._params, self._k
+        qd = xd[:, 0]
+        rho, excess = self._rho(qd, k)
+        G = p["lam"] * rho**2
+        Xi = p["lam"] * rho * np.abs(qd) * k["inv_span"]  # ½ q̇ ∂G/∂q̇ ≥ 0
+        m = G + Xi
+        f = -p["damping"] * m * np.where(excess > 0, excess, 0.0) * np.sign(qd)
+        return Rmp._trusted(f[:, None], m[:, None, None])
+
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``V = ½ G(q̇) q̇²`` (Proposition 1 with ``Φ = 0``), shape ``(K,)``."""
+        x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        rho, _ = self._rho(xd[:, 0], self._k)
+        return 0.5 * self._params["lam"] * rho**2 * xd[:, 0] ** 2
+
+    def gds(self, k: int = 0) -> GdsSpec:
+        """Joint ``k`` as the GDS ``(G = λρ², B, Φ = 0)``; ``G`` complex-safe."""
+        check_instance(type(self).__name__, k, self.batch_size)
+        p = {n: instance_value(v, k) for n, v in self._params.items()}
+        c = {n: instance_value(v, k) for n, v in self._k.items()}
+
+        def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            qd = xd[0]
+            # |q̇| continued analytically (sign of the real part) for the complex step.
+            speed = qd * np.where(np.real(qd) < 0, -1.0, 1.0)
+            excess = speed - c["v_on"]
+            rho = np.where(np.real(excess) > 0, excess * c["inv_span"], 0.0)
+            return np.reshape(p["lam"] * rho**2, (1, 1))
+
+        def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+            qd = float(np.real(xd[0]))
+            rho, excess = self._rho(np.array(qd), c)
+            m = p["lam"] * (rho**2 + rho * abs(qd) * c["inv_span"])
+            ratio = max(float(excess), 0.0) / abs(qd) if qd != 0.0 else 0.0
+            return np.reshape(p["damping"] * m * ratio, (1, 1))
+
+        return GdsSpec(G=G, B=B, Phi=lambda x: 0.0 * x[0])
