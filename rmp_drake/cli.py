@@ -4,32 +4,228 @@ Subcommands:
     demo: the dual-arm YuMi reaching through clutter (the main job).
     sim: run any scenario file the same way.
     demo2d: the Section 5.1 1-D and 2-D demonstrations (figures into docs/figures).
+
+Before ``demo`` and ``sim`` simulate, the scenario is loaded
+(:func:`rmp_drake.scenario.load_scenario`) and checked
+(:func:`rmp_drake.scenario_check.validate_for_run`: joint limits and clearance at
+``q0``, targets outside obstacles, above the table and reachable, sane sizes), and
+``--out`` is checked; only then is the output folder created. ``--force`` runs a
+scenario that fails the checks anyway, printing each problem as a warning.
+
+Every bad input ends in **one line** on stderr, ``rmp-drake: <what>``, naming the
+file and field (values quoted at most 80 characters), with no traceback unless
+``--debug`` is given. Exit codes (:data:`EXIT_CODES`):
+
+    0    finished: every target reached, no collision
+    1    finished, but a target was not reached or a collision happened
+    2    bad input (argument, file, scenario, --out): nothing was run or written
+    3    internal error (a bug; --debug shows the traceback)
+    130  interrupted (Ctrl-C); outputs already written are left as they are
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rmp_drake.scenario import Scenario
+
+#: Exit code of a bad input (nothing run, nothing written).
+EXIT_BAD_INPUT = 2
+#: Exit code of an internal error.
+EXIT_INTERNAL = 3
+#: Exit code after Ctrl-C (128 + SIGINT, the shell convention).
+EXIT_INTERRUPTED = 130
+#: Every exit code of ``rmp-drake`` and its meaning.
+EXIT_CODES: dict[int, str] = {
+    0: "finished: every target reached, no collision",
+    1: "finished, but a target was not reached or a collision happened",
+    EXIT_BAD_INPUT: "bad input (argument, file, scenario, --out): nothing was run or written",
+    EXIT_INTERNAL: "internal error (a bug; --debug shows the traceback)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C); outputs already written are left as they are",
+}
+#: Longest line ``rmp-drake`` prints on stderr for an error (a last guard: the messages
+#: are bounded where they are made, quoting values at most 80 characters).
+MAX_MESSAGE_CHARS = 300
 
 
-def _run(scenario_path, args: argparse.Namespace) -> int:
-    from rmp_drake.apps.yumi_demo import load_demo_scenario, print_report, run_scenario
+class CliError(Exception):
+    """A bad input found by the command line; its message is one line (exit code 2)."""
 
-    scenario = load_demo_scenario(scenario_path)
-    meshcat = None
-    if args.meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
 
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        print(f"Meshcat: {meshcat.web_url()}")
-    result = run_scenario(scenario, args.out, quiet=args.quiet, meshcat=meshcat)
+def _one_line(message: str) -> str:
+    text = " ".join(str(message).split())
+    return text if len(text) <= MAX_MESSAGE_CHARS else text[: MAX_MESSAGE_CHARS - 1] + "…"
+
+
+def _say(message: str) -> None:
+    """Prints one ``rmp-drake: ...`` line on stderr."""
+    print(_one_line(f"rmp-drake: {message}"), file=sys.stderr, flush=True)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line (exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        _say(f"{message} (see {self.prog} --help)")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+# ----------------------------------------------------------------------------
+# Checks before anything is written (usable by any run command).
+
+
+def _quote_path(value: str) -> str:
+    from rmp_drake.scenario import display_path, quote_value
+
+    return quote_value(display_path(value))
+
+
+def check_output_folder(value: str) -> Path:
+    """Checks an ``--out`` value without writing anything.
+
+    Refuses an empty value (it would write into the current folder silently), an
+    existing file, a path below a file, and a folder whose nearest existing ancestor
+    is not writable.
+
+    Args:
+        value: the ``--out`` argument.
+
+    Returns:
+        The folder (it may not exist yet; :func:`make_output_folder` creates it).
+
+    Raises:
+        CliError: one line naming ``--out`` and its value.
+    """
+    if not value.strip():
+        raise CliError(f"--out {value!r}: an empty folder name (use --out . for this folder)")
+    out = Path(value)
+    where = f"--out {_quote_path(value)}"
+    try:
+        if out.exists() and not out.is_dir():
+            raise CliError(f"{where}: is a file, not a folder")
+        ancestor = out
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise CliError(f"{where}: cannot create it: {_quote_path(str(ancestor))} is a file")
+    except OSError as e:
+        raise CliError(f"{where}: cannot use it: {e.strerror}") from None
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise CliError(f"{where}: cannot write in {_quote_path(str(ancestor))}: permission denied")
+    return out
+
+
+def make_output_folder(out: Path) -> list[Path]:
+    """Creates the output folder (and its parents) and checks that a file can be written.
+
+    Args:
+        out: the folder (checked by :func:`check_output_folder`).
+
+    Returns:
+        The folders created, deepest first (for :func:`remove_if_empty`).
+
+    Raises:
+        CliError: one line naming ``--out`` when it cannot be created or written;
+            what was created is removed again.
+    """
+    created = [p for p in [out, *out.parents] if not p.exists()]
+    where = f"--out {_quote_path(str(out))}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as e:
+        remove_if_empty(created)
+        raise CliError(f"{where}: cannot create or write the folder: {e.strerror}") from None
+    return created
+
+
+def remove_if_empty(folders: list[Path]) -> None:
+    """Removes folders (deepest first) that are still empty; stops at the first that is not."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
+def check_before_run(scenario: Scenario, source: str, *, force: bool = False) -> None:
+    """Runs the pre-run validation of a scenario; refuses it or, forced, warns.
+
+    Args:
+        scenario: the loaded scenario.
+        source: how to name it in messages (its file).
+        force: print each problem as a warning line and return instead of refusing.
+
+    Raises:
+        CliError: the first problem (and how many more there are), when not forced.
+    """
+    from rmp_drake.scenario_check import validate_for_run
+
+    problems = validate_for_run(scenario)
+    if not problems:
+        return
+    if force:
+        for problem in problems:
+            _say(f"warning: {source}: {problem}; running anyway (--force)")
+        return
+    more = len(problems) - 1
+    tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
+    raise CliError(f"{source}: {problems[0]}{tail}")
+
+
+# ----------------------------------------------------------------------------
+# Subcommands.
+
+
+def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
+    from rmp_drake.scenario import display_path, load_scenario, targets_by_phase
+
+    out = check_output_folder(args.out)
+    if scenario_path is None:
+        from rmp_drake.apps.yumi_demo import default_scenario_path
+
+        scenario_path = default_scenario_path()
+    source = display_path(scenario_path)
+    scenario = load_scenario(scenario_path)
+    check_before_run(scenario, source, force=args.force)
+    created = make_output_folder(out)
+    try:
+        from rmp_drake.apps.yumi_demo import print_report, run_scenario
+
+        phases = len(targets_by_phase(scenario))
+        print(
+            f"rmp-drake: running {source}: {phases} phase(s) of up to {scenario.duration:g} s;"
+            f" outputs in {display_path(out)}",
+            flush=True,
+        )
+        meshcat = None
+        if args.meshcat:
+            from pydrake.geometry import Meshcat, MeshcatParams
+
+            meshcat = Meshcat(MeshcatParams(host="localhost"))
+            print(f"Meshcat: {meshcat.web_url()}")
+        result = run_scenario(scenario, out, quiet=args.quiet, meshcat=meshcat)
+    except BaseException:
+        remove_if_empty(created)  # interrupted or failed before writing anything
+        raise
     print_report(result, scenario)
     for path in result.plots:
         print(f"plot: {path}")
     print(f"playback: {result.html}")
     if args.meshcat:
-        input("Meshcat is serving the playback; press Enter to quit.")
+        try:
+            input("Meshcat is serving the playback; press Enter to quit.")
+        except EOFError:
+            pass
     ok = result.collision_free and all(r.reached for r in result.targets)
     return 0 if ok else 1
 
@@ -43,9 +239,18 @@ def _sim(args: argparse.Namespace) -> int:
 
 
 def _demo2d(args: argparse.Namespace) -> int:
+    out = check_output_folder(args.out)
+    make_output_folder(out)
     from rmp_drake.apps.section51 import run_section51
 
-    return int(run_section51(out_dir=args.out, quiet=args.quiet) or 0)
+    return int(run_section51(out_dir=str(out), quiet=args.quiet) or 0)
+
+
+def _add_common_options(parser: argparse.ArgumentParser) -> None:
+    # SUPPRESS: a subcommand's default must not overwrite a --debug given before it.
+    parser.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="tracebacks on errors"
+    )
 
 
 def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
@@ -54,14 +259,24 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument(
         "--meshcat", action="store_true", help="also serve the playback live on localhost"
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="run even if the pre-run checks fail (each problem is printed as a warning)",
+    )
+    _add_common_options(parser)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Returns the argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
+    codes = "\n".join(f"  {code:<4d} {text}" for code, text in EXIT_CODES.items())
+    parser = _Parser(
         prog="rmp-drake",
         description="RMPflow motion generation in Drake: demos, simulations and benchmarks.",
+        epilog=f"exit codes:\n{codes}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--debug", action="store_true", help="tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     demo = sub.add_parser("demo", help="the YuMi reaching through clutter, with Meshcat playback")
     _add_run_options(demo, "out/demo")
@@ -73,14 +288,40 @@ def build_parser() -> argparse.ArgumentParser:
     demo2d = sub.add_parser("demo2d", help="the Section 5.1 1-D and 2-D demonstrations")
     demo2d.add_argument("--out", default="docs/figures", help="figure folder")
     demo2d.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_common_options(demo2d)
     demo2d.set_defaults(func=_demo2d)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``rmp-drake``; returns the exit code."""
+    """Entry point of ``rmp-drake``; returns the exit code (see :data:`EXIT_CODES`)."""
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    debug = bool(getattr(args, "debug", False))
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        if debug:
+            traceback.print_exc()
+        _say("interrupted (Ctrl-C); outputs already written are left as they are")
+        return EXIT_INTERRUPTED
+    except CliError as e:
+        if debug:
+            traceback.print_exc()
+        _say(str(e))
+        return EXIT_BAD_INPUT
+    except Exception as e:
+        if debug:
+            traceback.print_exc()
+        from rmp_drake.scenario import ScenarioError
+
+        if isinstance(e, ScenarioError):
+            _say(str(e))
+            return EXIT_BAD_INPUT
+        hint = "" if debug else " (rerun with --debug for the traceback)"
+        what = " ".join(str(e).split())
+        what = what if len(what) <= 160 else what[:159] + "…"
+        _say(f"internal error: {type(e).__name__}: {what}{hint}")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":
