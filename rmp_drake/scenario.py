@@ -604,8 +604,9 @@ def _yaml_error(source: str, e: Exception) -> ScenarioError:
     if isinstance(e, yaml.MarkedYAMLError):
         what = " ".join(str(part) for part in (e.context, e.problem) if part)
     elif isinstance(e, yaml.reader.ReaderError):
+        code = ord(e.character) if isinstance(e.character, str) else int(e.character)
         where = f"{source}: byte offset {e.position}"
-        what = f"character {e.character!r} is not allowed in YAML"
+        what = f"character U+{code:04X} is not allowed in YAML"
     else:
         what = str(e)
     what = " ".join(what.split())  # one line

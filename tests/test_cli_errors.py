@@ -335,3 +335,17 @@ def test_ctrl_c_is_one_line_exit_130_and_keeps_finished_outputs(tmp_path):
     ]
     assert _tree(out) == {Path("earlier.txt")}
     assert (out / "earlier.txt").read_text() == "an output of an earlier run"
+
+
+def test_internal_error_is_one_line_exit_3(monkeypatch, capsys):
+    """An unexpected exception (a bug) is one line with exit code 3, in process."""
+    from rmp_drake import cli
+
+    def broken(args):
+        raise RuntimeError("something\nbroke " + "x" * 1000)
+
+    monkeypatch.setattr(cli, "_sim", broken)
+    assert cli.main(["sim", "any.yaml"]) == cli.EXIT_INTERNAL
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("rmp-drake: internal error: RuntimeError: something broke xxx")
+    assert line.endswith("(rerun with --debug for the traceback)") and len(line) <= MAX_LINE
