@@ -718,10 +718,12 @@ def _check_yaml_events(text: str, source: str) -> None:
                     if anchor is not None:
                         open_anchors.add(anchor)
             if nodes > MAX_YAML_NODES:
+                where = _cut("<key>" if is_key else path or "the document", 60)
                 raise ScenarioError(
-                    f"{source}:{line}: the YAML document expands to more than"
-                    f" {MAX_YAML_NODES} nodes (aliases counted expanded); refused before"
-                    " expanding it (an alias bomb?)"
+                    f"{source}:{line}: {where}: the document expands to more than"
+                    f" {MAX_YAML_NODES} YAML nodes (aliases counted expanded); refused"
+                    " before expanding it (an alias bomb?)",
+                    field=where,
                 )
     except yaml.YAMLError as e:
         raise _yaml_error(source, e) from None

@@ -213,7 +213,11 @@ CASES = [
     ("out_at_file", _out_at_file, ["--out 'taken': is a file"]),
     ("out_below_file", _out_below_file, ["--out 'taken/run1'", "'taken' is a file"]),
     ("out_empty", lambda tmp: ["sim", str(DEMO), "--out", ""], ["--out ''", "empty"]),
-    ("alias_bomb", _write_bytes(_bomb), ["bad.yaml:", "100000 nodes", "alias"]),
+    (
+        "alias_bomb",
+        _write_bytes(_bomb),
+        ["bad.yaml:", ": description.", "more than 100000 YAML nodes"],
+    ),
     (
         "huge_seed_value",
         _edit_text("seed: 301", "seed: " + "x" * 900_000),

@@ -151,7 +151,8 @@ def test_alias_bomb_refused_fast_with_bounded_memory():
     elapsed = time.perf_counter() - start
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert f"more than {MAX_YAML_NODES} nodes" in str(error)
+    assert f"more than {MAX_YAML_NODES} YAML nodes" in str(error)
+    assert error.field.startswith("description.")
     assert elapsed < 2.0  # measured ~1 ms; it took 76 s and 6.15 GB before
     assert peak < 10e6, peak  # bytes: nothing was expanded
 
@@ -163,7 +164,8 @@ def test_node_budget_counts_exactly():
 
     # At the budget the event scan passes and the schema check speaks; one more is refused.
     assert "x: unknown field of Scenario" in str(_error(plain(MAX_YAML_NODES - 3)))
-    assert f"more than {MAX_YAML_NODES} nodes" in str(_error(plain(MAX_YAML_NODES - 2)))
+    error = _error(plain(MAX_YAML_NODES - 2))
+    assert f"more than {MAX_YAML_NODES} YAML nodes" in str(error) and error.field == "x[99997]"
 
     # An alias counts as the size of the node it names: an anchored sequence of 999
     # scalars (1,000 nodes) named 96 more times is 97,000 nodes, + 3, + padding.
