@@ -7,7 +7,7 @@ Subcommands:
 
 Before ``demo`` and ``sim`` simulate, the scenario is loaded
 (:func:`rmp_drake.scenario.load_scenario`) and checked
-(:func:`rmp_drake.scenario_check.validate_for_run`: joint limits and clearance at
+(:func:`rmp_drake.preflight.validate_for_run`: joint limits and clearance at
 ``q0``, targets outside obstacles, above the table and reachable, sane sizes), and
 ``--out`` is checked; only then is the output folder created. ``--force`` runs a
 scenario that fails the checks anyway, printing each problem as a warning.
@@ -168,7 +168,7 @@ def check_before_run(scenario: Scenario, source: str, *, force: bool = False) ->
     Raises:
         CliError: the first problem (and how many more there are), when not forced.
     """
-    from rmp_drake.scenario_check import validate_for_run
+    from rmp_drake.preflight import validate_for_run
 
     problems = validate_for_run(scenario)
     if not problems:
