@@ -34,6 +34,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from rmp_drake.scenario_file import display_path, one_line, quote_value
+
 if TYPE_CHECKING:  # pragma: no cover
     from rmp_drake.scenario import Scenario
 
@@ -60,14 +62,9 @@ class CliError(Exception):
     """A bad input found by the command line; its message is one line (exit code 2)."""
 
 
-def _one_line(message: str) -> str:
-    text = " ".join(str(message).split())
-    return text if len(text) <= MAX_MESSAGE_CHARS else text[: MAX_MESSAGE_CHARS - 1] + "…"
-
-
 def _say(message: str) -> None:
     """Prints one ``rmp-drake: ...`` line on stderr."""
-    print(_one_line(f"rmp-drake: {message}"), file=sys.stderr, flush=True)
+    print(one_line(f"rmp-drake: {message}", MAX_MESSAGE_CHARS), file=sys.stderr, flush=True)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -83,8 +80,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _quote_path(value: str) -> str:
-    from rmp_drake.scenario import display_path, quote_value
-
     return quote_value(display_path(value))
 
 
@@ -187,7 +182,7 @@ def check_before_run(scenario: Scenario, source: str, *, force: bool = False) ->
 
 
 def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
-    from rmp_drake.scenario import display_path, load_scenario, targets_by_phase
+    from rmp_drake.scenario import load_scenario, targets_by_phase
 
     out = check_output_folder(args.out)
     if scenario_path is None:
@@ -318,9 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _say(str(e))
             return EXIT_BAD_INPUT
         hint = "" if debug else " (rerun with --debug for the traceback)"
-        what = " ".join(str(e).split())
-        what = what if len(what) <= 160 else what[:159] + "…"
-        _say(f"internal error: {type(e).__name__}: {what}{hint}")
+        _say(f"internal error: {type(e).__name__}: {one_line(str(e), 160)}{hint}")
         return EXIT_INTERNAL
 
 

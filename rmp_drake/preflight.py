@@ -24,7 +24,6 @@ from rmp_drake.scenario import (
 from rmp_drake.scenario_check import (
     IK_RESTARTS,
     Q0_CLEARANCE,
-    _name,
     min_distance,
     phase_posture,
     point_cylinder_distance,
@@ -32,6 +31,7 @@ from rmp_drake.scenario_check import (
     solve_targets_ik,
     table_top_z,
 )
+from rmp_drake.scenario_file import cut_name
 from rmp_drake.yumi import (
     YUMI_MODEL_NAME,
     YumiScene,
@@ -185,7 +185,7 @@ def _q0_problems(scenario: Scenario, scene: YumiScene) -> list[Problem]:
             _problem(
                 "q0",
                 None,
-                f"{_name(a)} and {_name(b)} {how} at q0"
+                f"{cut_name(a)} and {cut_name(b)} {how} at q0"
                 f" (clearance needed: {1000 * Q0_CLEARANCE:.0f} mm)",
             )
         )
@@ -205,7 +205,8 @@ def _target_problems(scenario: Scenario, index: int, reach: dict) -> list[Proble
                 _problem(
                     field_,
                     tg.p_WT,
-                    f"is inside obstacle {_name(cyl.name)} ({-1000 * d:.0f} mm from its surface)",
+                    f"is inside obstacle {cut_name(cyl.name)}"
+                    f" ({-1000 * d:.0f} mm from its surface)",
                 )
             )
     top = table_top_z(scenario)

@@ -51,9 +51,10 @@ from rmp_drake.scenario_file import (
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
     ScenarioError,
-    _cut,
+    cut_text,
     display_path,
     load_yaml_tree,
+    one_line,
     quote_value,
     read_scenario_text,
 )
@@ -286,7 +287,7 @@ def _check_tree(value: Any, schema: Any, path: str) -> None:
             if key not in names:
                 where = prefix + (key if isinstance(key, str) else quote_value(key))
                 _fail(
-                    _cut(where),
+                    cut_text(where),
                     f"unknown field of {schema.__name__}; valid fields: {', '.join(names)}",
                 )
         for name in required_fields(schema):
@@ -459,7 +460,7 @@ def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except Exception as e:  # pragma: no cover - the tree check should catch these
-        raise ScenarioError(f"{source}: {_cut(' '.join(str(e).split()), 160)}") from None
+        raise ScenarioError(f"{source}: {one_line(str(e), 160)}") from None
     try:
         validate_scenario(scenario)
     except ScenarioError as e:

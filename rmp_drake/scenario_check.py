@@ -48,6 +48,7 @@ from rmp_drake.scenario import (
     targets_by_phase,
     validate_scenario,
 )
+from rmp_drake.scenario_file import cut_name
 from rmp_drake.yumi import (
     YumiScene,
     arm_position_indices,
@@ -100,11 +101,6 @@ IK_POSITION_TOL = 1e-3
 IK_ORIENTATION_TOL = 0.02
 #: Number of random restarts after the q0 initial guess fails.
 IK_RESTARTS = 6
-
-
-def _name(name: str, limit: int = 40) -> str:
-    """A (user-given) name cut to ``limit`` characters for messages."""
-    return name if len(name) <= limit else name[: limit - 1] + "…"
 
 
 def point_cylinder_distance(p_W: np.ndarray, cylinder: Cylinder) -> float:
@@ -180,7 +176,9 @@ def check_q0(scenario: Scenario, scene: YumiScene) -> list[str]:
         problems.append(f"q0[{k}] ({names[k]}) = {q0[k]} outside [{lo[k]}, {hi[k]}]")
     d, a, b = min_distance(scene, q0, max_distance=Q0_CLEARANCE + 0.01)
     if d < Q0_CLEARANCE:
-        problems.append(f"q0: {_name(a)} and {_name(b)} are {d:.4f} m apart (< {Q0_CLEARANCE} m)")
+        problems.append(
+            f"q0: {cut_name(a)} and {cut_name(b)} are {d:.4f} m apart (< {Q0_CLEARANCE} m)"
+        )
     return problems
 
 
@@ -192,14 +190,14 @@ def check_target_placement(scenario: Scenario, index: int) -> list[str]:
         index: the target's index in ``scenario.targets``.
     """
     tg = scenario.targets[index]
-    where = f"targets[{index}] ({_name(tg.name)})"
+    where = f"targets[{index}] ({cut_name(tg.name)})"
     p = np.asarray(tg.p_WT, float)
     problems = []
     for cyl in scenario.obstacles:
         d = point_cylinder_distance(p, cyl)
         if d < TARGET_MARGIN:
             problems.append(
-                f"{where}: {d:.4f} m from obstacle {_name(cyl.name)} (< {TARGET_MARGIN} m)"
+                f"{where}: {d:.4f} m from obstacle {cut_name(cyl.name)} (< {TARGET_MARGIN} m)"
             )
     height = p[2] - table_top_z(scenario)
     if height < TARGET_MARGIN:
@@ -278,15 +276,15 @@ def posture_problems(
         X = plant.GetFrameByName(tcp_frame_name(tg.arm)).CalcPoseInWorld(context)
         err = float(np.max(np.abs(X.translation() - np.asarray(tg.p_WT))))
         if err > 1.5 * IK_POSITION_TOL:
-            problems.append(f"{_name(tg.name)}: TCP {err:.4f} m from the target")
+            problems.append(f"{cut_name(tg.name)}: TCP {err:.4f} m from the target")
         if tg.rpy_WT:
             R_err = RollPitchYaw(tg.rpy_WT).ToRotationMatrix().inverse() @ X.rotation()
             angle = R_err.ToAngleAxis().angle()
             if angle > 1.5 * IK_ORIENTATION_TOL:
-                problems.append(f"{_name(tg.name)}: TCP orientation {angle:.4f} rad off")
+                problems.append(f"{cut_name(tg.name)}: TCP orientation {angle:.4f} rad off")
     d, a, b = min_distance(scene, q, max_distance=clearance + 0.01)
     if d < clearance - 1e-3:
-        problems.append(f"{_name(a)} and {_name(b)} are {d:.4f} m apart (< {clearance} m)")
+        problems.append(f"{cut_name(a)} and {cut_name(b)} are {d:.4f} m apart (< {clearance} m)")
     return problems
 
 
@@ -399,7 +397,7 @@ def check_phase_reachable(
     targets = targets_by_phase(scenario).get(phase, [])
     if not targets:
         return [f"phase {phase}: no targets"]
-    names = ", ".join(_name(t.name) for t in targets)
+    names = ", ".join(cut_name(t.name) for t in targets)
     q0 = np.asarray(scenario.q0, float)
     stored = None if search else phase_posture(scenario, phase, scene.plant)
     if stored is not None:
@@ -443,7 +441,7 @@ def check_scenario(
         bottom = cyl.p_WC[2] - cyl.length / 2
         if abs(bottom - top) > 1e-6:
             problems.append(
-                f"obstacles[{k}] ({_name(cyl.name)}): bottom z = {bottom:.4f} is not on the"
+                f"obstacles[{k}] ({cut_name(cyl.name)}): bottom z = {bottom:.4f} is not on the"
                 f" table top z = {top:.4f}"
             )
     if scene is None:

@@ -31,13 +31,17 @@ from typing import Any
 import yaml
 
 __all__ = [
+    "MAX_NAME_CHARS",
     "MAX_QUOTED_CHARS",
     "MAX_SCENARIO_BYTES",
     "MAX_YAML_DEPTH",
     "MAX_YAML_NODES",
     "ScenarioError",
+    "cut_name",
+    "cut_text",
     "display_path",
     "load_yaml_tree",
+    "one_line",
     "quote_value",
     "read_scenario_text",
 ]
@@ -52,6 +56,8 @@ MAX_YAML_NODES = 100_000
 MAX_YAML_DEPTH = 32
 #: Longest quotation of a value in an error message (characters).
 MAX_QUOTED_CHARS = 80
+#: Longest quotation of a name (a key, an anchor, an obstacle's or a target's name).
+MAX_NAME_CHARS = 40
 
 
 class ScenarioError(ValueError):
@@ -119,9 +125,19 @@ def display_path(path: Path | str, limit: int = 100) -> str:
     return text if len(text) <= limit else "…" + text[-(limit - 1) :]
 
 
-def _cut(text: str, limit: int = MAX_QUOTED_CHARS) -> str:
-    """``text`` cut to ``limit`` characters (for field paths holding a file's keys)."""
+def cut_text(text: str, limit: int = MAX_QUOTED_CHARS) -> str:
+    """Return ``text``, cut to ``limit`` characters (the last one ``…``) when longer."""
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def cut_name(name: str) -> str:
+    """Return a name from a file (key, anchor, object name) cut to :data:`MAX_NAME_CHARS`."""
+    return cut_text(name, MAX_NAME_CHARS)
+
+
+def one_line(text: str, limit: int = MAX_QUOTED_CHARS) -> str:
+    """Return ``text`` on one line (every run of whitespace one space), cut to ``limit``."""
+    return cut_text(" ".join(text.split()), limit)
 
 
 #: The C (libyaml) loader when PyYAML was built with it: fast, and its parser is iterative.
@@ -221,12 +237,11 @@ def _yaml_error(source: str, e: Exception) -> ScenarioError:
         what = f"character U+{code:04X} is not allowed in YAML"
     else:
         what = str(e)
-    what = " ".join(what.split())  # one line
-    return ScenarioError(f"{where}: not valid YAML: {_cut(what, 120)}")
+    return ScenarioError(f"{where}: not valid YAML: {one_line(what, 120)}")
 
 
 def _key_path(parent: str, key: str) -> str:
-    key = _cut(key, 40)
+    key = cut_name(key)
     return f"{parent}.{key}" if parent else key
 
 
@@ -292,17 +307,17 @@ def _check_yaml_events(text: str, source: str) -> None:
             anchor = event.anchor
             if isinstance(event, yaml.AliasEvent):
                 if anchor in open_anchors:
-                    raise ScenarioError(f"{source}:{line}: alias *{_cut(anchor, 40)} is recursive")
+                    raise ScenarioError(f"{source}:{line}: alias *{cut_name(anchor)} is recursive")
                 if anchor not in anchors:
                     raise ScenarioError(
-                        f"{source}:{line}: alias *{_cut(anchor, 40)} is not defined"
+                        f"{source}:{line}: alias *{cut_name(anchor)} is not defined"
                     )
                 nodes += anchors[anchor]
             else:
                 nodes += 1
                 if anchor is not None and (anchor in anchors or anchor in open_anchors):
                     raise ScenarioError(
-                        f"{source}:{line}: anchor &{_cut(anchor, 40)} is defined twice"
+                        f"{source}:{line}: anchor &{cut_name(anchor)} is defined twice"
                     )
                 if isinstance(event, yaml.ScalarEvent):
                     if anchor is not None:
@@ -330,7 +345,7 @@ def _check_yaml_events(text: str, source: str) -> None:
                     if anchor is not None:
                         open_anchors.add(anchor)
             if nodes > MAX_YAML_NODES:
-                where = _cut("<key>" if is_key else path or "the document", 60)
+                where = cut_text("<key>" if is_key else path or "the document", 60)
                 raise ScenarioError(
                     f"{source}:{line}: {where}: the document expands to more than"
                     f" {MAX_YAML_NODES} YAML nodes (aliases counted expanded); refused"
@@ -367,7 +382,5 @@ def load_yaml_tree(text: str, *, source: str = "<string>") -> Any:
     except yaml.YAMLError as e:
         raise _yaml_error(source, e) from None
     except Exception as e:  # e.g. an integer beyond Python's digit limit
-        raise ScenarioError(
-            f"{source}: not valid YAML: {_cut(' '.join(str(e).split()), 120)}"
-        ) from None
+        raise ScenarioError(f"{source}: not valid YAML: {one_line(str(e), 120)}") from None
     return raw
