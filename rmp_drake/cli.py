@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from rmp_drake.scenario_file import display_path, one_line, quote_value
+from rmp_drake.scenario_file import ScenarioError, display_path, one_line, quote_value
 
 if TYPE_CHECKING:  # pragma: no cover
     from rmp_drake.scenario import Scenario
@@ -299,7 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         _say("interrupted (Ctrl-C); outputs already written are left as they are")
         return EXIT_INTERRUPTED
-    except CliError as e:
+    except (CliError, ScenarioError) as e:
         if debug:
             traceback.print_exc()
         _say(str(e))
@@ -307,11 +307,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as e:
         if debug:
             traceback.print_exc()
-        from rmp_drake.scenario import ScenarioError
-
-        if isinstance(e, ScenarioError):
-            _say(str(e))
-            return EXIT_BAD_INPUT
         hint = "" if debug else " (rerun with --debug for the traceback)"
         _say(f"internal error: {type(e).__name__}: {one_line(str(e), 160)}{hint}")
         return EXIT_INTERNAL
