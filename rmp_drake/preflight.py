@@ -230,8 +230,25 @@ def _target_problems(scenario: Scenario, index: int, reach: dict) -> list[Proble
     return problems
 
 
-def _reach_problem(scenario, scene, phase, targets, restarts, search) -> Problem | None:
-    """A phase reachable by its certificate, else by an IK search; None when reachable."""
+def _target_indices_by_phase(scenario: Scenario) -> dict[int, list[int]]:
+    """:func:`rmp_drake.scenario.targets_by_phase` as indices into ``scenario.targets``."""
+    out: dict[int, list[int]] = {}
+    for k in sorted(range(len(scenario.targets)), key=lambda k: scenario.targets[k].phase):
+        out.setdefault(scenario.targets[k].phase, []).append(k)
+    return out
+
+
+def _reach_problem(
+    scenario: Scenario,
+    scene: YumiScene,
+    phase: int,
+    indices: list[int],
+    restarts: int,
+    search: bool,
+) -> Problem | None:
+    """The problem of a phase (its targets' ``indices``) not reachable by its certificate
+    nor, with ``search``, by an IK search; None when reachable."""
+    targets = [scenario.targets[k] for k in indices]
     q0 = np.asarray(scenario.q0, float)
     stored = phase_posture(scenario, phase, scene.plant)
     if stored is not None:
@@ -243,18 +260,15 @@ def _reach_problem(scenario, scene, phase, targets, restarts, search) -> Problem
         reason = "no q_ik certificate"
     if search and solve_targets_ik(scene, targets, q0, restarts=restarts) is not None:
         return None
-    index = next(k for k, t in enumerate(scenario.targets) if t is targets[0])
-    others = [
-        f"targets[{k}]" for k, t in enumerate(scenario.targets) if any(t is o for o in targets[1:])
-    ]
-    together = f", with {', '.join(others)}" if others else ""
+    first, *others = indices
+    together = f", with {', '.join(f'targets[{k}]' for k in others)}" if others else ""
     how = (
         f", and IK (q0 + {restarts} restarts) found no collision-free posture"
         if search
         else " (IK search disabled)"
     )
     return _problem(
-        f"targets[{index}].p_WT",
+        f"targets[{first}].p_WT",
         targets[0].p_WT,
         f"is not reachable (phase {phase}{together}): {reason}{how}",
     )
@@ -324,12 +338,9 @@ def validate_for_run(
         placed.append(not found)
     if not q0_ok:
         return problems
-    for phase, targets in targets_by_phase(scenario).items():
-        if not all(
-            placed[k] for k, t in enumerate(scenario.targets) if any(t is o for o in targets)
-        ):
-            continue
-        problem = _reach_problem(scenario, scene, phase, targets, restarts, ik_search)
-        if problem is not None:
-            problems.append(problem)
+    for phase, indices in _target_indices_by_phase(scenario).items():
+        if all(placed[k] for k in indices):
+            problem = _reach_problem(scenario, scene, phase, indices, restarts, ik_search)
+            if problem is not None:
+                problems.append(problem)
     return problems
