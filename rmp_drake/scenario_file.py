@@ -25,6 +25,7 @@ import codecs
 import math
 import reprlib
 import stat
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -245,6 +246,31 @@ def _key_path(parent: str, key: str) -> str:
     return f"{parent}.{key}" if parent else key
 
 
+@dataclass(slots=True)
+class _OpenCollection:
+    """A mapping or sequence the event scan is inside of.
+
+    Attributes:
+        is_mapping: a mapping (else a sequence).
+        path: its field path (``"<key>"`` for a collection used as a mapping key).
+        nodes_before: the node count before it (its anchor's size is the difference).
+        anchor: its anchor, or None.
+        keys: the scalar keys seen so far (mappings), each with its line.
+        expect_key: the next node is a key (mappings).
+        key: the last key, ``"?"`` when it is not a scalar (mappings).
+        index: the next item's index (sequences).
+    """
+
+    is_mapping: bool
+    path: str
+    nodes_before: int
+    anchor: str | None
+    keys: dict[str, int] = field(default_factory=dict)
+    expect_key: bool = True
+    key: str = "?"
+    index: int = 0
+
+
 def _check_yaml_events(text: str, source: str) -> None:
     """Check the YAML event stream before anything is built from it.
 
@@ -260,9 +286,7 @@ def _check_yaml_events(text: str, source: str) -> None:
     nodes = 0
     anchors: dict[str, int] = {}  # finished anchor -> expanded node count
     open_anchors: set[str] = set()
-    # One frame per open collection: [is_mapping, path, keys, expect_key, key, index,
-    # nodes before it, anchor].
-    stack: list[list[Any]] = []
+    stack: list[_OpenCollection] = []
     documents = 0
     try:
         for event in yaml.parse(text, Loader=_LOADER):
@@ -275,35 +299,37 @@ def _check_yaml_events(text: str, source: str) -> None:
                         " a scenario file is one document"
                     )
                 continue
+            if isinstance(event, yaml.CollectionEndEvent):
+                done = stack.pop()
+                if done.anchor is not None:
+                    anchors[done.anchor] = nodes - done.nodes_before
+                    open_anchors.discard(done.anchor)
+                continue
             if not isinstance(event, yaml.NodeEvent):
-                if isinstance(event, yaml.CollectionEndEvent):
-                    frame = stack.pop()
-                    if frame[7] is not None:
-                        anchors[frame[7]] = nodes - frame[6]
-                        open_anchors.discard(frame[7])
                 continue
             # The node's place: its field path, and whether it is a mapping key.
             path, is_key = "", False
             if stack:
                 top = stack[-1]
-                if not top[0]:
-                    path = f"{top[1]}[{top[5]}]"
-                    top[5] += 1
-                elif top[3]:
-                    is_key, top[3] = True, False
+                if not top.is_mapping:
+                    path = f"{top.path}[{top.index}]"
+                    top.index += 1
+                elif top.expect_key:
+                    is_key, top.expect_key = True, False
                     key = event.value if isinstance(event, yaml.ScalarEvent) else None
-                    top[4] = "?" if key is None else key
+                    top.key = "?" if key is None else key
                     if key is not None:
-                        if key in top[2]:
-                            where = _key_path(top[1], key)
+                        if key in top.keys:
+                            key_path = _key_path(top.path, key)
                             raise ScenarioError(
-                                f"{source}:{line}: {where}: duplicate key"
-                                f" (first on line {top[2][key]})",
-                                field=where,
+                                f"{source}:{line}: {key_path}: duplicate key"
+                                f" (first on line {top.keys[key]})",
+                                field=key_path,
                             )
-                        top[2][key] = line
+                        top.keys[key] = line
                 else:
-                    path, top[3] = _key_path(top[1], top[4]), True
+                    path, top.expect_key = _key_path(top.path, top.key), True
+            where = "<key>" if is_key else path
             anchor = event.anchor
             if isinstance(event, yaml.AliasEvent):
                 if anchor in open_anchors:
@@ -328,7 +354,6 @@ def _check_yaml_events(text: str, source: str) -> None:
                         and not event.style  # plain (None, or "" from libyaml)
                         and value.lstrip("+-").replace("_", "").isdigit()
                     ):  # Python refuses to convert it (and would take long to)
-                        where = "<key>" if is_key else path
                         raise ScenarioError(
                             f"{source}:{line}: {where}: a {len(value)}-digit integer"
                             f" (more than {_MAX_INT_DIGITS} digits)",
@@ -340,12 +365,11 @@ def _check_yaml_events(text: str, source: str) -> None:
                             f"{source}:{line}: YAML nested deeper than {MAX_YAML_DEPTH} levels"
                         )
                     is_mapping = isinstance(event, yaml.MappingStartEvent)
-                    where = "<key>" if is_key else path
-                    stack.append([is_mapping, where, {}, True, "?", 0, nodes - 1, anchor])
+                    stack.append(_OpenCollection(is_mapping, where, nodes - 1, anchor))
                     if anchor is not None:
                         open_anchors.add(anchor)
             if nodes > MAX_YAML_NODES:
-                where = cut_text("<key>" if is_key else path or "the document", 60)
+                where = cut_text(where or "the document", 60)
                 raise ScenarioError(
                     f"{source}:{line}: {where}: the document expands to more than"
                     f" {MAX_YAML_NODES} YAML nodes (aliases counted expanded); refused"
