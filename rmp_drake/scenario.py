@@ -1,18 +1,28 @@
 """Scenario files: the table, the cylindrical obstacles, the targets and the controller.
 
-A scenario is a YAML file read with pydrake's typed YAML
-(:func:`pydrake.common.yaml.yaml_load_typed`) into the dataclasses below, and
-written with :func:`pydrake.common.yaml.yaml_dump_typed`.
+A scenario is a YAML file read into the dataclasses below with pydrake's typed
+YAML (:func:`pydrake.common.yaml.yaml_load_typed`), and written with
+:func:`pydrake.common.yaml.yaml_dump_typed`.
+
+Loading (:func:`load_scenario`) first reads the file safely
+(:mod:`rmp_drake.scenario_file`: size limit, UTF-8 only, a scan of the YAML events
+refusing alias bombs, duplicate keys and more before anything is expanded), then
+refuses an empty file or one with only comments.
 
 pydrake's loader alone names the field for an unknown key and for most scalar
 type mismatches, but it fills a *missing* field silently with its default and
 fails without naming the field for e.g. ``radius: abc`` (a bare ``ValueError``
-from ``float()``) or a scalar where a list is expected (``TypeError``). So
-:func:`load_scenario` first checks the raw YAML tree against the dataclass
-schema (unknown keys, missing required fields, types), reporting the full path
-of the field (e.g. ``targets[3].p_WT``), then loads it with pydrake, then runs
-the semantic checks of :func:`validate_scenario`. Every error is a
-:class:`ScenarioError` (a ``ValueError``).
+from ``float()``) or a scalar where a list is expected (``TypeError``). So the
+raw YAML tree is then checked against the dataclass schema (unknown keys, missing
+required fields, types), reporting the full path of the field (e.g.
+``targets[3].p_WT``), then loaded with pydrake, then checked by
+:func:`validate_scenario`. Every error is a :class:`ScenarioError` (a
+``ValueError``) whose message is one line; every value it quotes is cut to
+:data:`MAX_QUOTED_CHARS` characters (:func:`quote_value`).
+
+Geometry and reachability (is ``q0`` in collision, can the targets be reached) are
+checked by :mod:`rmp_drake.preflight` (before every run) and
+:mod:`rmp_drake.scenario_check` (the benchmark protocol).
 
 The module deliberately does not use ``from __future__ import annotations``:
 pydrake's typed YAML reads ``dataclasses.fields(...).type``, which must be real
@@ -33,7 +43,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from rmp_drake.scenario_file import (
+    MAX_QUOTED_CHARS,
+    MAX_SCENARIO_BYTES,
+    MAX_YAML_DEPTH,
+    MAX_YAML_NODES,
+    ScenarioError,
+    cut_text,
+    display_path,
+    load_yaml_tree,
+    one_line,
+    quote_value,
+    read_scenario_text,
+)
 
 __all__ = [
     "ARM_NAMES",
@@ -42,13 +66,20 @@ __all__ = [
     "CONTROLLER_KINDS",
     "ControllerConfig",
     "Cylinder",
+    "MAX_QUOTED_CHARS",
+    "MAX_SCENARIO_BYTES",
+    "MAX_YAML_DEPTH",
+    "MAX_YAML_NODES",
     "MODES",
     "NUM_POSITIONS",
     "SCALINGS",
     "Scenario",
     "ScenarioError",
     "Target",
+    "display_path",
     "load_scenario",
+    "quote_value",
+    "read_scenario_text",
     "required_fields",
     "save_scenario",
     "scenario_from_yaml",
@@ -74,8 +105,8 @@ NUM_POSITIONS = 14
 ARM_POSITIONS = 7
 
 
-class ScenarioError(ValueError):
-    """A scenario file or object is malformed; the message names the field."""
+def _fail(path: str, what: str) -> typing.NoReturn:
+    raise ScenarioError(f"{path}: {what}", field=path)
 
 
 def _required(**kwargs: Any) -> Any:
@@ -211,7 +242,7 @@ def _check_tree(value: Any, schema: Any, path: str) -> None:
     """Raise ScenarioError if the raw YAML ``value`` does not fit ``schema``."""
     if schema is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{path}: expected a string, got {_type_name(value)} {value!r}")
+            _fail(path, f"expected a string, got {_type_name(value)} {quote_value(value)}")
         return
     if schema in (int, float):
         ok = False
@@ -228,38 +259,43 @@ def _check_tree(value: Any, schema: Any, path: str) -> None:
             except ValueError:
                 ok = False
         if not ok:
-            raise ScenarioError(
-                f"{path}: expected {'an integer' if schema is int else 'a number'},"
-                f" got {_type_name(value)} {value!r}"
+            _fail(
+                path,
+                f"expected {'an integer' if schema is int else 'a number'},"
+                f" got {_type_name(value)} {quote_value(value)}",
             )
         return
     origin = typing.get_origin(schema)
     if origin is list:
         (item,) = typing.get_args(schema)
         if not isinstance(value, list):
-            raise ScenarioError(f"{path}: expected a list, got {_type_name(value)} {value!r}")
+            _fail(path, f"expected a list, got {_type_name(value)} {quote_value(value)}")
         for k, sub in enumerate(value):
             _check_tree(sub, item, f"{path}[{k}]")
         return
     if dataclasses.is_dataclass(schema):
         if not isinstance(value, dict):
-            raise ScenarioError(
-                f"{path or 'the document'}: expected a mapping ({schema.__name__}),"
-                f" got {_type_name(value)} {value!r}"
+            _fail(
+                path or "the document",
+                f"expected a mapping ({schema.__name__}),"
+                f" got {_type_name(value)} {quote_value(value)}",
             )
         hints = typing.get_type_hints(schema)
         names = [f.name for f in dataclasses.fields(schema)]
         prefix = f"{path}." if path else ""
         for key in value:
             if key not in names:
-                raise ScenarioError(
-                    f"{prefix}{key}: unknown field of {schema.__name__}; valid fields: {names}"
+                where = prefix + (key if isinstance(key, str) else quote_value(key))
+                _fail(
+                    cut_text(where),
+                    f"unknown field of {schema.__name__}; valid fields: {', '.join(names)}",
                 )
         for name in required_fields(schema):
             if name not in value:
-                raise ScenarioError(
-                    f"{prefix}{name}: missing required field of {schema.__name__}"
-                    f" (required: {required_fields(schema)})"
+                _fail(
+                    f"{prefix}{name}",
+                    f"missing required field of {schema.__name__}"
+                    f" (required: {', '.join(required_fields(schema))})",
                 )
         for key, sub in value.items():
             _check_tree(sub, hints[key], f"{prefix}{key}")
@@ -275,20 +311,20 @@ def _finite_vector(values: list[float], n: int | tuple[int, ...], path: str) -> 
     sizes = (n,) if isinstance(n, int) else n
     if len(values) not in sizes:
         want = " or ".join(str(s) for s in sizes)
-        raise ScenarioError(f"{path}: expected {want} values, got {len(values)}: {values}")
+        _fail(path, f"expected {want} values, got {len(values)}: {quote_value(values)}")
     for k, v in enumerate(values):
         if not math.isfinite(v):
-            raise ScenarioError(f"{path}[{k}]: must be finite, got {v}")
+            _fail(f"{path}[{k}]", f"must be finite, got {v}")
 
 
 def _choice(value: str, valid: tuple[str, ...], path: str) -> None:
     if value not in valid:
-        raise ScenarioError(f"{path}: {value!r} is not valid; valid values: {list(valid)}")
+        _fail(path, f"{quote_value(value)} is not valid; valid values: {list(valid)}")
 
 
 def _positive(value: float, path: str) -> None:
     if not (math.isfinite(value) and value > 0):
-        raise ScenarioError(f"{path}: must be a finite number > 0, got {value}")
+        _fail(path, f"must be a finite number > 0, got {value}")
 
 
 def validate_scenario(scenario: Scenario) -> None:
@@ -311,18 +347,18 @@ def validate_scenario(scenario: Scenario) -> None:
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}")
     if not scenario.name:
-        raise ScenarioError("name: must be a non-empty string")
+        _fail("name", "must be a non-empty string")
     if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int):
-        raise ScenarioError(f"seed: expected an integer, got {scenario.seed!r}")
+        _fail("seed", f"expected an integer, got {quote_value(scenario.seed)}")
     names: dict[str, str] = {}
 
     def unique(name: str, path: str) -> None:
         if not name:
-            raise ScenarioError(f"{path}: must be a non-empty string")
+            _fail(path, "must be a non-empty string")
         if "::" in name:
-            raise ScenarioError(f"{path}: must not contain '::', got {name!r}")
+            _fail(path, f"must not contain '::', got {quote_value(name)}")
         if name in names:
-            raise ScenarioError(f"{path}: duplicate name {name!r} (also {names[name]})")
+            _fail(path, f"duplicate name {quote_value(name)} (also {names[name]})")
         names[name] = path
 
     t = scenario.table
@@ -338,16 +374,17 @@ def validate_scenario(scenario: Scenario) -> None:
         _positive(c.radius, f"{p}.radius")
         _positive(c.length, f"{p}.length")
     if not scenario.targets:
-        raise ScenarioError("targets: at least one target is required")
+        _fail("targets", "at least one target is required")
     target_names: dict[str, str] = {}
     slots: dict[tuple[int, str], str] = {}
     for k, tg in enumerate(scenario.targets):
         p = f"targets[{k}]"
         if not tg.name:
-            raise ScenarioError(f"{p}.name: must be a non-empty string")
+            _fail(f"{p}.name", "must be a non-empty string")
         if tg.name in target_names:
-            raise ScenarioError(
-                f"{p}.name: duplicate target name {tg.name!r} (also {target_names[tg.name]})"
+            _fail(
+                f"{p}.name",
+                f"duplicate target name {quote_value(tg.name)} (also {target_names[tg.name]})",
             )
         target_names[tg.name] = p
         _choice(tg.arm, ARM_NAMES, f"{p}.arm")
@@ -355,12 +392,13 @@ def validate_scenario(scenario: Scenario) -> None:
         _finite_vector(tg.rpy_WT, (0, 3), f"{p}.rpy_WT")
         _finite_vector(tg.q_ik, (0, ARM_POSITIONS), f"{p}.q_ik")
         if isinstance(tg.phase, bool) or not isinstance(tg.phase, int) or tg.phase < 0:
-            raise ScenarioError(f"{p}.phase: must be an integer >= 0, got {tg.phase!r}")
+            _fail(f"{p}.phase", f"must be an integer >= 0, got {quote_value(tg.phase)}")
         slot = (tg.phase, tg.arm)
         if slot in slots:
-            raise ScenarioError(
-                f"{p}.phase: a second target for the {tg.arm} arm in phase {tg.phase}"
-                f" (also {slots[slot]}); at most one target per arm and phase"
+            _fail(
+                f"{p}.phase",
+                f"a second target for the {tg.arm} arm in phase {tg.phase}"
+                f" (also {slots[slot]}); at most one target per arm and phase",
             )
         slots[slot] = p
     _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
@@ -370,9 +408,7 @@ def validate_scenario(scenario: Scenario) -> None:
     _positive(scenario.duration, "duration")
     _positive(scenario.time_step, "time_step")
     if scenario.time_step > scenario.duration:
-        raise ScenarioError(
-            f"time_step: must be <= duration ({scenario.duration}), got {scenario.time_step}"
-        )
+        _fail("time_step", f"must be <= duration ({scenario.duration}), got {scenario.time_step}")
 
 
 def targets_by_phase(scenario: Scenario) -> dict[int, list[Target]]:
@@ -405,26 +441,30 @@ def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
         The validated scenario.
 
     Raises:
-        ScenarioError: for malformed YAML, an unknown, missing or mistyped
-            field, or an invalid value; the message starts with ``source`` and
-            names the field.
+        ScenarioError: for text longer than :data:`MAX_SCENARIO_BYTES`, empty text,
+            malformed or unsafe YAML (see
+            :func:`rmp_drake.scenario_file.load_yaml_tree`), an unknown, missing or
+            mistyped field, or an invalid value; the one-line message starts with
+            ``source`` and names the field.
     """
-    try:
-        raw = yaml_load(data=text)
-    except Exception as e:  # yaml.YAMLError and friends
-        raise ScenarioError(f"{source}: not valid YAML: {e}") from e
+    raw = load_yaml_tree(text, source=source)
+    if raw is None:
+        raise ScenarioError(
+            f"{source}: is empty (no YAML content); expected a scenario mapping"
+            f" with {', '.join(required_fields(Scenario))}"
+        )
     try:
         _check_tree(raw, Scenario, "")
     except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
+        raise ScenarioError(f"{source}: {e}", field=e.field) from None
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except Exception as e:  # pragma: no cover - the tree check should catch these
-        raise ScenarioError(f"{source}: {e}") from e
+        raise ScenarioError(f"{source}: {one_line(str(e), 160)}") from None
     try:
         validate_scenario(scenario)
     except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
+        raise ScenarioError(f"{source}: {e}", field=e.field) from None
     return scenario
 
 
@@ -438,12 +478,12 @@ def load_scenario(path: Path | str) -> Scenario:
         The scenario.
 
     Raises:
-        FileNotFoundError: if the file does not exist.
-        ScenarioError: for an unknown, missing or mistyped field or an invalid
-            value, naming the file and the field.
+        ScenarioError: for a file that is missing, a folder, unreadable, too large or
+            not UTF-8 (:func:`rmp_drake.scenario_file.read_scenario_text`), malformed
+            YAML, or an unknown, missing or mistyped field or an invalid value, naming
+            the file and the field.
     """
-    path = Path(path)
-    return scenario_from_yaml(path.read_text(), source=str(path))
+    return scenario_from_yaml(read_scenario_text(path), source=display_path(path))
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
