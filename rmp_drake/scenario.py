@@ -95,6 +95,8 @@ CONTROLLER_KINDS: tuple[str, ...] = ("rmpflow", "pf_basic", "pf_nonlinear")
 #: Valid ``ControllerConfig.scaling`` values (experiment protocol: none, low (3, 10),
 #: med (5, 50), high (10, 100)).
 SCALINGS: tuple[str, ...] = ("none", "low", "med", "high")
+#: Largest ``ControllerConfig.control_period`` (s): the leaves are tuned for 1–20 ms.
+MAX_CONTROL_PERIOD = 0.05
 #: Valid ``Scenario.mode`` values: ``"trials"``: every phase is an independent trial
 #: started from ``q0`` (the benchmark); ``"sequence"``: the phases are pursued one
 #: after another in one run (the demo).
@@ -182,10 +184,15 @@ class ControllerConfig:
         kind: one of :data:`CONTROLLER_KINDS` (``rmpflow``, ``pf_basic``,
             ``pf_nonlinear``).
         scaling: potential-field weight scaling, one of :data:`SCALINGS`.
+        control_period: period (s) of the fixed-rate kinematic drive, which samples
+            ``q̈`` and holds it (zero-order hold) for one period; the log then has one
+            sample per control step. 0 selects the continuous drive integrated by
+            Drake's error-controlled integrator, logged every ``time_step``.
     """
 
     kind: str = "rmpflow"
     scaling: str = "none"
+    control_period: float = 0.004
 
 
 @dataclass
@@ -203,7 +210,9 @@ class Scenario:
         controller: controller selection.
         mode: ``"trials"`` or ``"sequence"`` (see :data:`MODES`).
         duration: time limit of one trial / phase (s), > 0.
-        time_step: simulation / control time step (s), 0 < time_step <= duration.
+        time_step: logging (and checking) period (s) of the continuous drive,
+            0 < time_step <= duration; with a fixed ``controller.control_period`` the
+            log has one sample per control step instead.
         description: free text.
     """
 
@@ -404,6 +413,12 @@ def validate_scenario(scenario: Scenario) -> None:
     _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
     _choice(scenario.controller.kind, CONTROLLER_KINDS, "controller.kind")
     _choice(scenario.controller.scaling, SCALINGS, "controller.scaling")
+    period = scenario.controller.control_period
+    if not (math.isfinite(period) and 0.0 <= period <= MAX_CONTROL_PERIOD):
+        _fail(
+            "controller.control_period",
+            f"must be in [0, {MAX_CONTROL_PERIOD}] s (0: continuous), got {period}",
+        )
     _choice(scenario.mode, MODES, "mode")
     _positive(scenario.duration, "duration")
     _positive(scenario.time_step, "time_step")

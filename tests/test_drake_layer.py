@@ -17,6 +17,7 @@ from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.defaults import JOINT_LIMITS, POSTURE
 from rmp_drake.drake.drive import add_computed_torque_drive, add_kinematic_drive
 from rmp_drake.drake.kinematics import ControlPoint, PlantTaskMaps
 
@@ -183,8 +184,12 @@ def test_diagram_equals_pure_core_tree(arm):
         node(f"d{k}", "distance", k).policy = LEAVES["collision"]
     lower, upper = rmp.task_maps.joint_limits()
     for k in range(ARM_DOF):
-        node(f"j{k}", "joint", k).policy = JointLimitRmp(lower[k], upper[k], sigma=0.2)
-    node("posture", "configuration", 0).policy = PostureRmp(LEAVES["posture_q0"], lam=0.05)
+        node(f"j{k}", "joint", k).policy = JointLimitRmp(
+            lower[k], upper[k], **{**JOINT_LIMITS, "sigma": 0.2}
+        )
+    node("posture", "configuration", 0).policy = PostureRmp(
+        LEAVES["posture_q0"], **{**POSTURE, "lam": 0.05}
+    )
     node("damping", "configuration", 0).policy = DampingRmp(0.01 * np.ones(ARM_DOF), 0.5)
     reference = root.solve(q, v)
     root_rmp = controller.GetOutputPort("root_rmp").Eval(context)

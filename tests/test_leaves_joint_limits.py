@@ -38,6 +38,16 @@ LEAVES = {
     "tuned": lambda: JointLimitRmp(
         LOWER, UPPER, q0=0.5, sigma=0.5, eta_p=3.0, eta_d=0.7, lam=2.5, a_max=1e4
     ),
+    "barrier": lambda: JointLimitRmp(
+        LOWER,
+        UPPER,
+        sigma=0.3,
+        lam=0.1,
+        barrier_length=0.2,
+        barrier_force=80.0,
+        barrier_metric=5.0,
+        barrier_damping=40.0,
+    ),
 }
 
 
@@ -112,7 +122,7 @@ def test_energy_never_increases():
     rng = np.random.default_rng(4)
     x = rng.uniform(LOWER + 0.05, UPPER - 0.05, (100, 1))
     xd = rng.uniform(-1.5, 1.5, (100, 1))
-    for leaf in (JointLimitRmp(LOWER, UPPER, eta_d=0.5), LEAVES["tuned"]()):
+    for leaf in (JointLimitRmp(LOWER, UPPER, eta_d=0.5), LEAVES["tuned"](), LEAVES["barrier"]()):
         # Alone, the leaf slows a joint but does not stop it at a limit (its metric is
         # finite for finite speed); past a limit ξ_A is 0 (s is clamped), so the force
         # jumps there: the integrator locates those crossings.
@@ -229,3 +239,29 @@ def test_bad_input_raises():
         leaf(np.zeros((3, 1)), np.zeros((3, 1)))
     with pytest.raises(ValueError, match="out of range"):
         leaf.gds(2)
+
+
+@pytest.mark.parametrize("force", [5.0, 20.0])
+@pytest.mark.parametrize("v0", [0.0, 1.0])
+def test_barrier_holds_the_limit_against_a_constant_pull(force, v0):
+    # A joint pulled toward its upper limit by a constant generalized force F (another
+    # leaf of the tree, with a unit metric), entering the barrier (d_u = ℓ_b) at rest or
+    # at 1 rad/s, integrated exactly at a 4 ms control period: it never leaves its range
+    # and settles where the barrier balances the pull. (The barrier's potential height is
+    # F_b ℓ_b/3, so pulls up to F_b/4 entering at these speeds are held before the limit.)
+    leaf = LEAVES["barrier"]()
+    h, F_b, ell = 0.004, 80.0, 0.2
+    q, v, peak = np.array([[UPPER - ell]]), np.array([[v0]]), -np.inf
+    for _ in range(3000):
+        rmp = leaf(q, v)
+        a = (force + rmp.f) / (1.0 + rmp.M[:, :, 0])
+        q, v = q + h * v + 0.5 * h * h * a, v + h * a
+        peak = max(peak, float(q[0, 0]))
+    assert peak < UPPER
+    assert abs(float(v[0, 0])) < 1e-6  # settled
+    # At rest: F + F_b (c_l² − c_u²) + λ η_p (q₀ − q) = 0 (the leaf's own force, exactly).
+    rest = leaf(q, np.zeros_like(q)).f[0, 0]
+    np.testing.assert_allclose(rest, -force, rtol=1e-6)
+    c_u = 1.0 - (UPPER - float(q[0, 0])) / ell
+    centring = 0.1 * 1.0 * (0.5 * (LOWER + UPPER) - float(q[0, 0]))
+    np.testing.assert_allclose(F_b * c_u**2, force + centring, rtol=1e-9)

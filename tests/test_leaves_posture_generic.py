@@ -231,15 +231,17 @@ def test_posture_and_damping_match_their_gds(seed, n, K, batched):
 
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 4))
-def test_posture_is_the_papers_force_and_damping_is_minus_gamma_b_xdot(seed, n):
+def test_posture_is_the_papers_policy_and_damping_is_minus_gamma_b_xdot(seed, n):
     rng = np.random.default_rng(seed)
     q0, x, xd = rng.normal(size=(3, 1, n))
     leaf = PostureRmp(q0[0], gamma_p=2.0, gamma_d=0.5, lam=0.1)
     rmp = leaf(x, xd)
-    np.testing.assert_allclose(rmp.f, 2.0 * (q0 - x) - 0.5 * xd, rtol=1e-14)
+    # Canonical form (f_C, λ_C I): the natural form is [λ_C f_C, λ_C I] ...
+    f_C = 2.0 * (q0 - x) - 0.5 * xd
+    np.testing.assert_allclose(rmp.f, 0.1 * f_C, rtol=1e-14)
     np.testing.assert_array_equal(rmp.M[0], 0.1 * np.eye(n))
-    # Alone, the posture leaf resolves to f_C / λ_C.
-    np.testing.assert_allclose(resolve(rmp.f[0], rmp.M[0]), rmp.f[0] / 0.1, rtol=1e-12)
+    # ... so alone the posture leaf resolves to f_C whatever its priority λ_C.
+    np.testing.assert_allclose(resolve(rmp.f[0], rmp.M[0]), f_C[0], rtol=1e-12)
     B = np.diag(rng.uniform(0.1, 2.0, n))
     damping = DampingRmp(np.diag(B), gamma=1.5)(x, xd)
     np.testing.assert_allclose(damping.f, -1.5 * xd @ B, rtol=1e-14)

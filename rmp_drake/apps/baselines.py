@@ -198,9 +198,9 @@ def build_baseline(
     obstacle_leaf = PotentialFieldObstacleRmp(
         _scene_obstacles(plant, scene_graph),
         np.array([c.radius for c in points]),
-        r_w=p.collision_r_w,
-        alpha=p.collision_alpha,
-        eta=p.collision_eta,
+        r_w=p.pf_r_w,
+        alpha=p.pf_alpha,
+        eta=p.pf_approach_damping,
         w_max=obstacle_scale * PF_OBSTACLE_WEIGHT,
         nonlinear=kind == "pf_nonlinear",
     )

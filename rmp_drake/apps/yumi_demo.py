@@ -33,12 +33,16 @@ from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene, tcp_frame_name
 #: Reach tolerances of the report (and the acceptance of the demo).
 POSITION_TOLERANCE = 0.01  # m
 ANGLE_TOLERANCE = math.radians(5.0)
-#: Control period of the kinematic drive (s); 0 = continuous, error-controlled.
-CONTROL_PERIOD = 0.0
-#: Target accuracy of the simulator's error-controlled integrator (RK3).
+#: Accuracy tolerances an unobstructed target converges to (printed by the report).
+ACCURACY_POSITION = 1e-3  # m
+ACCURACY_ANGLE = math.radians(0.5)
+#: Target accuracy of the simulator's error-controlled integrator (RK3), used when the
+#: scenario's ``controller.control_period`` is 0 (the continuous drive).
 INTEGRATION_ACCURACY = 1e-3
-#: A phase ends early once every target is within tolerance and the robot is still.
-SETTLED_SPEED = 0.02  # rad/s, max |v|
+#: A phase ends early once every target is within tolerance and its TCP is still (the
+#: null space, e.g. a wrist roll returning to the posture, may still move slowly).
+SETTLED_TCP_SPEED = 5e-5  # m/s
+SETTLED_TCP_ANGULAR_SPEED = 5e-4  # rad/s
 
 #: Control-point colours by distance to the nearest obstacle (upper bound of each bin, m):
 #: magenta < 2 cm, orange < 5 cm, yellow < 12 cm, green beyond; translucent so the
@@ -137,13 +141,17 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
         _, controller = build_baseline(
             kind, scaling, plant, scene_graph, targets, q0, params, builder
         )
-    # Continuous closed loop with an error-controlled integrator (see KinematicIntegrator);
-    # the scenario's time_step is the logging (and checking) period.
-    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, CONTROL_PERIOD)
-    logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, scenario.time_step)
+    # The fixed-rate drive (q̈ sampled and held for one control period) logged once per
+    # control step, or, with control_period 0, the continuous closed loop with an
+    # error-controlled integrator logged every time_step (see KinematicIntegrator).
+    period = scenario.controller.control_period
+    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, period)
+    log_period = period if period > 0 else scenario.time_step
+    logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, log_period)
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
+    if period == 0:
+        simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
     context = simulator.get_mutable_context()
     context.SetTime(t0)
     integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
@@ -167,12 +175,18 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
         if progress is not None:
             progress.update(t - last[0])
             last[0] = t
-        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
-        if np.abs(x[14:]).max() > SETTLED_SPEED or t - t0 < 0.2:
+        if t - t0 < 0.2:
             return EventStatus.Succeeded()
-        plant.SetPositions(plant_context, x[:14])
+        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
+        plant.SetPositionsAndVelocities(plant_context, x)
         for target in targets:
-            p_err, a_err = _errors(frames[target.name], plant_context, poses[target.name], target)
+            frame = frames[target.name]
+            V_WF = frame.CalcSpatialVelocityInWorld(plant_context)
+            if np.linalg.norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
+                target.rpy_WT and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
+            ):
+                return EventStatus.Succeeded()
+            p_err, a_err = _errors(frame, plant_context, poses[target.name], target)
             if p_err > POSITION_TOLERANCE or a_err > ANGLE_TOLERANCE:
                 return EventStatus.Succeeded()
         return EventStatus.ReachedTermination(diagram, "all targets reached")
@@ -391,9 +405,18 @@ def _triad(meshcat: Meshcat, path: str, X_WT: RigidTransform, length=0.06, radiu
 
 def print_report(result: DemoResult, scenario: Scenario) -> None:
     """Prints the per-target report and the collision summary."""
+    period = scenario.controller.control_period
+    drive = f"fixed-rate drive, {1000 * period:g} ms" if period > 0 else "continuous drive"
     print(
-        f"scenario {scenario.name}: {len(result.targets)} targets, "
-        f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall"
+        f"scenario {scenario.name}: {len(result.targets)} targets, {drive}; "
+        f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall "
+        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time)"
+    )
+    print(
+        f"reached: within {1000 * POSITION_TOLERANCE:g} mm and "
+        f"{math.degrees(ANGLE_TOLERANCE):g} deg at the end of the phase "
+        f"(an unobstructed target converges to {1000 * ACCURACY_POSITION:g} mm and "
+        f"{math.degrees(ACCURACY_ANGLE):g} deg)"
     )
     print(
         f"{'target':12s} {'arm':5s} {'ph':>2s} {'reached':7s} {'t_reach[s]':>10s} "

@@ -25,14 +25,20 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.rmp import RESOLVE_RCOND
+from rmp_drake.drake.defaults import (
+    DAMPING,
+    JOINT_LIMITS,
+    POSTURE,
+    VELOCITY_LIMITS,
+    default_attractor,
+    default_axis_attractor,
+    default_collision,
+)
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
 from rmp_drake.drake.systems import LeafGroup, PullbackCombiner, RmpKinematics, RmpLeafSystem
 
@@ -72,7 +78,8 @@ class RmpFlowBuilder:
         Args:
             name: Target name; the goal input is ``p_WT_<name>`` (3-vector, world).
             frame: The plant frame whose origin is driven to the goal.
-            leaf: The 3-D attractor (default :class:`AttractorRmp` with its defaults).
+            leaf: The 3-D attractor (default
+                :func:`~rmp_drake.drake.defaults.default_attractor`).
 
         Returns:
             The goal input port's name.
@@ -82,7 +89,7 @@ class RmpFlowBuilder:
         port = f"p_WT_{name}"
         self._add_group(
             "attractors",
-            LeafGroup(name, "origin", np.array([index]), leaf or AttractorRmp(3), port),
+            LeafGroup(name, "origin", np.array([index]), leaf or default_attractor(), port),
             {port: "position"},
         )
         return port
@@ -101,8 +108,10 @@ class RmpFlowBuilder:
             name: Target name; the goal input is ``X_WT_<name>`` (RigidTransform).
             frame: The plant frame driven to the goal pose.
             axes: Which of the frame's axes to align (two fix the orientation).
-            leaf: The origin attractor (default :class:`AttractorRmp`).
-            axis_leaf: The attractor on each axis space (default :class:`AxisTargetRmp`).
+            leaf: The origin attractor (default
+                :func:`~rmp_drake.drake.defaults.default_attractor`).
+            axis_leaf: The attractor on each axis space (default
+                :func:`~rmp_drake.drake.defaults.default_axis_attractor`).
 
         Returns:
             The goal input port's name.
@@ -116,7 +125,7 @@ class RmpFlowBuilder:
         axis_indices = [self.task_maps.add_frame_axis(frame, a) for a in axes]
         self._add_group(
             "attractors",
-            LeafGroup(name, "origin", np.array([origin]), leaf or AttractorRmp(3), port, (-1,)),
+            LeafGroup(name, "origin", np.array([origin]), leaf or default_attractor(), port, (-1,)),
             {port: "pose"},
         )
         self._add_group(
@@ -125,7 +134,7 @@ class RmpFlowBuilder:
                 f"{name}_axes",
                 "axis",
                 np.array(axis_indices),
-                axis_leaf or AxisTargetRmp(),
+                axis_leaf or default_axis_attractor(),
                 port,
                 tuple(_AXIS_INDEX[a] for a in axes),
             ),
@@ -140,7 +149,9 @@ class RmpFlowBuilder:
         Args:
             points: Spheres fixed on bodies.
             leaf: 1-D collision RMP on every (control point, obstacle) distance (default
-                :class:`CollisionAvoidanceRmp` with its defaults).
+                :func:`~rmp_drake.drake.defaults.default_collision`: a
+                :class:`BoundedCollisionRmp` whose radius of influence is each point's
+                radius).
         """
         self.task_maps.add_control_points(list(points))
         if leaf is not None:
@@ -205,7 +216,9 @@ class RmpFlowBuilder:
 
         Args:
             joints: 1-DOF joint names (default: all).
-            **params: Passed to :class:`JointLimitRmp` (``sigma``, ``eta_p``, ...).
+            **params: Passed to :class:`JointLimitRmp` (``sigma``, ``eta_p``, ...), over
+                :data:`~rmp_drake.drake.defaults.JOINT_LIMITS` (a position barrier that
+                holds each joint inside its limits).
 
         Raises:
             ValueError: for unknown joints or joints without finite limits.
@@ -222,7 +235,7 @@ class RmpFlowBuilder:
         if bad:
             raise ValueError(f"joints without finite position limits: {bad}")
         indices = np.arange(start, start + len(names))
-        leaf = JointLimitRmp(lower, upper, **params)
+        leaf = JointLimitRmp(lower, upper, **{**JOINT_LIMITS, **params})
         self._add_group("joint_limits", LeafGroup("joint_limits", "joint", indices, leaf), {})
 
     def add_velocity_limits(self, joints: list[str] | None = None, **params) -> None:
@@ -230,7 +243,8 @@ class RmpFlowBuilder:
 
         Args:
             joints: 1-DOF joint names (default: all).
-            **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``lam``, ``damping``).
+            **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``lam``, ``damping``),
+                over :data:`~rmp_drake.drake.defaults.VELOCITY_LIMITS`.
 
         Raises:
             ValueError: for unknown joints or joints without a finite, positive speed limit.
@@ -247,7 +261,7 @@ class RmpFlowBuilder:
             del self.task_maps.joints[start:]
             raise ValueError(f"joints without a finite, positive velocity limit: {bad}")
         indices = np.arange(start, start + len(names))
-        leaf = VelocityLimitRmp(limits, **params)
+        leaf = VelocityLimitRmp(limits, **{**VELOCITY_LIMITS, **params})
         self._add_group("velocity_limits", LeafGroup("velocity_limits", "joint", indices, leaf), {})
 
     def add_posture(self, q0: np.ndarray, leaf: LeafRmp | None = None, **params) -> None:
@@ -256,16 +270,21 @@ class RmpFlowBuilder:
         Args:
             q0: Posture, shape ``(nq,)``.
             leaf: A configuration-space leaf (default ``PostureRmp(q0, **params)``).
-            **params: Passed to :class:`PostureRmp`.
+            **params: Passed to :class:`PostureRmp`, over
+                :data:`~rmp_drake.drake.defaults.POSTURE` (an acceleration policy on the
+                small metric 0.1 I: the posture fills the directions the tasks leave free).
         """
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (self.plant.num_positions(),):
             raise ValueError(f"add_posture: q0 must have shape ({self.plant.num_positions()},)")
-        leaf = leaf or PostureRmp(q0, **params)
+        leaf = leaf or PostureRmp(q0, **{**POSTURE, **params})
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
     def add_damping(
-        self, gamma: float = 1.0, weight: float = 0.01, B: np.ndarray | None = None
+        self,
+        gamma: float = DAMPING["gamma"],
+        weight: float = DAMPING["weight"],
+        B: np.ndarray | None = None,
     ) -> None:
         """Adds the C-space damping RMP ``[−γBq̇, B]`` (spec §5.5).
 
@@ -309,7 +328,8 @@ class RmpFlowBuilder:
         goal_ports = dict(self._goal_ports)
         if tm.control_points and tm.obstacles:
             C, O = len(tm.control_points), len(tm.obstacles)
-            leaf = self._collision_leaf or CollisionAvoidanceRmp()
+            radii = np.array([p.radius for p in tm.control_points])
+            leaf = self._collision_leaf or default_collision(radii, O)
             groups["collision"] = [LeafGroup("collision", "distance", np.arange(C * O), leaf)]
             goal_ports["collision"] = {}
         if not groups:

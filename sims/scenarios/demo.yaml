@@ -49,6 +49,7 @@ q0: [-0.476, -0.374, -0.429, 0.741, -0.057, 0.326, 0.0, 0.474, -0.374, 0.427, 0.
 controller:
   kind: rmpflow
   scaling: none
+  control_period: 0.004
 mode: sequence
 duration: 6.0
 time_step: 0.002

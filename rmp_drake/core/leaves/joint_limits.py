@@ -49,9 +49,9 @@ a limit, growing past it):
 
     Φ_b = F_b ℓ_b (c_l³ + c_u³)/3       (force  F_b (c_l² − c_u²), toward the inside)
     G_b = μ_b (c_l² + c_u²)             (ξ_b = ½ G_b′ q̇²,  Ξ_b = 0)
-    B_b = η_d G_b
+    B_b = d_b (c_l + c_u)               (damps the barrier's spring; any B ⪰ 0 is a GDS)
 
-so the GDS is ``(λa + G_b, Φ + Φ_b, η_d(λa + G_b))``: still velocity-dependent only
+so the GDS is ``(λa + G_b, Φ + Φ_b, η_d λ a + B_b)``: still velocity-dependent only
 through eq. 33 (Lemma 8 and Theorem 2 unchanged; ``G_b`` is Theorem 2's ``R(x)``).
 ``F_b`` is the largest generalized force the joint resists at its limit; the barrier
 holds the joint inside while the other leaves' pull on it is below ``F_b``.
@@ -120,6 +120,9 @@ class JointLimitRmp(LeafRmp):
         barrier_force: Barrier force ``F_b ≥ 0`` at a limit (generalized-force units of
             the tree: metric × acceleration); 0 disables the barrier.
         barrier_metric: Barrier metric ``μ_b ≥ 0`` at a limit (makes the joint heavy there).
+        barrier_damping: Barrier damping ``d_b ≥ 0`` at a limit [force·s/rad]: the barrier
+            is a spring of stiffness ``2F_b c/ℓ_b``; ``d_b ≈ 2√(2F_b m/ℓ_b)`` damps it
+            critically near the limit for a joint of metric ``m``.
 
     Every numeric parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
 
@@ -144,6 +147,7 @@ class JointLimitRmp(LeafRmp):
         barrier_length: float | np.ndarray | None = None,
         barrier_force: float | np.ndarray = 0.0,
         barrier_metric: float | np.ndarray = 0.0,
+        barrier_damping: float | np.ndarray = 0.0,
     ) -> None:
         name = type(self).__name__
         lower = leaf_parameter(name, "lower", lower)
@@ -169,6 +173,7 @@ class JointLimitRmp(LeafRmp):
             ),
             barrier_force=leaf_parameter(name, "barrier_force", barrier_force, minimum=0.0),
             barrier_metric=leaf_parameter(name, "barrier_metric", barrier_metric, minimum=0.0),
+            barrier_damping=leaf_parameter(name, "barrier_damping", barrier_damping, minimum=0.0),
         )
         self.batch_size = common_batch_size(name, {}, **self._params)
         if np.any(upper <= lower):
@@ -176,8 +181,9 @@ class JointLimitRmp(LeafRmp):
         if np.any(q0 < lower) or np.any(q0 > upper):
             raise ValueError(f"{name}: q0 must lie within [lower, upper]; got q0={q0}")
         self.literal_eq39 = bool(literal_eq39)
-        self._has_barrier = bool(np.any(self._params["barrier_force"] > 0)) or bool(
-            np.any(self._params["barrier_metric"] > 0)
+        self._has_barrier = any(
+            bool(np.any(self._params[n] > 0))
+            for n in ("barrier_force", "barrier_metric", "barrier_damping")
         )
 
     @staticmethod
@@ -244,7 +250,8 @@ class JointLimitRmp(LeafRmp):
             G_b = p["barrier_metric"] * (c_l**2 + c_u**2)
             dG_b = k["two_mu_over_ell"] * (c_u - c_l)
             # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
-            f = f + p["barrier_force"] * (c_l**2 - c_u**2) - p["eta_d"] * G_b * qd
+            B_b = p["barrier_damping"] * (c_l + c_u)
+            f = f + p["barrier_force"] * (c_l**2 - c_u**2) - B_b * qd
             f = f - 0.5 * dG_b * qd**2
             A = A + G_b
         return Rmp._trusted(f[:, None], (A + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
@@ -291,7 +298,7 @@ class JointLimitRmp(LeafRmp):
         return 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2 + barrier
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Joint ``k`` as the GDS ``G = λ a + G_b``, ``B = η_d G``, ``Φ = ½ λ η_p (q − q₀)² + Φ_b``.
+        """Joint ``k`` as the GDS ``(λa + G_b, η_d λa + B_b, ½λη_p(q − q₀)² + Φ_b)``.
 
         Raises:
             NotImplementedError: with ``literal_eq39=True`` (eq. 39 is not a GDS).
@@ -309,7 +316,10 @@ class JointLimitRmp(LeafRmp):
             return np.reshape(self._G(x[0], xd[0], p), (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return p["eta_d"] * G(x, xd)
+            q, qd = np.real(x[0]), np.real(xd[0])
+            c_l, c_u = self._ramps(q, p)
+            B_A = p["eta_d"] * p["lam"] * self._metric(q, qd, p)
+            return np.reshape(B_A + p["barrier_damping"] * (c_l + c_u), (1, 1))
 
         def Phi(x: np.ndarray) -> np.ndarray:
             return self._Phi(x[0], p)

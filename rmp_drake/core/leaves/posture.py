@@ -3,10 +3,12 @@
 Both are GDSs with constant metrics, so their curvature terms vanish (``ξ = 0``,
 ``Ξ = 0``) and the natural form is ``[−∇Φ − Bẋ, G]``.
 
-- :class:`PostureRmp`: ``f_C = γ_p (q₀ − q) − γ_d q̇`` is the **force** (as the paper
-  writes it) with the isotropic metric ``λ_C I``; the GDS is ``G = λ_C I``,
-  ``Φ = ½ γ_p ‖q − q₀‖²``, ``B = γ_d I``. Alone it resolves to the acceleration
-  ``f_C / λ_C``; in a tree it adds the force ``f_C`` and the weight ``λ_C I``.
+- :class:`PostureRmp`: ``f_C = γ_p (q₀ − q) − γ_d q̇`` is the **acceleration** policy
+  (canonical form ``(f_C, λ_C I)``), natural form ``[λ_C f_C, λ_C I]``; the GDS is
+  ``G = λ_C I``, ``Φ = ½ λ_C γ_p ‖q − q₀‖²``, ``B = λ_C γ_d I``. The metric ``λ_C`` is
+  the posture's priority: in a tree it adds the force ``λ_C f_C``, so a small ``λ_C``
+  keeps the posture in the directions the other leaves leave free and a large one
+  (the baselines' C-space scalings ×10, ×100) makes it dominate.
 - :class:`DampingRmp`: ``[−γ B ẋ, B]``, the GDS ``G = B``, damping ``γ B``, ``Φ = 0``.
 """
 
@@ -31,15 +33,17 @@ def _per_row(p: np.ndarray) -> np.ndarray:
 
 
 class PostureRmp(LeafRmp):
-    """C-space posture: ``[γ_p (q₀ − q) − γ_d q̇, λ_C I]`` on an ``n``-D space.
+    """C-space posture: ``[λ_C (γ_p (q₀ − q) − γ_d q̇), λ_C I]`` on an ``n``-D space.
 
     Args:
         q0: Posture ``q₀``, shape ``(n,)`` (shared) or ``(K, n)`` (per instance).
-        gamma_p: Stiffness ``γ_p ≥ 0`` [force/rad], scalar or ``(K,)``.
-        gamma_d: Damping ``γ_d ≥ 0`` [force·s/rad], scalar or ``(K,)``; critically
-            damped alone for ``γ_d = 2√(γ_p λ_C)``.
-        lam: Metric scale ``λ_C > 0``, scalar or ``(K,)``. Small values (0.01–0.1) let the
-            posture fill only the directions other leaves leave free.
+        gamma_p: Stiffness ``γ_p ≥ 0`` [1/s²], scalar or ``(K,)``.
+        gamma_d: Damping ``γ_d ≥ 0`` [1/s], scalar or ``(K,)``; critically damped alone
+            for ``γ_d = 2√γ_p``.
+        lam: Metric ``λ_C > 0`` (the posture's priority), scalar or ``(K,)``. Small values
+            (0.01–0.1) let the posture fill only the directions other leaves leave free:
+            its force ``λ_C f_C`` biases a task of stiffness ``k`` by about
+            ``λ_C γ_p ‖q − q₀‖ / k``.
 
     Raises:
         ValueError: naming the parameter if it is non-finite, mis-shaped or negative.
@@ -66,7 +70,7 @@ class PostureRmp(LeafRmp):
         self.batch_size = common_batch_size(name, {"q0": 1}, **self._params)
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
-        """Natural-form RMPs ``[γ_p (q₀ − q) − γ_d q̇, λ_C I]``.
+        """Natural-form RMPs ``[λ_C (γ_p (q₀ − q) − γ_d q̇), λ_C I]``.
 
         Args:
             x: Positions ``q``, shape ``(K, n)``.
@@ -77,20 +81,22 @@ class PostureRmp(LeafRmp):
         """
         x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
         p = self._params
-        f = _per_row(p["gamma_p"]) * (p["q0"] - x) - _per_row(p["gamma_d"]) * xd
         lam = np.broadcast_to(p["lam"], x.shape[:1])
+        f = lam[:, None] * (_per_row(p["gamma_p"]) * (p["q0"] - x) - _per_row(p["gamma_d"]) * xd)
         return Rmp(f, lam[:, None, None] * np.eye(self.dim))
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """``V = ½ λ_C ‖q̇‖² + ½ γ_p ‖q − q₀‖²`` (Proposition 1), shape ``(K,)``."""
+        """``V = ½ λ_C ‖q̇‖² + ½ λ_C γ_p ‖q − q₀‖²`` (Proposition 1), shape ``(K,)``."""
         x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
         p = self._params
-        return 0.5 * p["lam"] * np.sum(xd**2, axis=1) + 0.5 * p["gamma_p"] * np.sum(
-            (x - p["q0"]) ** 2, axis=1
+        return (
+            0.5
+            * p["lam"]
+            * (np.sum(xd**2, axis=1) + p["gamma_p"] * np.sum((x - p["q0"]) ** 2, axis=1))
         )
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Instance ``k`` as the GDS ``G = λ_C I``, ``B = γ_d I``, ``Φ = ½ γ_p ‖q − q₀‖²``."""
+        """Instance ``k`` as the GDS ``(λ_C I, λ_C γ_d I, ½ λ_C γ_p ‖q − q₀‖²)``."""
         check_instance(type(self).__name__, k, self.batch_size)
         p = self._params
         q0 = instance_value(p["q0"], k, item_ndim=1)
@@ -98,8 +104,8 @@ class PostureRmp(LeafRmp):
         eye = np.eye(self.dim)
         return GdsSpec(
             G=lambda x, xd: lam * eye,
-            B=lambda x, xd: gamma_d * eye,
-            Phi=lambda x: 0.5 * gamma_p * np.sum((x - q0) ** 2),
+            B=lambda x, xd: lam * gamma_d * eye,
+            Phi=lambda x: 0.5 * lam * gamma_p * np.sum((x - q0) ** 2),
         )
 
 

@@ -1,0 +1,133 @@
+"""Tests of the joint-velocity-limit GDS (docs/math.md §5.7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+
+from rmp_drake.core.derivatives import directional_derivative
+from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
+
+SETTINGS = settings(max_examples=60, deadline=None)
+V_MAX = 3.0
+
+LEAVES = {
+    "default": lambda: VelocityLimitRmp(V_MAX),
+    "tuned": lambda: VelocityLimitRmp(V_MAX, onset=0.5, lam=2.0, damping=7.0),
+}
+
+#: Speeds around the onset and the limit, both signs (tiny non-zero ones are left out:
+#: the complex-step reference underflows there).
+speeds = st.one_of(
+    st.floats(-2.0 * V_MAX, 2.0 * V_MAX).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.sampled_from([0.0, 2.4, -2.4, 2.4 + 1e-9, 1.5 + 1e-9, V_MAX, -V_MAX, 10.0, -10.0]),
+)
+states = st.lists(st.tuples(st.floats(-3.0, 3.0), speeds), min_size=1, max_size=6).map(
+    lambda p: (np.array(p)[:, :1], np.array(p)[:, 1:])
+)
+
+
+@pytest.mark.parametrize("name", LEAVES)
+@SETTINGS
+@given(state=states)
+def test_natural_form_matches_generic_gds(name, state):
+    leaf = LEAVES[name]()
+    x, xd = state
+    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
+    assert_rel_close(rmp.f, ref.f)
+    assert_rel_close(rmp.M, ref.M)
+
+
+@pytest.mark.parametrize("name", LEAVES)
+@SETTINGS
+@given(state=states)
+def test_theorem2_condition(name, state):
+    # G = d(q̇) with q̇ ∂d/∂q̇ ≥ 0 (complex step on the GDS metric), so Ξ ≥ 0.
+    leaf = LEAVES[name]()
+    x, xd = state
+    rmp = leaf(x, xd)
+    for k in range(x.shape[0]):
+        G = leaf.gds(k).G
+        g = np.real(G(x[k], xd[k]))[0, 0]
+        dg = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
+        assert xd[k, 0] * dg >= 0.0
+        assert rmp.M[k, 0, 0] >= g >= 0.0
+
+
+@pytest.mark.parametrize("name", LEAVES)
+def test_exactly_zero_below_onset_and_braking_above(name):
+    leaf = LEAVES[name]()
+    p = {n: float(v) for n, v in leaf._params.items()}
+    slow = np.linspace(-p["onset"] * V_MAX, p["onset"] * V_MAX, 101)[:, None]
+    rmp = leaf(np.zeros_like(slow), slow)
+    assert np.all(rmp.f == 0.0) and np.all(rmp.M == 0.0)
+    # Above the onset the leaf alone brakes the excess speed at the rate k_v exactly.
+    fast = np.array([[2.9], [-3.5], [8.0]])
+    rmp = leaf(np.zeros_like(fast), fast)
+    excess = np.abs(fast[:, 0]) - p["onset"] * V_MAX
+    np.testing.assert_allclose(
+        rmp.f[:, 0] / rmp.M[:, 0, 0], -p["damping"] * excess * np.sign(fast[:, 0]), rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize("name", LEAVES)
+def test_energy_never_increases(name):
+    leaf = LEAVES[name]()
+    rng = np.random.default_rng(6)
+    x, xd = rng.uniform(-1, 1, (60, 1)), rng.uniform(-3 * V_MAX, 3 * V_MAX, (60, 1))
+    run = integrate_alone(leaf, x, xd, T=1.0)
+    assert run.unfinished == 0
+    assert run.excess <= 0.0, run.excess
+
+
+@pytest.mark.parametrize("force", [1.0, 10.0, 100.0])
+def test_holds_the_limit_against_a_constant_pull(force):
+    # One joint with a unit metric pulled by a constant force (another leaf in a tree):
+    # [force, 1] + the leaf, resolved and integrated exactly at a 4 ms control period.
+    # Without the leaf the speed grows without bound; with it the speed settles below v_max.
+    leaf = VelocityLimitRmp(V_MAX)
+    h, q, v, peak = 0.004, np.zeros((1, 1)), np.zeros((1, 1)), 0.0
+    for _ in range(2000):
+        rmp = leaf(q, v)
+        a = (force + rmp.f) / (1.0 + rmp.M[:, :, 0])
+        q, v = q + h * v + 0.5 * h * h * a, v + h * a
+        peak = max(peak, float(abs(v[0, 0])))
+    assert peak < V_MAX
+    assert abs(float(a[0, 0])) < 1e-6  # settled
+
+
+@SETTINGS
+@given(seed=st.integers(0, 2**32 - 1), K=st.integers(1, 8))
+def test_vectorized_equals_single(seed, K):
+    rng = np.random.default_rng(seed)
+    params = dict(
+        v_max=rng.uniform(0.5, 7.0, K),
+        onset=rng.uniform(0.0, 0.95, K),
+        lam=rng.uniform(0.1, 50.0, K),
+        damping=rng.uniform(0.0, 100.0, K),
+    )
+    x, xd = rng.uniform(-1, 1, (K, 1)), rng.uniform(-10, 10, (K, 1))
+    batch = VelocityLimitRmp(**params)(x, xd)
+    for k in range(K):
+        rmp = VelocityLimitRmp(**{n: v[k] for n, v in params.items()})(x[k : k + 1], xd[k : k + 1])
+        assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        (dict(v_max=0.0), "v_max"),
+        (dict(v_max=np.inf), "v_max"),
+        (dict(v_max=1.0, onset=1.0), "onset"),
+        (dict(v_max=1.0, onset=-0.1), "onset"),
+        (dict(v_max=1.0, lam=0.0), "lam"),
+        (dict(v_max=1.0, damping=-1.0), "damping"),
+        (dict(v_max=np.ones(2), lam=np.ones(3)), "K"),
+    ],
+)
+def test_bad_parameters_raise(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        VelocityLimitRmp(**kwargs)
