@@ -6,7 +6,8 @@ so every leaf of a kind shares the same kinematics. Conventions: the root space 
 plant's generalized velocity ``v`` (``JacobianWrtVariable.kV``), and ``q̇ = v`` is required
 (no quaternion floating joints), so ``q̈ = v̇``. Names follow Drake's monogram notation:
 ``p_WC`` is the position of control point C in world W, ``J_WC`` its translational
-Jacobian, ``Jdot_v_WC`` its bias acceleration ``J̇v``.
+Jacobian, ``Jdot_v_WC`` its bias acceleration ``J̇v``. The formulas are those of
+docs/math.md §1 (task maps) written out for rigid bodies.
 
 Spaces (each a :class:`TaskSpaceBatch` of ``K`` instances, ``J`` of shape ``(K, m, nv)``):
 
@@ -21,22 +22,35 @@ Spaces (each a :class:`TaskSpaceBatch` of ``K`` instances, ``J`` of shape ``(K, 
 - joint coordinate ``q_i`` (m = 1): ``J = e_iᵀ``, ``J̇v = 0``;
 - configuration ``q`` itself (m = nv, one instance): ``J = I``.
 
-Evaluation (few Drake calls, the rest vectorized). Every frame and control point is a
-point ``C`` or a direction fixed in some body ``B``, so everything derives from per-body
-quantities:
+Evaluation: one Drake call per body (its cached pose ``X_WB``), the rest one vectorized
+numpy pass. Every frame origin and control point is a point, every frame axis a
+direction, fixed in some body ``B``. Write a velocity's Jacobian column as the twist
+``S_i = (ω_i, v0_i)`` it gives the bodies outboard of its joint, taken at the world
+origin, so that a point ``p`` of such a body moves with ``v0_i + ω_i × p``; and let
+``m_Bi = 1`` iff joint ``i`` is inboard of ``B`` (from the plant's topology). Then
 
-- Jacobians: column ``i`` of a spatial Jacobian, taken at a point fixed at the world
-  origin, is the twist ``(ω_i, v0_i)`` that ``v_i`` gives the whole subtree outboard of
-  its mobilizer, the same for every body of that subtree. So one
-  ``CalcJacobianSpatialVelocity`` per *representative* body (a set of bodies whose
-  ancestors cover every used body's) gives all of them: for ``C`` on ``B``,
-  ``J_v_WC[:, i] = m_Bi (v0_i + ω_i × p_WC)`` and ``J_ω_WB[:, i] = m_Bi ω_i``, with
-  ``m_Bi = 1`` iff mobilizer ``i`` is inboard of ``B`` (from the plant's topology);
-- bias accelerations: one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)`` gives every
-  body's ``(α_bias, a_bias_Bo)``; for ``r = p_WC − p_WBo`` (rigid-body kinematics)
-  ``a_bias_WC = a_bias_Bo + α_bias × r + ω × (ω × r)``;
-- obstacle distances: one call per shape type for all (point, obstacle) pairs
-  (:class:`~rmp_drake.drake.obstacle_distance.ObstacleSet`).
+- body twist ``V_B = (ω_B, V0_B) = Σ_i m_Bi S_i v_i``;
+- point ``p`` on B: ``J[:, i] = m_Bi (v0_i + ω_i × p)``, ``ṗ = V0_B + ω_B × p``;
+  direction ``u`` on B: ``J[:, i] = m_Bi ω_i × u``, ``u̇ = ω_B × u``;
+- bias accelerations (``v̇ = 0``): with ``(α_B, A0_B) = Σ_i m_Bi Ṡ_i v_i``,
+  ``J̇v = A0_B + α_B × p + ω_B × ṗ`` for a point and ``α_B × u + ω_B × u̇`` for a
+  direction (differentiate the columns: ``d/dt (v0_i + ω_i × p) = v̇0_i + ω̇_i × p +
+  ω_i × ṗ``).
+
+Revolute and prismatic joints (the *analytic* path): ``S_i`` comes from the joint's axis
+``â_i`` and origin ``o_i`` in world, both fixed in the joint's child body C:
+``S_i = (â_i, o_i × â_i)`` (revolute) or ``(0, â_i)`` (prismatic). A twist fixed in a body
+moving with ``V_C`` changes as ``Ṡ_i = V_C ×̂ S_i = (ω_C × ω_i, V0_C × ω_i + ω_C × v0_i)``
+(the spatial cross product; with ``C`` the child, ``V_C`` includes joint ``i`` itself, which
+``S_i ×̂ S_i = 0`` makes harmless). So the body poses are the only Drake quantities
+needed. Plants with other joints moving a used body (or a joint whose child is its
+inboard body) take the *general* path: ``S`` from one ``CalcJacobianSpatialVelocity`` per
+representative body (a set of bodies whose ancestors cover every used body's) and the
+bodies' bias accelerations from one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)``. Both
+paths then share the vectorized evaluation above; both agree with Drake's
+``CalcJacobianTranslationalVelocity`` / ``CalcBiasTranslationalAcceleration`` to ~1e-15
+(tested). Obstacle distances are one call per shape type for all (point, obstacle)
+pairs (:class:`~rmp_drake.drake.obstacle_distance.ObstacleSet`).
 """
 
 from __future__ import annotations
@@ -52,15 +66,33 @@ from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
+#: ``_LEVI[3i + j, k] = ε_ijk``: ``(a × b)_k = Σ_ij a_i b_j ε_ijk`` as one matrix product
+#: of the outer products (see :func:`_cross`).
+_LEVI = np.zeros((9, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI[3 * _i + _j, _k], _LEVI[3 * _j + _i, _k] = 1.0, -1.0
+#: ``(12, 6)``: maps a twist ``(ω, v0)`` to the rows ``T`` of :meth:`PlantTaskMaps._vector_spaces`:
+#: ``T[3c + k] = (ω × e_c)_k = Σ_j ε_kjc ω_j`` (``c = 0, 1, 2``) and ``T[9 + k] = v0_k``.
+_TWIST_ROWS = np.zeros((12, 6))
+for _c in range(3):
+    for _k in range(3):
+        _TWIST_ROWS[3 * _c + _k, :3] = _LEVI[3 * _k : 3 * _k + 3, _c]
+    _TWIST_ROWS[9 + _c, 3 + _c] = 1.0
+_LEVI.flags.writeable = _TWIST_ROWS.flags.writeable = False
+#: Joint types of the analytic path (docstring).
+_ANALYTIC_JOINTS = ("revolute", "prismatic")
 
-def _cross_columns(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise ``a × b`` of ``(3, N)`` arrays (component-major: contiguous rows).
 
-    Without ``np.cross``'s axis handling, which dominates for a few dozen vectors.
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` over the last axis (length 3), broadcasting the leading axes.
+
+    One elementwise product and one matrix product, whatever the batch shape: for a few
+    dozen vectors this is several times faster than ``np.cross``. Every output entry is
+    ``a_i b_j − a_j b_i`` with the products rounded first, as the textbook formula.
     """
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    outer = a[..., :, None] * b[..., None, :]
+    # One 2-D product (a stacked matmul would loop over the batch in small products).
+    return (outer.reshape(-1, 9) @ _LEVI).reshape(*outer.shape[:-2], 3)
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -73,22 +105,33 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 class _Plan:
     """What :meth:`PlantTaskMaps.compute` evaluates, precomputed from the registrations.
 
-    "Vectors" are, in this order, the control points, the origin frames' origins (both
-    *points*, ``P`` of them) and the registered frame axes (*directions*): each fixed in
-    one of the used bodies (carriers, see :meth:`PlantTaskMaps._make_plan`).
+    *Vectors* are, in this order, the control points, the origin frames' origins (both
+    *points*, ``P`` of them) and the registered frame axes (*directions*), ``N`` in all,
+    each fixed in one of the posed bodies. *Items* are the vectors followed, on the
+    analytic path, by the joints' origins and axes (one of each per velocity).
     """
 
     key: tuple
-    bodies: list  # the used bodies
-    body_indices: list[int]  # their BodyIndex, to read the per-body accelerations
-    masks: np.ndarray  # (U, nv): 1 where the velocity moves the body (mobilizer inboard)
-    representatives: list[int]  # bodies (slots) whose spatial Jacobians give every column
-    representative_frames: list  # their body frames
-    column_owner: list[np.ndarray]  # per representative after the first: (1, nv) its columns
+    analytic: bool  # revolute/prismatic joints: S from the joint axes (module docstring)
+    bodies: list  # the bodies whose poses are evaluated (U)
     num_points: int  # P
+    num_vectors: int  # N
+    item_body: np.ndarray  # (Nt,): body slot of each item
+    item_offsets: np.ndarray  # (Nt, 4, 1): [offset in the body frame; 1 point / 0 direction]
+    is_point: np.ndarray  # (N, 1): 1.0 for points, 0.0 for directions
+    vector_masks: np.ndarray  # (N, nv): m_Bi of each vector's body
+    vector_masks3: np.ndarray  # (N, 1, nv): the same, to scale J
+    # Analytic path:
+    twist_masks: np.ndarray  # (N + nv, nv): vector masks, then each joint's child body's
+    revolute: np.ndarray | None  # (nv, 1): 1 for revolute velocities (None: all are)
+    prismatic: np.ndarray | None  # (nv, 1): 1 for prismatic velocities
+    # General path:
+    body_masks: np.ndarray  # (U, nv): m_Bi per posed body
     vector_body: np.ndarray  # (N,): body slot of each vector
-    offsets_T: np.ndarray  # (1, 3, N): each point / direction in its body frame
-    vector_masks: np.ndarray  # (N, 1, nv): masks[vector_body]
+    body_indices: list[int]  # BodyIndex of each posed body (its bias acceleration)
+    representatives: list  # (slot, body frame) of the bodies whose spatial Jacobians give S
+    column_owner: list[np.ndarray]  # per representative after the first: (1, nv) its columns
+    # Everything else:
     obstacle_set: ObstacleSet | None
     radii: np.ndarray  # (C,)
     joint_index: np.ndarray  # (Kj,): velocity index of each joint space
@@ -287,69 +330,120 @@ class PlantTaskMaps:
         )
 
     def _make_plan(self) -> _Plan:
-        """Precomputes the body masks, representatives and constant outputs."""
+        """Precomputes the bodies, masks, item offsets and constant outputs."""
         plant, nv = self.plant, self.nv
         # Bodies welded together move as one: a point or frame on a welded body is
         # evaluated on its carrier (the body reached through weld joints toward the
         # root), with its offset mapped by the constant pose X_CB. Fewer bodies, fewer
         # Drake calls.
+        joints = [plant.get_joint(j) for j in plant.GetJointIndices()]
         welded_to = {
             int(joint.child_body().index()): joint.parent_body()
-            for joint in (plant.get_joint(j) for j in plant.GetJointIndices())
+            for joint in joints
             if joint.num_velocities() == 0
         }
         default_context = plant.CreateDefaultContext()
         bodies, body_of = [], {}
+
+        def slot(body) -> int:
+            index = int(body.index())
+            if index not in body_of:
+                body_of[index] = len(bodies)
+                bodies.append(body)
+            return body_of[index]
 
         def carrier(body) -> tuple[int, RigidTransform]:
             """The slot of ``body``'s carrier C and ``X_CB``."""
             C = body
             while int(C.index()) in welded_to:
                 C = welded_to[int(C.index())]
-            index = int(C.index())
-            if index not in body_of:
-                body_of[index] = len(bodies)
-                bodies.append(C)
             X_WC = C.EvalPoseInWorld(default_context)
-            return body_of[index], X_WC.InvertAndCompose(body.EvalPoseInWorld(default_context))
+            return slot(C), X_WC.InvertAndCompose(body.EvalPoseInWorld(default_context))
 
-        point_body, p_BC = [], []  # offsets in the carrier's frame
+        vector_body, offsets = [], []  # offsets [p; 1] or [u; 0] in the carrier's frame
         for point in self.control_points:
-            slot, X_CB = carrier(self._body(point))
-            point_body.append(slot)
-            p_BC.append(X_CB @ np.asarray(point.p_BC, dtype=float))
+            u, X_CB = carrier(self._body(point))
+            vector_body.append(u)
+            offsets.append([*(X_CB @ np.asarray(point.p_BC, dtype=float)), 1.0])
         for frame in self.origin_frames:
-            slot, X_CB = carrier(frame.body())
-            point_body.append(slot)
-            p_BC.append((X_CB @ frame.GetFixedPoseInBodyFrame()).translation())
-        axis_body, u_B = [], []
+            u, X_CB = carrier(frame.body())
+            vector_body.append(u)
+            offsets.append([*(X_CB @ frame.GetFixedPoseInBodyFrame()).translation(), 1.0])
+        P = len(vector_body)
         for frame, i in self.axis_frames:
-            slot, X_CB = carrier(frame.body())
-            axis_body.append(slot)
-            u_B.append((X_CB @ frame.GetFixedPoseInBodyFrame()).rotation().matrix()[:, i])
+            u, X_CB = carrier(frame.body())
+            vector_body.append(u)
+            offsets.append(
+                [*(X_CB @ frame.GetFixedPoseInBodyFrame()).rotation().matrix()[:, i], 0.0]
+            )
+        N = len(vector_body)
+        carriers = list(bodies)
 
-        # masks[u, i] = 1 iff velocity i moves body u (topology, not a numerical test).
-        masks = np.zeros((len(bodies), nv))
-        for joint_index in plant.GetJointIndices():
-            joint = plant.get_joint(joint_index)
+        # affected[j]: the bodies joint j moves (topology, not a numerical test).
+        affected = {
+            int(j.index()): {int(b) for b in plant.GetBodiesKinematicallyAffectedBy([j.index()])}
+            for j in joints
+            if j.num_velocities() > 0
+        }
+        used = {int(b.index()) for b in carriers}
+        moving = [j for j in joints if j.num_velocities() > 0 and affected[int(j.index())] & used]
+        analytic = all(
+            j.type_name() in _ANALYTIC_JOINTS
+            and int(j.child_body().index()) in affected[int(j.index())]
+            and int(j.parent_body().index()) not in affected[int(j.index())]
+            for j in moving
+        )
+        # Analytic path: each moving joint's origin (a point) and axis (a direction),
+        # fixed in its child body (a moving body, so its own carrier).
+        revolute, prismatic = np.zeros((nv, 1)), np.zeros((nv, 1))
+        joint_child = np.full(nv, -1)
+        joint_items = [(0, [0.0, 0.0, 0.0, 1.0])] * nv, [(0, [0.0, 0.0, 0.0, 0.0])] * nv
+        if analytic:
+            for joint in moving:
+                i = joint.velocity_start()
+                X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+                if joint.type_name() == "revolute":
+                    axis, revolute[i] = joint.revolute_axis(), 1.0
+                else:
+                    axis, prismatic[i] = joint.translation_axis(), 1.0
+                joint_child[i] = slot(joint.child_body())
+                joint_items[0][i] = (joint_child[i], [*X_BM.translation(), 1.0])
+                joint_items[1][i] = (joint_child[i], [*(X_BM.rotation().matrix() @ axis), 0.0])
+
+        # body_masks[u, i] = 1 iff velocity i moves body u.
+        body_masks = np.zeros((len(bodies), nv))
+        for joint in joints:
             if joint.num_velocities() == 0:
                 continue
-            affected = {int(b) for b in plant.GetBodiesKinematicallyAffectedBy([joint_index])}
             columns = slice(joint.velocity_start(), joint.velocity_start() + joint.num_velocities())
             for u, body in enumerate(bodies):
-                if int(body.index()) in affected:
-                    masks[u, columns] = 1.0
-        # Representatives: greedily, the bodies moved by the most velocities, until every
-        # velocity that moves some used body is covered; each gives its new columns.
-        representatives, column_owner = [], []
-        covered = np.zeros(nv, dtype=bool)
-        for u in np.argsort(-masks.sum(axis=1), kind="stable"):
-            new = (masks[u] > 0) & ~covered
-            if np.any(new):
-                representatives.append(int(u))
-                column_owner.append(new[None, :])
-                covered |= new
+                if int(body.index()) in affected[int(joint.index())]:
+                    body_masks[u, columns] = 1.0
+        vector_body = np.array(vector_body, dtype=int)
+        vector_masks = body_masks[vector_body]
+        child_masks = np.where(joint_child[:, None] >= 0, body_masks[joint_child], 0.0)
 
+        # General path: representatives, greedily the bodies moved by the most velocities,
+        # until every velocity that moves some used body is covered; each gives its new
+        # columns of S.
+        representatives, column_owner = [], []
+        if not analytic:
+            covered = np.zeros(nv, dtype=bool)
+            for u in np.argsort(-body_masks.sum(axis=1), kind="stable"):
+                new = (body_masks[u] > 0) & ~covered
+                if np.any(new):
+                    representatives.append((int(u), bodies[int(u)].body_frame()))
+                    column_owner.append(new[None, :])
+                    covered |= new
+
+        item_body = np.array(
+            list(vector_body)
+            + ([b for b, _ in joint_items[0] + joint_items[1]] if analytic else []),
+            dtype=int,
+        )
+        item_offsets = offsets + (
+            [o for _, o in joint_items[0] + joint_items[1]] if analytic else []
+        )
         poses = [o.X_WO for o in self.obstacles]
         obstacle_set = None
         if self.obstacles:  # default poses validated once, here
@@ -362,19 +456,26 @@ class PlantTaskMaps:
         Kj = joint_index.size
         joint_J = np.zeros((Kj, 1, nv))
         joint_J[np.arange(Kj), 0, joint_index] = 1.0
-        vector_body = np.array(point_body + axis_body, dtype=int)
+        all_revolute = bool(np.all(revolute == 1.0))
         return _Plan(
             key=self._plan_key(),
+            analytic=analytic,
             bodies=bodies,
-            body_indices=[int(b.index()) for b in bodies],
-            masks=masks,
-            representatives=representatives,
-            representative_frames=[bodies[u].body_frame() for u in representatives],
-            column_owner=column_owner[1:],
-            num_points=len(point_body),
+            num_points=P,
+            num_vectors=N,
+            item_body=item_body,
+            item_offsets=np.array(item_offsets, dtype=float).reshape(-1, 4, 1),
+            is_point=np.array([[1.0]] * P + [[0.0]] * (N - P)).reshape(N, 1),
+            vector_masks=vector_masks,
+            vector_masks3=vector_masks[:, None, :].copy(),
+            twist_masks=np.concatenate([vector_masks, child_masks]),
+            revolute=None if all_revolute else revolute,
+            prismatic=None if all_revolute else prismatic,
+            body_masks=body_masks,
             vector_body=vector_body,
-            offsets_T=np.array(p_BC + u_B, dtype=float).reshape(-1, 3).T[None].copy(),
-            vector_masks=masks[vector_body][:, None, :],
+            body_indices=[int(b.index()) for b in bodies],
+            representatives=representatives,
+            column_owner=column_owner[1:],
             obstacle_set=obstacle_set,
             radii=np.array([p.radius for p in self.control_points], dtype=float),
             joint_index=joint_index,
@@ -391,23 +492,48 @@ class PlantTaskMaps:
             plan = self._plan = self._make_plan()
         return plan
 
-    def _body_kinematics(self, context, plan: _Plan, v: np.ndarray):
-        """Per-body quantities of the used bodies, and the shared Jacobian columns.
+    def _items(self, context, plan: _Plan) -> tuple[np.ndarray, np.ndarray]:
+        """The posed bodies' poses ``X_WB`` ``(U, 3, 4)`` and every item in world ``(Nt, 3)``.
+
+        Points map to ``p_WB + R_WB p_B``, directions to ``R_WB u_B``: one product of the
+        gathered ``[R_WB | p_WB]`` with the items' ``[offset; 1 or 0]``.
+        """
+        plant = self.plant
+        X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in plan.bodies])
+        return X, np.matmul(X[plan.item_body], plan.item_offsets)[:, :, 0]
+
+    def _analytic_twists(self, items: np.ndarray, plan: _Plan, v: np.ndarray):
+        """``S`` and the vectors' ``V``, ``(α, A0)`` from the joint axes (module docstring).
 
         Returns:
-            ``(R_WB (U, 3, 3), p_WB (U, 3), w (3, U), alpha (3, U), a_Bo (3, U), Jw (3, nv),
-            Jv0 (3, nv))``: poses, angular velocities, bias accelerations (angular, and of
-            the body origins; component-major), and the columns ``ω_i``, ``v0_i`` of the
-            spatial Jacobian at the world origin (module docstring).
+            ``(S (nv, 2, 3), V (N, 2, 3), alpha (N, 3), A0 (N, 3))``: the columns
+            ``(ω_i, v0_i)``, each vector's body twist ``(ω_B, V0_B)`` and bias
+            acceleration ``(α_B, A0_B)``.
         """
-        plant, world = self.plant, self.plant.world_frame()
-        X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in plan.bodies])
+        N, nv = plan.num_vectors, self.nv
+        origin, axis = items[N : N + nv], items[N + nv :]
+        if plan.revolute is None:  # all revolute: S_i = (â_i, o_i × â_i)
+            S = np.stack([axis, _cross(origin, axis)], axis=1)
+        else:  # revolute (â_i, o_i × â_i), prismatic (0, â_i), others 0
+            rev = plan.revolute
+            S = np.stack([rev * axis, rev * _cross(origin, axis) + plan.prismatic * axis], axis=1)
+        Sv = S * v[:, None, None]
+        # V_B for every vector's body and every joint's child body C, in one product.
+        V = (plan.twist_masks @ Sv.reshape(nv, 6)).reshape(N + nv, 2, 3)
+        # Ṡ_i = V_C ×̂ S_i: every pair (ω_C or V0_C) × (ω_i or v0_i) at once.
+        pairs = _cross(V[N:, :, None, :], S[:, None, :, :])  # (nv, 2, 2, 3)
+        A = plan.vector_masks @ (pairs * v[:, None, None, None]).reshape(nv, 12)
+        # α = Σ m v (ω_C × ω_i); A0 = Σ m v (V0_C × ω_i + ω_C × v0_i).
+        return S, V[:N], A[:, 0:3], A[:, 6:9] + A[:, 3:6]
+
+    def _general_twists(self, context, X: np.ndarray, plan: _Plan, v: np.ndarray):
+        """:meth:`_analytic_twists` from Drake's spatial Jacobians and accelerations."""
+        plant, world, nv = self.plant, self.plant.world_frame(), self.nv
         R_WB, p_WB = X[:, :, :3], X[:, :, 3]
         # One spatial Jacobian per representative, at the point of the body that is at the
         # world origin now (p_BP = −R_WBᵀ p_WB): its columns are (ω_i; v0_i).
-        columns = np.zeros((6, self.nv))
-        reps = zip(plan.representatives, plan.representative_frames, strict=True)
-        for k, (u, frame) in enumerate(reps):
+        columns = np.zeros((6, nv))
+        for k, (u, frame) in enumerate(plan.representatives):
             p_BP = -(p_WB[u] @ R_WB[u])
             J = plant.CalcJacobianSpatialVelocity(
                 context, JacobianWrtVariable.kV, frame, p_BP, world, world
@@ -416,45 +542,41 @@ class PlantTaskMaps:
                 columns = J
             else:  # only the columns no earlier representative gave
                 np.copyto(columns, J, where=plan.column_owner[k - 1])
-        Jw, Jv0 = columns[:3], columns[3:]
-        w = (Jw * v) @ plan.masks.T  # ω_B = Σ_i m_Bi ω_i v_i, (3, U)
-        # Bias accelerations of every body (A_WB with v̇ = 0), for the used ones.
-        A = plant.CalcSpatialAccelerationsFromVdot(context, plan.zero_vdot)
-        A_used = np.array([A[i].get_coeffs() for i in plan.body_indices]).reshape(-1, 6).T
-        return R_WB, p_WB, w, A_used[:3], A_used[3:], Jw, Jv0
+        S = columns.T.reshape(nv, 2, 3)
+        V_B = (plan.body_masks @ (S * v[:, None, None]).reshape(nv, 6)).reshape(-1, 2, 3)
+        # Drake's bias accelerations (α_B, a_Bo) of the body origins; at the world origin
+        # A0_B = a_Bo − α_B × p_WBo − ω_B × v_Bo with v_Bo = V0_B + ω_B × p_WBo.
+        accelerations = plant.CalcSpatialAccelerationsFromVdot(context, plan.zero_vdot)
+        A_B = np.array([accelerations[i].get_coeffs() for i in plan.body_indices]).reshape(-1, 2, 3)
+        w_B = V_B[:, 0]
+        v_Bo = V_B[:, 1] + _cross(w_B, p_WB)
+        A0_B = A_B[:, 1] - _cross(A_B[:, 0], p_WB) - _cross(w_B, v_Bo)
+        b = plan.vector_body
+        return S, V_B[b], A_B[b, 0], A0_B[b]
 
-    def _vectors(self, plan: _Plan, body, v: np.ndarray) -> TaskSpaceBatch:
-        """Every point (``y = p_WC``) and direction (``y = a``) as a 3-D space.
+    def _vector_spaces(self, context, plan: _Plan, v: np.ndarray) -> TaskSpaceBatch:
+        """Every point (``y = p_WC``) and direction (``y = u``) as a 3-D space.
 
-        For a point C on B, with ``r = p_WC − p_WBo``: ``J[:, i] = m_Bi (v0_i + ω_i × p_WC)``
-        and ``J̇v = a_bias_Bo + α × r + ω × (ω × r)``. For a direction ``a`` fixed in B
-        (``ȧ = ω × a``): ``J[:, i] = m_Bi ω_i × a`` (i.e. ``−[a]× J_ω``) and
-        ``J̇v = α × a + ω × (ω × a)``. ``ω × (ω × r) = ω (ω·r) − r ‖ω‖²``. Computed
-        component-major (``(3, N)``), where the rows are contiguous.
+        With the body quantities of the module docstring and ``π = 1`` for points, ``0``
+        for directions: ``J[:, i] = m_Bi (π v0_i + ω_i × y)``, ``ẏ = J v`` and
+        ``J̇v = π A0_B + α_B × y + ω_B × ẏ``. ``J`` is one product: ``[y, π]`` times the
+        rows ``T[c] = ω × e_c`` (``c = x, y, z``) and ``T[3] = v0`` of every column.
         """
-        R_WB, p_WB, w_WB, alpha_WB, a_Bo, Jw, Jv0 = body
-        b, P = plan.vector_body, plan.num_points
-        # r = R_WB × offset, (3, N): R_WB's entries gathered per vector, (3, 3, N).
-        R_rows = R_WB.reshape(-1, 9).T[:, b].reshape(3, 3, -1)
-        r = (R_rows * plan.offsets_T).sum(axis=1)
-        y = r.copy()  # points: p_WC = p_WBo + r; directions: a = r
-        y[:, :P] += p_WB[b[:P]].T
-        # ω_i × y = −[y]× ω_i: all columns at once as [−y]× J_ω (one product).
-        S = np.zeros((b.size, 3, 3))
-        S[:, 0, 1], S[:, 0, 2] = y[2], -y[1]
-        S[:, 1, 0], S[:, 1, 2] = -y[2], y[0]
-        S[:, 2, 0], S[:, 2, 1] = y[1], -y[0]
-        J = np.matmul(S, Jw)
-        J[:P] += Jv0  # v0_i for points
-        J *= plan.vector_masks
-        w, alpha = w_WB[:, b], alpha_WB[:, b]
-        bias = (
-            _cross_columns(alpha, r)
-            + w * np.einsum("in,in->n", w, r)
-            - r * np.einsum("in,in->n", w, w)
-        )
-        bias[:, :P] += a_Bo[:, b[:P]]
-        return TaskSpaceBatch(y.T, J @ v, J, bias.T)
+        X, items = self._items(context, plan)
+        if plan.analytic:
+            S, V, alpha, A0 = self._analytic_twists(items, plan, v)
+        else:
+            S, V, alpha, A0 = self._general_twists(context, X, plan, v)
+        N, nv, pi = plan.num_vectors, self.nv, plan.is_point
+        y = items[:N]
+        T = (_TWIST_ROWS @ S.reshape(nv, 6).T).reshape(4, 3 * nv)
+        J = (np.concatenate([y, pi], axis=1) @ T).reshape(N, 3, nv)
+        J *= plan.vector_masks3
+        yd = (J.reshape(3 * N, nv) @ v).reshape(N, 3)
+        # α × y and ω × ẏ in one product.
+        crosses = _cross(np.stack([alpha, V[:, 0]], axis=1), np.stack([y, yd], axis=1))
+        bias = crosses[:, 0] + crosses[:, 1] + pi * A0
+        return TaskSpaceBatch(y, yd, J, bias)
 
     def compute(
         self, context, X_WO: list[RigidTransform] | None = None
@@ -485,8 +607,8 @@ class PlantTaskMaps:
         plan = self._current_plan()
         out: dict[str, TaskSpaceBatch] = {}
         C, P = len(self.control_points), plan.num_points
-        if plan.vector_body.size:
-            vectors = self._vectors(plan, self._body_kinematics(context, plan, v), v)
+        if plan.num_vectors:
+            vectors = self._vector_spaces(context, plan, v)
 
             def rows(k: slice) -> TaskSpaceBatch:
                 return TaskSpaceBatch(vectors.y[k], vectors.yd[k], vectors.J[k], vectors.Jdot_v[k])
@@ -498,7 +620,7 @@ class PlantTaskMaps:
             if C:
                 out["point"] = rows(slice(0, C))
             if C and self.obstacles:
-                out["distance"] = self._distances(plan, out["point"], v, X_WO)
+                out["distance"] = self._distances(plan, out["point"], X_WO)
         if self.joints:
             idx = plan.joint_index
             out["joint"] = TaskSpaceBatch(
@@ -510,16 +632,15 @@ class PlantTaskMaps:
     def control_point_kinematics(self, context) -> TaskSpaceBatch:
         """Positions, velocities, Jacobians and bias accelerations of every control point."""
         plan = self._current_plan()
-        v = self.plant.GetVelocities(context)
         C = len(self.control_points)
         if C == 0:
             return TaskSpaceBatch(
                 np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, self.nv)), np.zeros((0, 3))
             )
-        vectors = self._vectors(plan, self._body_kinematics(context, plan, v), v)
+        vectors = self._vector_spaces(context, plan, self.plant.GetVelocities(context))
         return TaskSpaceBatch(vectors.y[:C], vectors.yd[:C], vectors.J[:C], vectors.Jdot_v[:C])
 
-    def _distances(self, plan: _Plan, points: TaskSpaceBatch, v, X_WO) -> TaskSpaceBatch:
+    def _distances(self, plan: _Plan, points: TaskSpaceBatch, X_WO) -> TaskSpaceBatch:
         """``s = φ_O(p_WC) − r_C`` for every (control point, obstacle) pair."""
         R_WO = p_WO = None  # the registered poses
         if X_WO is not None:
@@ -532,10 +653,10 @@ class PlantTaskMaps:
             points.y, points.yd, R_WO, p_WO
         )
         C, O = phi.shape
-        y = phi - plan.radii[:, None]
-        J = np.matmul(grad, points.J)  # (C, O, nv): ∇φᵀ J_WC
-        # J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC.
-        b = np.matmul(grad, points.Jdot_v[:, :, None])[:, :, 0] + curvature
-        # Instance order: control point major, obstacle minor (k = c·O + o).
-        J = J.reshape(C * O, 1, self.nv)
-        return TaskSpaceBatch(y.reshape(C * O, 1), J @ v, J, b.reshape(C * O, 1))
+        # ṡ = ∇φ·ṗ_WC and ∇φ·J̇v_WC in one product; J = ∇φᵀ J_WC.
+        rates = np.matmul(grad, np.stack([points.yd, points.Jdot_v], axis=2))  # (C, O, 2)
+        J = np.matmul(grad, points.J).reshape(C * O, 1, self.nv)
+        # J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC. Instance order: point major (k = c·O + o).
+        bias = (rates[:, :, 1] + curvature).reshape(C * O, 1)
+        y = (phi - plan.radii[:, None]).reshape(C * O, 1)
+        return TaskSpaceBatch(y, rates[:, :, 0].reshape(C * O, 1), J, bias)
