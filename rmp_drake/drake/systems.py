@@ -44,12 +44,16 @@ class TaskSpaceRmp:
         M: Metrics, ``(K, m, m)``.
         J: Task-map Jacobians, ``(K, m, nv)``.
         Jdot_v: Task-map bias accelerations ``J̇v``, ``(K, m)``.
+        identity: Whether every map is the identity (``J = I``, ``J̇v = 0``: the
+            ``"configuration"`` space), so that the pullback is ``Σ f`` and ``Σ M``
+            without products.
     """
 
     f: np.ndarray
     M: np.ndarray
     J: np.ndarray
     Jdot_v: np.ndarray
+    identity: bool = False
 
 
 @dataclass
@@ -131,18 +135,20 @@ class RmpKinematics(LeafSystem):
     def _calc_task_spaces(self, context, output) -> None:
         x = self._state.Eval(context)
         _raise_if_non_finite("RmpKinematics", "state", state=x)
-        plant = self.task_maps.plant
-        plant.SetPositionsAndVelocities(self._plant_context, x)
+        task_maps = self.task_maps
+        task_maps.plant.SetPositionsAndVelocities(self._plant_context, x)
         poses = None
         if self._obstacles is not None and self._obstacles.HasValue(context):
             poses = self._obstacles.Eval(context)
-            if len(poses) != len(self.task_maps.obstacles):
+            if len(poses) != len(task_maps.obstacles):
                 raise RuntimeError(
                     f"RmpKinematics: input port 'obstacle_poses' has {len(poses)} poses; "
-                    f"expected {len(self.task_maps.obstacles)} "
-                    f"({[o.name for o in self.task_maps.obstacles]})"
+                    f"expected {len(task_maps.obstacles)} "
+                    f"({[o.name for o in task_maps.obstacles]})"
                 )
-        output.set_value(self.task_maps.compute(self._plant_context, poses))
+        # compute() with q and v taken from the state (q̇ = v: nq = nv), not re-read.
+        nq = task_maps.nv
+        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses))
 
 
 @dataclass
@@ -255,6 +261,8 @@ class RmpLeafSystem(LeafSystem):
         )
         self._order = None if np.array_equal(order, np.arange(order.size)) else order
         self._same_dim = len({g.leaf.dim for g in groups}) <= 1
+        # The configuration space's map is the identity: the combiner adds f and M as they are.
+        self._identity = bool(groups) and all(g.space == "configuration" for g in groups)
         self._goal_ports, self._zero_goal = self._plan_goals(), np.zeros((1, 3))
         self.DeclareAbstractOutputPort("rmp", lambda: AbstractValue.Make(None), self._calc_rmp)
 
@@ -344,8 +352,9 @@ class RmpLeafSystem(LeafSystem):
             f, M, J, b = (np.concatenate([p[i] for p in parts]) for i in range(4))
         if self._order is not None:
             f, M, J, b = f[self._order], M[self._order], J[self._order], b[self._order]
-        _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
-        output.set_value(TaskSpaceRmp(f, M, J, b))
+        if not _all_finite(f, M):
+            _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
+        output.set_value(TaskSpaceRmp(f, M, J, b, self._identity))
 
     def _split(self, parts) -> list[TaskSpaceRmp]:
         """One :class:`TaskSpaceRmp` per group, in group order (mixed dimensions)."""
@@ -355,16 +364,9 @@ class RmpLeafSystem(LeafSystem):
             start = 0
             for group in batch.groups:
                 k = slice(start, start + len(group.indices))
-                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k])
+                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k], self._identity)
                 start = k.stop
         return [by_group[id(g)] for g in self.groups]
-
-
-def _pullback_terms(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(J, f − M J̇v, M J)`` of one leaf kind's RMPs, flattened to ``K·m`` rows."""
-    K, m, _ = rmp.J.shape
-    g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
-    return rmp.J.reshape(K * m, nv), g.reshape(K * m), MJ.reshape(K * m, nv)
 
 
 class PullbackCombiner(LeafSystem):
@@ -426,15 +428,41 @@ class PullbackCombiner(LeafSystem):
 
     def _calc_root(self, context, cache_value) -> None:
         _raise_if_non_finite("PullbackCombiner", "state", state=self._state.Eval(context))
-        inputs, terms = [], []
+        inputs = []  # (kind, TaskSpaceRmp)
         for kind, port in self._rmps.items():
             value = port.Eval(context)
-            for rmp in value if isinstance(value, list) else [value]:
-                inputs.append((kind, rmp))
-                terms.append(_pullback_terms(rmp, self.nv))
-        # Σ_kinds Jᵀg and Σ_kinds JᵀMJ as one product each over all the kinds' rows.
-        J_all, g_all, MJ_all = (np.concatenate(parts) for parts in zip(*terms, strict=True))
-        f, M = J_all.T @ g_all, J_all.T @ MJ_all
+            if isinstance(value, list):
+                inputs += [(kind, rmp) for rmp in value]
+            else:
+                inputs.append((kind, value))
+        # Identity maps (docs/math.md §1: J = I, J̇v = 0) add f and M as they are; every other
+        # kind contributes rows J, g = f − M J̇v and M J, stacked so that Σ Jᵀg and Σ JᵀMJ
+        # over all the kinds are one product each.
+        f_direct = M_direct = None
+        Js, gs, MJs = [], [], []
+        for _, rmp in inputs:
+            if rmp.identity:
+                f_k, M_k = rmp.f.sum(axis=0), rmp.M.sum(axis=0)
+                f_direct = f_k if f_direct is None else f_direct + f_k
+                M_direct = M_k if M_direct is None else M_direct + M_k
+                continue
+            K, m, nv = rmp.J.shape
+            g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
+            Js.append(rmp.J.reshape(K * m, nv))
+            gs.append(g.reshape(K * m))
+            MJs.append(MJ.reshape(K * m, nv))
+        if Js:
+            if len(Js) == 1:
+                J_all, g_all, MJ_all = Js[0], gs[0], MJs[0]
+            else:
+                J_all, g_all, MJ_all = np.concatenate(Js), np.concatenate(gs), np.concatenate(MJs)
+            f, M = J_all.T @ g_all, J_all.T @ MJ_all
+            if f_direct is not None:
+                f, M = f + f_direct, M + M_direct
+        elif f_direct is not None:
+            f, M = f_direct, M_direct
+        else:
+            f, M = np.zeros(self.nv), np.zeros((self.nv, self.nv))
         # One check of the sums instead of one per input: a non-finite input makes them
         # non-finite (NaN and inf propagate through the pullback); only then is the
         # offending input looked for, to name its port.
