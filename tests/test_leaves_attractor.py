@@ -533,3 +533,62 @@ def test_bad_states_raise(cls):
         batched(good, good)
     with pytest.raises(ValueError, match="instance"):
         batched.gds(3)
+
+
+# -- the two evaluation paths of AttractorRmp.__call__ ----------------------------------------
+
+
+def _hard_states(rng, K, m=3):
+    """States covering every branch: x = 0, the tanh series (η‖x‖ ≲ 0.1), radial and zero ẋ."""
+    x = rng.normal(size=(K, m)) * rng.choice([0.0, 1e-9, 1e-3, 0.05, 1.0, 8.0], size=(K, 1))
+    xd = rng.normal(size=(K, m)) * rng.choice([0.0, 0.3, 3.0], size=(K, 1))
+    xd[1::4] = 2.0 * x[1::4]  # radial velocities
+    return x, xd
+
+
+@pytest.mark.parametrize("metric", ["stretch", "uniform"])
+@pytest.mark.parametrize("m", [1, 3])
+def test_per_instance_and_vectorized_paths_give_the_same_bits(metric, m, monkeypatch):
+    """Above SCALAR_MAX_INSTANCES numpy evaluates all instances at once; below, float
+    arithmetic per instance. Same expressions, numpy's exp/tanh in both: equal bits."""
+    import rmp_drake.core.leaves.attractor as attractor
+
+    rng = np.random.default_rng(3)
+    K = attractor.SCALAR_MAX_INSTANCES + 9
+    params = dict(gain=rng.uniform(0, 5, K), eta=rng.uniform(0.1, 20, K), w_u=rng.uniform(1, 50, K))
+    leaf = AttractorRmp(m, metric=metric, sigma=0.3, sigma_alpha=0.7, **params)
+    x, xd = _hard_states(rng, K, m)
+    vectorized = leaf(x, xd)
+    for k in range(K):  # one instance at a time: the per-instance path
+        single = AttractorRmp(
+            m, metric=metric, sigma=0.3, sigma_alpha=0.7, **{n: v[k] for n, v in params.items()}
+        )
+        one = single(x[k : k + 1], xd[k : k + 1])
+        assert np.array_equal(vectorized.f[k], one.f[0]) and np.array_equal(
+            vectorized.M[k], one.M[0]
+        )
+    # And a small batch forced through the vectorized path.
+    monkeypatch.setattr(attractor, "SCALAR_MAX_INSTANCES", 0)
+    forced = leaf(x, xd)
+    assert np.array_equal(forced.f, vectorized.f) and np.array_equal(forced.M, vectorized.M)
+
+
+@pytest.mark.parametrize("metric", ["stretch", "uniform"])
+@pytest.mark.parametrize("K", [1, 4, 40])
+def test_call_is_the_natural_form_of_its_parts(metric, K):
+    """__call__ equals −∇Φ − γ_d Mẋ − ξ_M and M from metric(), potential_gradient() and
+    curvature_force() (which keep the term-by-term evaluation) to rounding: the fused
+    evaluation regroups sums, 1e-13 relative to the largest term bounds that."""
+    rng = np.random.default_rng(K)
+    leaf = AttractorRmp(3, metric=metric, gain=2.0, damping=3.0, eta=5.0, sigma=0.4)
+    x, xd = _hard_states(rng, K)
+    rmp = leaf(x, xd)
+    M = leaf.metric(x)
+    terms = [
+        leaf.potential_gradient(x),
+        3.0 * np.einsum("kij,kj->ki", M, xd),
+        leaf.curvature_force(x, xd),
+    ]
+    scale = max(np.abs(t).max() for t in terms) + 1e-300
+    np.testing.assert_allclose(rmp.f, -terms[0] - terms[1] - terms[2], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(rmp.M, M, rtol=1e-14, atol=0)

@@ -36,6 +36,7 @@ spec's Householder restatement is right (tests check it against the generic help
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -100,6 +101,77 @@ def _tanh_ratio_series(u: np.ndarray) -> np.ndarray:
     for c in coefficients[1:]:
         series = series * u + c
     return series
+
+
+#: :class:`AttractorRmp` evaluates up to this many instances per instance in float
+#: arithmetic (faster than numpy's per-call cost below ~16 instances), more in numpy.
+SCALAR_MAX_INSTANCES = 16
+
+
+def _dots(x: list[float], xd: list[float]) -> tuple[float, float, float]:
+    """``(‖x‖², xᵀẋ, ‖ẋ‖²)`` summed in index order (as the vectorized path sums columns)."""
+    rho, pv, v2 = x[0] * x[0], x[0] * xd[0], xd[0] * xd[0]
+    for xi, xdi in zip(x[1:], xd[1:], strict=True):
+        rho, pv, v2 = rho + xi * xi, pv + xi * xdi, v2 + xdi * xdi
+    return rho, pv, v2
+
+
+def _split_velocity(x: list[float], xd: list[float], rho: float, pv: float) -> tuple[float, float]:
+    """``((x̂ᵀẋ)², ‖ẋ_⊥‖²)`` with ``ẋ_⊥ = ẋ − (p/ρ)x`` formed explicitly (0 and ``‖ẋ‖²`` at 0)."""
+    safe_rho = rho if rho > 0.0 else 1.0
+    radial2 = pv * pv / safe_rho if rho > 0.0 else 0.0
+    s = pv / safe_rho
+    d = xd[0] - s * x[0]
+    perp2 = d * d
+    for xi, xdi in zip(x[1:], xd[1:], strict=True):
+        d = xdi - s * xi
+        perp2 = perp2 + d * d
+    return radial2, perp2
+
+
+def _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e):
+    """``(a, b, c_x, c_v)``: ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ`` (AttractorRmp).
+
+    The same arithmetic on floats (one instance) or ``(K, 1)`` arrays. From the radial
+    coefficients of :meth:`AttractorRmp._coefficients` (``S = ηT``, ``w``, ``w′``, and for
+    the stretch metric ``a = w(α + ε)``, ``b = w(1 − α)S²``, ``c = w(1 − α)t²``, ``a′``,
+    ``c′``) and ``f = −γ_p(a + c)Sx − γ_d(aẋ + bpx) − ξ_M`` with
+    ``ξ_M = 2a′pẋ + (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)x`` (module docstring):
+    ``c_x = −γ_p(a + c)S − γ_d bp − (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)`` and
+    ``c_v = −γ_d a − 2a′p``.
+
+    Args:
+        c: Parameters and constants (floats or arrays), see ``AttractorRmp._constants``.
+        stretch: Eq. (26) (else eq. (27), ``b = c = 0``).
+        rho, pv, v2: ``‖x‖²``, ``p = xᵀẋ``, ``‖ẋ‖²``.
+        radial2, perp2: ``(x̂ᵀẋ)²`` and ``‖ẋ_⊥‖²`` (stretch only).
+        T: ``tanh(η‖x‖)/(η‖x‖)``.
+        beta, alpha, e: ``exp(−ρ/2σ²)``, ``exp(−ρ/2σ_α²)``, ``exp(−2η‖x‖)``.
+    """
+    S = c["eta"] * T  # ∇Φ̃ = S x (eq. 25)
+    w = c["w_diff"] * beta + c["w_l"]
+    dw = c["neg_w_diff"] * beta / c["two_sigma2"]
+    if not stretch:  # eq. (27): a = w, a′ = w′, b = c = c′ = 0
+        cx = dw * v2 - c["gain"] * (w * S)
+        cv = -(c["damping"] * w) - (2.0 * dw) * pv
+        return w, 0.0, cx, cv
+    dalpha = -alpha / c["two_sigma_alpha2"]
+    t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
+    sech2 = 4.0 * e / ((1.0 + e) * (1.0 + e))
+    alpha_eps = alpha + c["epsilon"]
+    one_alpha = 1.0 - alpha
+    a = w * alpha_eps
+    da = dw * alpha_eps + w * dalpha
+    w_one_alpha = w * one_alpha
+    b = w_one_alpha * S * S
+    c_ = w_one_alpha * t * t
+    # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
+    dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * c["eta2"] * T * sech2
+    cx = (
+        -c["gain"] * ((a + c_) * S) - c["damping"] * (b * pv) - (dc * radial2 + b * perp2 - da * v2)
+    )
+    cv = -(c["damping"] * a) - (2.0 * da) * pv
+    return a, b, cx, cv
 
 
 _EYES: dict[int, np.ndarray] = {}
@@ -366,13 +438,6 @@ class AttractorRmp(_RadialLeaf):
         dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * k["eta2"] * T * sech2
         return a, b, c, da, dc, S
 
-    def _uniform_coefficients(self, rho, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(a, a′, S) = (w, w′, S)`` of :meth:`_coefficients` for ``M_uni`` (eq. 27)."""
-        k = self._constants(p)
-        S = p["eta"] * _tanh_ratio(k["eta2"] * rho)
-        beta = np.exp(-rho / k["two_sigma2"])
-        return k["w_diff"] * beta + p["w_l"], k["neg_w_diff"] * beta / k["two_sigma2"], S
-
     def _constants(self, p: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Parameter expressions of :meth:`_coefficients`, cached for the cached ``p``."""
         cached = self.__dict__.get("_constants_cache")
@@ -420,6 +485,13 @@ class AttractorRmp(_RadialLeaf):
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−γ_p M∇Φ̃ − γ_d Mẋ − ξ_M, M]`` (eq. 21 times M).
 
+        Evaluated as ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ`` with per-instance
+        scalars from :func:`_radial_forces`. Up to :data:`SCALAR_MAX_INSTANCES` instances
+        the scalars are computed in float arithmetic per instance (numpy's per-call cost
+        dominates for a few instances), beyond in numpy over all instances; the
+        arithmetic is the same expression on floats or arrays, and the transcendental
+        functions are numpy's in both, so the two give the same bits.
+
         Args:
             x: Offsets from the goals, shape ``(K, dim)``.
             xd: Velocities, shape ``(K, dim)``.
@@ -428,28 +500,98 @@ class AttractorRmp(_RadialLeaf):
             ValueError: on non-finite input or wrong shapes.
         """
         x, xd, p = self._check_state(x, xd)
-        rho = (x * x).sum(axis=1, keepdims=True)  # (K, 1)
-        pv = (x * xd).sum(axis=1, keepdims=True)  # p = xᵀẋ
-        if self.metric_name == "uniform":
-            return self._call_uniform(x, xd, rho, pv, p)
-        a, b, c, da, dc, S = self._coefficients(rho, p)
-        M = self._assemble(x, a, b)  # eq. (26) or (27)
-        M_grad = (a + c) * S * x  # M∇Φ̃ = (a + bρ)∇Φ̃: radial, a gradient (Lemma 6)
-        M_xd = a * xd + b * pv * x  # B̃ = γ_d I ⇒ Bẋ = γ_d Mẋ
-        xi = self._xi(x, xd, rho, a, b, c, da, dc, pv)  # ξ_M (module doc)
-        f = -p["gain"] * M_grad - p["damping"] * M_xd - xi
-        return Rmp._trusted(f, M)  # (K, dim) and (K, dim, dim) float arrays
+        if x.shape[0] <= SCALAR_MAX_INSTANCES:
+            a, b, cx, cv = self._scalars_per_instance(x, xd)
+        else:
+            a, b, cx, cv = self._scalars_vectorized(x, xd, p)
+        eye = _eye(x.shape[1])
+        if self.metric_name == "uniform":  # eq. (27): b = 0
+            M = a[:, :, None] * eye
+        else:  # eq. (26)
+            M = a[:, :, None] * eye + b[:, :, None] * (x[:, :, None] * x[:, None, :])
+        return Rmp._trusted(cx * x + cv * xd, M)  # (K, dim) and (K, dim, dim) float arrays
 
-    def _call_uniform(self, x, xd, rho, pv, p) -> Rmp:
-        """:meth:`__call__` for ``M_uni = wI`` (eq. 27): ``b = c = c′ = 0``, so the terms
-        they multiply are left out (the same values, fewer operations): ``M = wI``,
-        ``M∇Φ̃ = wSx``, ``Mẋ = wẋ``, ``ξ_M = 2w′pẋ − w′‖ẋ‖²x``."""
-        a, da, S = self._uniform_coefficients(rho, p)
-        M = a[:, :, None] * _eye(x.shape[1])
-        v2 = (xd * xd).sum(axis=1, keepdims=True)  # ‖ẋ‖²
-        xi = 2.0 * da * pv * xd + -(da * v2) * x
-        f = -p["gain"] * (a * S * x) - p["damping"] * (a * xd) - xi
-        return Rmp._trusted(f, M)
+    def _scalar_constants(self) -> list[dict[str, float]]:
+        """Per instance, the parameters and :meth:`_constants` as floats (cached).
+
+        One entry when the parameters are shared. Taken from the arrays themselves, so
+        both evaluation paths use the same values.
+        """
+        p = self._params.broadcast()
+        cached = self.__dict__.get("_scalar_cache")
+        if cached is None or cached[0] is not p:
+            values = {**p, **self._constants(p)}
+            K = self.batch_size or 1
+            rows = [
+                {n: float(v if v.ndim == 0 else v[k, 0]) for n, v in values.items()}
+                for k in range(K)
+            ]
+            cached = self._scalar_cache = (p, rows)
+        return cached[1]
+
+    def _scalars_per_instance(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(a, b, c_x, c_v)`` of shape ``(K, 1)`` (see :meth:`__call__`), per instance."""
+        constants = self._scalar_constants()
+        shared = self.batch_size is None
+        stretch = self.metric_name == "stretch"
+        xs, xds = x.tolist(), xd.tolist()
+        states, exp_args, tanh_args = [], [], []
+        for k, (xk, xdk) in enumerate(zip(xs, xds, strict=True)):
+            c = constants[0] if shared else constants[k]
+            rho, pv, v2 = _dots(xk, xdk)
+            u = c["eta2"] * rho
+            if not u < _SERIES_BELOW:
+                tanh_args.append(math.sqrt(u))
+            exp_args.append(-rho / c["two_sigma2"])  # β
+            if stretch:
+                exp_args.append(-rho / c["two_sigma_alpha2"])  # α
+                exp_args.append(c["neg_two_eta"] * math.sqrt(rho))  # e = exp(−2η‖x‖)
+            states.append((c, rho, pv, v2, u))
+        # numpy's exp and tanh (the same as the vectorized path's), once for all instances.
+        exps = iter(np.exp(np.array(exp_args)).tolist())
+        tanhs = iter(np.tanh(np.array(tanh_args)).tolist()) if tanh_args else iter(())
+        rows = []
+        for (c, rho, pv, v2, u), xk, xdk in zip(states, xs, xds, strict=True):
+            if u < _SERIES_BELOW:
+                T = _tanh_ratio_series(u)
+            else:
+                z = math.sqrt(u)
+                T = next(tanhs) / z
+            beta = next(exps)
+            if stretch:
+                alpha, e = next(exps), next(exps)
+                radial2, perp2 = _split_velocity(xk, xdk, rho, pv)
+            else:
+                alpha = e = radial2 = perp2 = 0.0
+            rows.append(_radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e))
+        coefficients = np.array(rows)
+        return tuple(coefficients[:, i : i + 1] for i in range(4))
+
+    def _scalars_vectorized(self, x, xd, p) -> tuple[np.ndarray, ...]:
+        """:meth:`_scalars_per_instance` in numpy over all instances (the same bits)."""
+        c = {**p, **self._constants(p)}
+        stretch = self.metric_name == "stretch"
+        m = x.shape[1]
+        rho, pv, v2 = x[:, 0:1] * x[:, 0:1], x[:, 0:1] * xd[:, 0:1], xd[:, 0:1] * xd[:, 0:1]
+        for i in range(1, m):  # the sums in the per-instance order
+            xi, xdi = x[:, i : i + 1], xd[:, i : i + 1]
+            rho, pv, v2 = rho + xi * xi, pv + xi * xdi, v2 + xdi * xdi
+        T = _tanh_ratio(c["eta2"] * rho)
+        beta = np.exp(-rho / c["two_sigma2"])
+        if stretch:
+            alpha = np.exp(-rho / c["two_sigma_alpha2"])
+            e = np.exp(c["neg_two_eta"] * np.sqrt(rho))
+            nonzero = rho > 0.0
+            safe_rho = np.where(nonzero, rho, 1.0)
+            radial2 = np.where(nonzero, pv * pv / safe_rho, 0.0)  # (x̂ᵀẋ)²
+            d = xd - (pv / safe_rho) * x  # ẋ_⊥
+            perp2 = d[:, 0:1] * d[:, 0:1]
+            for i in range(1, m):
+                perp2 = perp2 + d[:, i : i + 1] * d[:, i : i + 1]
+        else:
+            alpha = e = radial2 = perp2 = 0.0
+        a, b, cx, cv = _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e)
+        return a, np.broadcast_to(b, a.shape), cx, cv
 
     @staticmethod
     def _assemble(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
