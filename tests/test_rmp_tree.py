@@ -300,3 +300,71 @@ def test_target_offset_map():
     value = TargetOffsetMap(np.array([1.0, 2.0]))(np.array([[3.0, 5.0]]), np.zeros((1, 2)))
     assert np.array_equal(value.y, [[2.0, 3.0]])
     assert np.array_equal(value.J[0], np.eye(2))
+
+
+class UnfusedAffineMap(AffineMap):
+    """The same map, evaluated on its own: an overridden ``__call__`` is never fused."""
+
+    def __call__(self, x, xd):
+        return super().__call__(x, xd)
+
+
+@SETTINGS
+@given(seeds, dims, st.lists(st.sampled_from([1, 2, 3]), min_size=2, max_size=6))
+def test_fused_affine_siblings_equal_per_child_evaluation(seed, n, child_dims):
+    """Affine siblings of one parent point are evaluated and pulled back as one product
+    (docs/math.md §1.3); the result, and every child's state and map value, equal the
+    per-child path's to rounding. Children without a policy and a grandchild included."""
+    rng = np.random.default_rng(seed)
+    specs = [(rng.normal(size=(rng.integers(1, 3), m, n)), rng.normal(size=m)) for m in child_dims]
+    policies = [NonlinearPolicy(rng, m) if k != 1 else None for k, m in enumerate(child_dims)]
+    grandchild = RandomMap(rng, child_dims[0], 2)
+    roots = []
+    for map_type in (AffineMap, UnfusedAffineMap):
+        root = RmpRoot(n)
+        for k, ((A, b), policy) in enumerate(zip(specs, policies, strict=True)):
+            node = root.add_child(f"c{k}", map_type(A, np.broadcast_to(b, A.shape[:2])), policy)
+            if k == 0:
+                node.add_child("g", grandchild.task_map(), NonlinearPolicy(rng, 2))
+        roots.append(root)
+    # The same policies in both trees (the grandchild's was drawn per tree).
+    for k in range(len(child_dims)):
+        roots[1].children[k].policy = roots[0].children[k].policy
+    roots[1].find("c0/g").policy = roots[0].find("c0/g").policy
+    q, qd = random_state(rng, n)
+    fused, single = (root.solve(q, qd) for root in roots)
+    assert roots[0]._fused and not roots[1]._fused
+    np.testing.assert_allclose(fused.f, single.f, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fused.M, single.M, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fused.qdd, single.qdd, rtol=1e-9, atol=1e-9)
+    for a, b in zip(roots[0].children, roots[1].children, strict=True):
+        np.testing.assert_allclose(a.x, b.x, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(a.xd, b.xd, rtol=1e-13, atol=1e-13)
+        assert a.map_value.affine and np.array_equal(a.map_value.J, b.map_value.J)
+
+
+@SETTINGS
+@given(seeds, st.integers(1, 20))
+def test_rank_bound_skips_only_doomed_cholesky(seed, leaves):
+    """With fewer leaf coordinates than root dimensions the root resolves without the
+    Cholesky attempt; either way q̈ equals resolve(f, M) of the pulled-back root RMP."""
+    rng = np.random.default_rng(seed)
+    n = 8
+    root = RmpRoot(n)
+    for k in range(leaves):
+        root.add_child(f"d{k}", AffineMap(rng.normal(size=(1, n))), NonlinearPolicy(rng, 1))
+    q, qd = random_state(rng, n)
+    solution = root.solve(q, qd)
+    np.testing.assert_allclose(
+        solution.qdd, resolve(solution.f, solution.M), rtol=1e-10, atol=1e-12
+    )
+    if leaves < n:  # singular: the minimum-norm solution, in the range of M
+        assert np.linalg.matrix_rank(solution.M) <= leaves
+
+
+def test_affine_map_keeps_the_callers_arrays_writable():
+    A, b = np.eye(3), np.ones(3)
+    value = AffineMap(A, b)(np.zeros((1, 3)), np.zeros((1, 3)))
+    assert A.flags.writeable and b.flags.writeable
+    assert not value.J.flags.writeable and value.affine
+    assert np.array_equal(value.Jdot_xdot, np.zeros((1, 3)))

@@ -19,6 +19,7 @@ import numpy as np
 RESOLVE_RCOND = 1e-12
 
 _EPS = float(np.finfo(float).eps)
+_FLOAT = np.dtype(float)
 
 
 def check_finite(name: str, value: np.ndarray) -> np.ndarray:
@@ -53,17 +54,22 @@ class Rmp:
     M: np.ndarray
 
     def __post_init__(self) -> None:
-        f = np.asarray(self.f, dtype=float)
-        M = np.asarray(self.M, dtype=float)
+        f, M = self.f, self.M
+        if type(f) is not np.ndarray or f.dtype != _FLOAT:  # (float arrays pass as they are)
+            f = np.asarray(f, dtype=float)
+            object.__setattr__(self, "f", f)
+        if type(M) is not np.ndarray or M.dtype != _FLOAT:
+            M = np.asarray(M, dtype=float)
+            object.__setattr__(self, "M", M)
         if f.ndim == 1 and M.ndim == 2:  # one RMP given unbatched
             f, M = f[None, :], M[None, :, :]
+            object.__setattr__(self, "f", f)
+            object.__setattr__(self, "M", M)
         if f.ndim != 2 or M.shape != (f.shape[0], f.shape[1], f.shape[1]):
             raise ValueError(
                 f"Rmp needs f of shape (K, m) and M of shape (K, m, m); got f {f.shape}, "
                 f"M {M.shape}"
             )
-        object.__setattr__(self, "f", f)
-        object.__setattr__(self, "M", M)
 
     @property
     def batch_size(self) -> int:
@@ -102,9 +108,9 @@ class Rmp:
         """Sum of two RMPs on the same space: forces and metrics add (spec §1)."""
         if not isinstance(other, Rmp):
             return NotImplemented
-        if self.f.shape != other.f.shape:
+        if self.f.shape != other.f.shape or self.M.shape != other.M.shape:
             raise ValueError(f"cannot add RMPs of shapes {self.f.shape} and {other.f.shape}")
-        return Rmp(self.f + other.f, self.M + other.M)
+        return Rmp._trusted(self.f + other.f, self.M + other.M)
 
     @classmethod
     def _trusted(cls, f: np.ndarray, M: np.ndarray) -> Rmp:
@@ -114,8 +120,7 @@ class Rmp:
         the conversions and shape checks of the constructor (same object otherwise).
         """
         rmp = object.__new__(cls)
-        object.__setattr__(rmp, "f", f)
-        object.__setattr__(rmp, "M", M)
+        rmp.__dict__.update(f=f, M=M)  # (what the frozen dataclass's __init__ stores)
         return rmp
 
     @classmethod
@@ -155,19 +160,30 @@ def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.nd
     return _resolve_valid(f, M, rcond)
 
 
-def _resolve_valid(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
-    """:func:`resolve` for inputs already known finite, float and of matching shapes."""
+def _resolve_valid(
+    f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND, may_be_definite: bool = True
+) -> np.ndarray:
+    """:func:`resolve` for inputs already known finite, float and of matching shapes.
+
+    ``may_be_definite=False`` (the caller knows ``M`` singular, e.g. its rank is bounded
+    below ``n``) skips the Cholesky attempt, which could only fail: the same result.
+    """
     S = 0.5 * (M + M.T)
-    a = _resolve_definite(f, S, rcond)
-    if a is not None:
-        return a
-    eigenvalues, eigenvectors = np.linalg.eigh(S)
-    largest = np.max(np.abs(eigenvalues), initial=0.0)
-    keep = np.abs(eigenvalues) > rcond * largest
-    if largest == 0.0 or not np.any(keep):
+    if may_be_definite:
+        a = _resolve_definite(f, S, rcond)
+        if a is not None:
+            return a
+    if f.size == 0:
         return np.zeros_like(f)
-    V = eigenvectors[:, keep]
-    return V @ ((V.T @ f) / eigenvalues[keep])
+    eigenvalues, eigenvectors = np.linalg.eigh(S)
+    # Ascending eigenvalues: the largest magnitude is at one end.
+    largest = max(-float(eigenvalues[0]), float(eigenvalues[-1]))
+    if largest == 0.0:
+        return np.zeros_like(f)
+    keep = np.abs(eigenvalues) > rcond * largest
+    # M⁺f = Σ_kept v_i (v_iᵀ f)/λ_i, the cut directions weighted 0.
+    inverse = np.divide(1.0, eigenvalues, out=np.zeros_like(eigenvalues), where=keep)
+    return eigenvectors @ (inverse * (eigenvectors.T @ f))
 
 
 def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray | None:

@@ -27,11 +27,14 @@ class TaskMapValue:
         y: Child coordinates, shape ``(K, m)``.
         J: Jacobians ``∂y/∂x``, shape ``(K, m, n)``.
         Jdot_xdot: Velocity products ``J̇ẋ``, shape ``(K, m)``.
+        affine: Whether the map is affine, so ``J̇ẋ = 0`` identically (the pullback then
+            leaves out its ``− M J̇ẋ`` term, docs/math.md §1.3).
     """
 
     y: np.ndarray
     J: np.ndarray
     Jdot_xdot: np.ndarray
+    affine: bool = False
 
     def velocity(self, xd: np.ndarray) -> np.ndarray:
         """Pushes a parent velocity forward: ``ẏ = J ẋ``, shape ``(K, m)``.
@@ -39,7 +42,33 @@ class TaskMapValue:
         Args:
             xd: Parent velocity, shape ``(K_p, n)`` with ``K_p`` 1 or ``K``.
         """
-        return np.einsum("kmn,kn->km", self.J, np.broadcast_to(xd, (self.J.shape[0], xd.shape[1])))
+        J = self.J
+        K, m, n = J.shape
+        if xd.shape[0] == 1:  # one parent point: one matrix-vector product
+            return (J.reshape(K * m, n) @ xd[0]).reshape(K, m)
+        return np.matmul(J, xd[:, :, None])[:, :, 0]
+
+    @classmethod
+    def _trusted(
+        cls, y: np.ndarray, J: np.ndarray, Jdot_xdot: np.ndarray, affine: bool
+    ) -> TaskMapValue:
+        """The same value as the constructor's, stored without the frozen-dataclass
+        ``__setattr__`` round trips (for the maps of this package, per evaluation)."""
+        value = object.__new__(cls)
+        value.__dict__.update(y=y, J=J, Jdot_xdot=Jdot_xdot, affine=affine)
+        return value
+
+
+_ZEROS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _zeros(K: int, m: int) -> np.ndarray:
+    """A read-only ``(K, m)`` array of zeros, shared (the ``J̇ẋ`` of affine maps)."""
+    zeros = _ZEROS.get((K, m))
+    if zeros is None:
+        zeros = _ZEROS[(K, m)] = np.zeros((K, m))
+        zeros.flags.writeable = False
+    return zeros
 
 
 class TaskMap(ABC):
@@ -69,22 +98,33 @@ class AffineMap(TaskMap):
     """
 
     def __init__(self, A: np.ndarray, b: np.ndarray | None = None) -> None:
-        A = np.asarray(A, dtype=float)
+        A = np.array(A, dtype=float)  # a copy: made read-only below
         if A.ndim == 2:
             A = A[None]
         if A.ndim != 3:
             raise ValueError(f"AffineMap: A must have shape (K, m, n) or (m, n); got {A.shape}")
-        b = np.zeros(A.shape[:2]) if b is None else np.asarray(b, dtype=float).reshape(A.shape[:2])
+        b = np.zeros(A.shape[:2]) if b is None else np.array(b, dtype=float).reshape(A.shape[:2])
         self.A, self.b = A, b
         self.output_dim = A.shape[1]
         self.batch_size = A.shape[0]
+        K, m, n = A.shape
+        # The stacked rows (one product for K instances of one parent point) and the
+        # shared zero J̇ẋ; read-only, as the A and b every evaluation returns.
+        self._A_rows = A.reshape(K * m, n)
+        self._b_flat = b.reshape(K * m)
+        for array in (self.A, self.b):
+            array.flags.writeable = False
+        self._zero_jdot = _zeros(K, m)
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
         """Evaluates ``A x + b`` (see :class:`TaskMap`)."""
-        K = self.A.shape[0]
-        x = np.broadcast_to(x, (K, x.shape[1]))
-        y = np.einsum("kmn,kn->km", self.A, x) + self.b
-        return TaskMapValue(y, self.A, np.zeros_like(y))
+        A = self.A
+        K, m, n = A.shape
+        if x.shape[0] == 1:  # one parent point: one matrix-vector product
+            y = (self._A_rows @ x[0] + self._b_flat).reshape(K, m)
+        else:
+            y = np.matmul(A, x[:, :, None])[:, :, 0] + self.b
+        return TaskMapValue._trusted(y, A, self._zero_jdot, True)
 
 
 class TargetOffsetMap(AffineMap):

@@ -14,28 +14,30 @@ Example::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, check_finite, resolve
-from rmp_drake.core.task_map import TaskMap, TaskMapValue
+from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, _resolve_valid, check_finite
+from rmp_drake.core.task_map import AffineMap, TaskMap, TaskMapValue
 
 #: A leaf policy: ``(x, ẋ)`` of shape ``(K, m)`` to the natural-form RMPs of the K instances.
 LeafPolicy = Callable[[np.ndarray, np.ndarray], Rmp]
 
 
 def pullback_terms(
-    f: np.ndarray, M: np.ndarray, J: np.ndarray, Jdot_xdot: np.ndarray
+    f: np.ndarray, M: np.ndarray, J: np.ndarray, Jdot_xdot: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The per-instance pullback terms ``g = f − M J̇ẋ`` and ``M J`` (spec §1).
+    """The per-instance pullback terms ``g = f − M J̇ẋ`` and ``M J`` (docs/math.md §1.3).
 
     Args:
         f: Child forces, ``(K, m)``.
         M: Child metrics, ``(K, m, m)``.
         J: Map Jacobians, ``(K, m, n)``.
-        Jdot_xdot: Map velocity products ``J̇ẋ``, ``(K, m)``.
+        Jdot_xdot: Map velocity products ``J̇ẋ``, ``(K, m)``; ``None`` when the map is
+            affine (``J̇ẋ = 0``: ``g = f``).
 
     Returns:
         ``g`` of shape ``(K, m)`` and ``M J`` of shape ``(K, m, n)``; the pullback is
@@ -43,16 +45,18 @@ def pullback_terms(
     """
     if M.shape[1] == 1:  # 1-D spaces: the products with M are elementwise
         M1 = M[:, :, 0]
-        return f - M1 * Jdot_xdot, M1[:, :, None] * J
-    return f - np.matmul(M, Jdot_xdot[:, :, None])[:, :, 0], np.matmul(M, J)
+        g = f if Jdot_xdot is None else f - M1 * Jdot_xdot
+        return g, M1[:, :, None] * J
+    g = f if Jdot_xdot is None else f - np.matmul(M, Jdot_xdot[:, :, None])[:, :, 0]
+    return g, np.matmul(M, J)
 
 
 def pullback(rmp: Rmp, value: TaskMapValue, parent_batch_size: int) -> Rmp:
-    """Pulls child RMPs back through their task map (spec §1).
+    """Pulls child RMPs back through their task map (docs/math.md §1.3).
 
     ``f = Σ Jᵀ(f_c − M_c J̇ẋ)`` and ``M = Σ Jᵀ M_c J``. The ``− M_c J̇ẋ`` term is what
     makes the parent's resolved acceleration reproduce the child's policy; dropping
-    it is the inconsistency of spec §1 and Section 5.1.
+    it is the inconsistency of docs/math.md §1.3 and Section 5.1.
 
     Args:
         rmp: The child RMPs, ``K`` instances of dimension ``m``.
@@ -67,15 +71,77 @@ def pullback(rmp: Rmp, value: TaskMapValue, parent_batch_size: int) -> Rmp:
     K, m, n = J.shape
     if rmp.f.shape != (K, m):
         raise ValueError(f"pullback: RMP shape {rmp.f.shape} does not match map {(K, m)}")
-    g, MJ = pullback_terms(rmp.f, rmp.M, J, value.Jdot_xdot)
+    g, MJ = pullback_terms(rmp.f, rmp.M, J, None if value.affine else value.Jdot_xdot)
     if parent_batch_size == 1:
         J_flat = J.reshape(K * m, n)
         # One matmul does Σ_k J_kᵀ (M_k J_k): the batched node's whole pullback.
-        return Rmp((J_flat.T @ g.reshape(K * m))[None], (J_flat.T @ MJ.reshape(K * m, n))[None])
+        return Rmp._trusted(
+            (J_flat.T @ g.reshape(K * m))[None], (J_flat.T @ MJ.reshape(K * m, n))[None]
+        )
     if parent_batch_size != K:
         raise ValueError(f"pullback: parent batch {parent_batch_size} is neither 1 nor {K}")
     Jt = J.transpose(0, 2, 1)
-    return Rmp(np.matmul(Jt, g[:, :, None])[:, :, 0], np.matmul(Jt, MJ))
+    return Rmp._trusted(np.matmul(Jt, g[:, :, None])[:, :, 0], np.matmul(Jt, MJ))
+
+
+class _AffineGroup:
+    """Sibling nodes with :class:`AffineMap` edges from one parent point, fused.
+
+    Their maps are evaluated as one product of the stacked rows, and their RMPs pulled
+    back as one (``J̇ẋ = 0``): ``f = A_allᵀ f_all``, ``M = A_allᵀ (M A)_all``. The
+    children's values and pulled-back RMPs are those of the per-child path (to rounding).
+    """
+
+    def __init__(self, children: list[RmpNode]) -> None:
+        self.children = children
+        maps = [c.task_map for c in children]
+        self.A_rows = np.concatenate([tm._A_rows for tm in maps])
+        self.b = np.concatenate([tm._b_flat for tm in maps])
+        bounds = np.cumsum([0] + [tm._A_rows.shape[0] for tm in maps])
+        # Per child: (node, A, shared zero J̇ẋ, its rows, (K, m)).
+        self.entries = [
+            (c, c.task_map.A, c.task_map._zero_jdot, slice(int(a), int(b)), c.task_map.A.shape[:2])
+            for c, a, b in zip(children, bounds[:-1], bounds[1:], strict=True)
+        ]
+        self.unit = all(tm.output_dim == 1 for tm in maps)
+
+    def pushforward(self, x: np.ndarray, xd: np.ndarray) -> None:
+        """``y = A x + b`` and ``ẏ = A ẋ`` of every child from the one parent point."""
+        y_all = self.A_rows @ x[0] + self.b
+        yd_all = self.A_rows @ xd[0]
+        make = TaskMapValue._trusted
+        for child, A, zero, rows, shape in self.entries:
+            y = y_all[rows].reshape(shape)
+            child.map_value = make(y, A, zero, True)
+            child._pushforward(y, yd_all[rows].reshape(shape))
+
+    def pullback(self) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """``(f, M, rank bound)`` of the children pulled back into the parent, or ``None``."""
+        fs, Ms, rank, any_rmp = [], [], 0, False
+        for child, _, _, _, (K, m) in self.entries:
+            rmp, child_rank = child._pullback()
+            if rmp is None:  # no policy below: zero rows
+                fs.append(np.zeros(K * m))
+                Ms.append(np.zeros(K * m) if self.unit else np.zeros((K, m, m)))
+                continue
+            if rmp.f.shape != (K, m):
+                raise ValueError(f"pullback: RMP shape {rmp.f.shape} does not match map {(K, m)}")
+            any_rmp, rank = True, rank + child_rank
+            fs.append(rmp.f.reshape(K * m))
+            Ms.append(rmp.M.reshape(K * m) if self.unit else rmp.M)
+        if not any_rmp:
+            return None
+        f_all = np.concatenate(fs)
+        if self.unit:  # 1-D spaces: M A is a row scaling
+            MA = np.concatenate(Ms)[:, None] * self.A_rows
+        else:
+            MA = np.concatenate(
+                [
+                    np.matmul(M, c.task_map.A).reshape(-1, self.A_rows.shape[1])
+                    for M, c in zip(Ms, self.children, strict=True)
+                ]
+            )
+        return self.A_rows.T @ f_all, self.A_rows.T @ MA, rank
 
 
 class RmpNode:
@@ -105,6 +171,8 @@ class RmpNode:
         self.x: np.ndarray | None = None
         self.xd: np.ndarray | None = None
         self.map_value: TaskMapValue | None = None
+        self._plan: tuple | None = None  # (key, groups, other children)
+        self._fused = False  # whether the last pushforward used the groups
 
     def add_child(self, name: str, task_map: TaskMap, policy: LeafPolicy | None = None) -> RmpNode:
         """Adds and returns a child node reached through ``task_map``.
@@ -120,26 +188,70 @@ class RmpNode:
         self.children.append(child)
         return child
 
+    def _children_plan(self) -> tuple[list[_AffineGroup], list[RmpNode]]:
+        """The children whose affine maps are fused (two or more), and the others.
+
+        Re-planned whenever the children or their maps change.
+        """
+        key = tuple(id(c.task_map) for c in self.children)
+        if self._plan is None or self._plan[0] != key:
+            affine = [c for c in self.children if type(c.task_map).__call__ is AffineMap.__call__]
+            if len(affine) >= 2:
+                others = [c for c in self.children if c not in affine]
+                self._plan = (key, [_AffineGroup(affine)], others)
+            else:
+                self._plan = (key, [], list(self.children))
+        return self._plan[1], self._plan[2]
+
     def _pushforward(self, x: np.ndarray, xd: np.ndarray) -> None:
         self.x, self.xd = x, xd
-        for child in self.children:
+        if not self.children:
+            return
+        groups, others = self._children_plan()
+        self._fused = bool(groups) and x.shape[0] == 1
+        if self._fused:
+            for group in groups:
+                group.pushforward(x, xd)
+        else:
+            others = self.children
+        for child in others:
             value = child.task_map(x, xd)
             child.map_value = value
             child._pushforward(value.y, value.velocity(xd))
 
-    def _pullback(self) -> Rmp | None:
-        """This node's RMP: its policy's plus every child's pulled back; ``None`` if none."""
-        total = None
-        if self.policy is not None:
-            total = self.policy(self.x, self.xd)
+    def _pullback(self) -> tuple[Rmp | None, int]:
+        """This node's RMP (its policy's plus every child's pulled back; ``None`` if none)
+        and a bound on its metric's rank (the number of leaf coordinates below it)."""
         K = self.x.shape[0]
-        for child in self.children:
-            child_rmp = child._pullback()
+        children = self.children
+        if not children:  # a leaf: its policy's RMP as it is
+            if self.policy is None:
+                return None, 0
+            return self.policy(self.x, self.xd), K * self.dim
+        f = M = None
+        rank = 0
+        if self.policy is not None:
+            rmp = self.policy(self.x, self.xd)
+            f, M, rank = rmp.f, rmp.M, K * self.dim
+        if self._fused:
+            groups, children = self._children_plan()
+            for group in groups:
+                pulled = group.pullback()
+                if pulled is None:
+                    continue
+                f_g, M_g, rank_g = pulled
+                f, M = (f_g[None], M_g[None]) if f is None else (f + f_g, M + M_g)
+                rank += rank_g
+        for child in children:
+            child_rmp, child_rank = child._pullback()
             if child_rmp is None:
                 continue
             pulled = pullback(child_rmp, child.map_value, K)
-            total = pulled if total is None else total + pulled
-        return total
+            f, M = (pulled.f, pulled.M) if f is None else (f + pulled.f, M + pulled.M)
+            rank += child_rank
+        if f is None:
+            return None, 0
+        return Rmp._trusted(f, M), rank
 
     def find(self, path: str) -> RmpNode:
         """Returns the descendant at ``path`` (child names joined by ``/``)."""
@@ -194,14 +306,27 @@ class RmpRoot(RmpNode):
 
     def pullback(self) -> Rmp:
         """Pulls every leaf back to the root; returns the root's ``[f, M]`` (``K = 1``)."""
-        rmp = self._pullback()
+        return self._pullback_with_rank()[0]
+
+    def _pullback_with_rank(self) -> tuple[Rmp, int]:
+        rmp, rank = self._pullback()
         if rmp is None:
-            return Rmp(np.zeros((1, self.dim)), np.zeros((1, self.dim, self.dim)))
-        return rmp
+            return Rmp(np.zeros((1, self.dim)), np.zeros((1, self.dim, self.dim))), 0
+        return rmp, rank
 
     def solve(self, q: np.ndarray, qd: np.ndarray) -> RootSolution:
-        """Pushforward, pullback and resolve: returns ``q̈`` and the root ``[f, M]``."""
+        """Pushforward, pullback and resolve: returns ``q̈`` and the root ``[f, M]``.
+
+        When fewer leaf coordinates than root dimensions sit below the root, its metric
+        is singular by construction and resolve goes straight to the pseudo-inverse
+        (its Cholesky fast path could only fail; the result is the same).
+        """
         self.pushforward(q, qd)
-        rmp = self.pullback()
+        rmp, rank = self._pullback_with_rank()
         f, M = rmp.f[0], rmp.M[0]
-        return RootSolution(resolve(f, M, self.rcond), f, M)
+        if not math.isfinite(f.sum() + M.sum()):  # (a NaN or inf makes the sum non-finite)
+            check_finite("resolve: f", f)
+            check_finite("resolve: M", M)
+        return RootSolution(
+            _resolve_valid(f, M, self.rcond, may_be_definite=rank >= self.dim), f, M
+        )
