@@ -264,6 +264,17 @@ class RmpLeafSystem(LeafSystem):
         # The configuration space's map is the identity: the combiner adds f and M as they are.
         self._identity = bool(groups) and all(g.space == "configuration" for g in groups)
         self._goal_ports, self._zero_goal = self._plan_goals(), np.zeros((1, 3))
+        # The goals of every batch's instances, recomputed only when a goal input changes.
+        self._batch_goals = None
+        if self._goal_ports:
+            self._batch_goals = self.DeclareCacheEntry(
+                "batch_goals",
+                ValueProducer(allocate=lambda: AbstractValue.Make([]), calc=self._calc_batch_goals),
+                prerequisites_of_calc={
+                    self.input_port_ticket(self._goals[name].get_index())
+                    for name, _ in self._goal_ports
+                },
+            )
         self.DeclareAbstractOutputPort("rmp", lambda: AbstractValue.Make(None), self._calc_rmp)
 
     def _plan_goals(self) -> list[tuple[str, bool]]:
@@ -315,6 +326,12 @@ class RmpLeafSystem(LeafSystem):
                 _raise_if_non_finite(self.kind, name, goal=value)
         return np.concatenate([self._zero_goal, *values])
 
+    def _calc_batch_goals(self, context, cache_value) -> None:
+        goals = self._goal_matrix(context)
+        cache_value.set_value(
+            [None if b.goal_rows is None else goals[b.goal_rows] for b in self._batches]
+        )
+
     @staticmethod
     def _make_batches(groups: list[LeafGroup]) -> list[_Batch]:
         batches: list[_Batch] = []
@@ -333,16 +350,19 @@ class RmpLeafSystem(LeafSystem):
 
     def _calc_rmp(self, context, output) -> None:
         spaces: dict[str, TaskSpaceBatch] = self._spaces.Eval(context)
-        goals = self._goal_matrix(context) if self._goal_ports else None
+        goals = self._batch_goals.Eval(context) if self._batch_goals is not None else None
         parts = []  # (f, M, J, Jdot_v) per batch
-        for batch in self._batches:
+        for b, batch in enumerate(self._batches):
             space = spaces[batch.space]
             rows = batch.rows
-            y = space.y[rows]
-            if batch.goal_rows is not None:
-                y = y - goals[batch.goal_rows]
-            rmp: Rmp = batch.leaf(y, space.yd[rows])
-            parts.append((rmp.f, rmp.M, space.J[rows], space.Jdot_v[rows]))
+            if type(rows) is slice and rows.start == 0 and rows.stop == space.y.shape[0]:
+                y, yd, J, Jdot_v = space.y, space.yd, space.J, space.Jdot_v  # all of them
+            else:
+                y, yd, J, Jdot_v = space.y[rows], space.yd[rows], space.J[rows], space.Jdot_v[rows]
+            if goals is not None and goals[b] is not None:
+                y = y - goals[b]
+            rmp: Rmp = batch.leaf(y, yd)
+            parts.append((rmp.f, rmp.M, J, Jdot_v))
         if not self._same_dim:  # groups of different dimensions: keep them apart
             output.set_value(self._split(parts))
             return
