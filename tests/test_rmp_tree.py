@@ -333,7 +333,7 @@ def test_fused_affine_siblings_equal_per_child_evaluation(seed, n, child_dims):
     roots[1].find("c0/g").policy = roots[0].find("c0/g").policy
     q, qd = random_state(rng, n)
     fused, single = (root.solve(q, qd) for root in roots)
-    assert roots[0]._fused and not roots[1]._fused
+    assert roots[0]._fused is not None and roots[1]._fused is None
     np.testing.assert_allclose(fused.f, single.f, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fused.M, single.M, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fused.qdd, single.qdd, rtol=1e-9, atol=1e-9)
@@ -368,3 +368,26 @@ def test_affine_map_keeps_the_callers_arrays_writable():
     assert A.flags.writeable and b.flags.writeable
     assert not value.J.flags.writeable and value.affine
     assert np.array_equal(value.Jdot_xdot, np.zeros((1, 3)))
+
+
+@SETTINGS
+@given(seeds, st.integers(1, 14), st.floats(0.0, 11.0), st.integers(0, 3))
+def test_resolve_fast_path_equals_the_pseudo_inverse(seed, n, log_condition, cut):
+    """Whichever path resolve takes (certified Cholesky solve or eigen-decomposition),
+    q̈ equals M⁺f with the 1e-12 eigenvalue cut-off to rounding. ``cut`` eigenvalues are
+    put below the cut-off (1e-14); the kept ones span κ ≤ 1e11, and a backward-stable
+    solve's relative error is ≲ n·eps·κ, so the bound is 50·n·eps·κ."""
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    eigenvalues = 10.0 ** -rng.uniform(0.0, log_condition, n)
+    eigenvalues[0] = 1.0
+    cut = min(cut, n - 1)
+    eigenvalues[n - cut :] = 1e-14
+    M = (Q * eigenvalues) @ Q.T
+    f = rng.normal(size=n)
+    kept = eigenvalues > 1e-12
+    reference = Q[:, kept] @ ((Q[:, kept].T @ f) / eigenvalues[kept])
+    kappa = eigenvalues[kept].max() / eigenvalues[kept].min()
+    a = resolve(f, M)
+    error = np.linalg.norm(a - reference)
+    assert error <= 50 * n * np.finfo(float).eps * kappa * np.linalg.norm(reference) + 1e-300

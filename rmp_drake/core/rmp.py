@@ -189,17 +189,18 @@ def _resolve_valid(
 def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray | None:
     """``S⁻¹ f`` if a Cholesky factorization proves that :func:`resolve` cuts nothing.
 
-    With ``N = ‖S‖_∞ ≥ λ_max`` (an induced norm bounds the spectral radius), factor
-    ``S − τI`` with ``τ = max(rcond, 0)·N + δ``. If that succeeds, ``S − τI + E ≻ 0``
-    for the factorization's backward error ``E``, ``‖E‖₂ ≤ γ_{n+1}/(1 − γ_{n+1})·tr S``
+    With ``N = ‖S‖_F ≥ ‖S‖₂ = max|λ|`` (one dot product), factor ``S − τI`` with
+    ``τ = max(rcond, 0)·N + δ``. If that succeeds, ``S − τI + E ≻ 0`` for the
+    factorization's backward error ``E``, ``‖E‖₂ ≤ γ_{n+1}/(1 − γ_{n+1})·tr S``
     (Higham, *Accuracy and Stability of Numerical Algorithms*, Thm. 10.5, with
     ``‖r_i‖² ≤ a_ii/(1 − γ)``), plus ``u(N + τ)`` for rounding ``S − τI``. ``δ`` covers
-    both, ``(n + 1)·eps·tr S + eps·N``, and twice an eigen-solver error bound
-    ``10·n·eps·N``; so ``λ_min(S) > rcond·λ_max + 10·n·eps·N·(1 + rcond)``: every
-    eigenvalue the eigen-decomposition of ``S`` would compute exceeds the cut-off, no
-    direction is cut, ``S⁺ = S⁻¹``, and the solve gives the same acceleration as the
+    both, ``(n + 1)·eps·√n·N + eps·N`` (``|tr S| ≤ √n‖S‖_F``), and twice an eigen-solver
+    error bound ``10·n·eps·N``; so ``λ_min(S) > rcond·λ_max + 10·n·eps·N·(1 + rcond)``:
+    every eigenvalue the eigen-decomposition of ``S`` would compute exceeds the cut-off,
+    no direction is cut, ``S⁺ = S⁻¹``, and the solve gives the same acceleration as the
     eigen-decomposition (to rounding). Otherwise (singular, indefinite or
-    ill-conditioned ``S``: ``λ_min ≲ 1.1·rcond·λ_max`` for ``n = 14``) returns ``None``.
+    ill-conditioned ``S``: ``λ_min ≲ rcond·‖S‖_F``, at most ``√n·rcond·λ_max``) returns
+    ``None`` and the eigen-decomposition decides.
 
     Args:
         f: Force, ``(n,)``, finite.
@@ -209,10 +210,10 @@ def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray 
     n = f.size
     if n == 0:
         return None
-    N = float(np.abs(S).sum(axis=1).max())
-    trace = float(S.trace())
-    tau = max(rcond, 0.0) * N + 20.0 * n * _EPS * N + (n + 1) * _EPS * abs(trace) + _EPS * N
-    if not tau > 0.0:  # S = 0 (or all but zero): nothing to prove
+    entries = S.ravel()
+    N = math.sqrt(float(entries @ entries))
+    tau = N * (max(rcond, 0.0) + _EPS * (20.0 * n + (n + 1) * math.sqrt(n) + 1.0))
+    if not (tau > 0.0 and math.isfinite(tau)):  # S = 0 (nothing to prove), or overflow
         return None
     shifted = S.copy()
     shifted.flat[:: n + 1] -= tau

@@ -462,7 +462,7 @@ class PullbackCombiner(LeafSystem):
         Js, gs, MJs = [], [], []
         for _, rmp in inputs:
             if rmp.identity:
-                f_k, M_k = rmp.f.sum(axis=0), rmp.M.sum(axis=0)
+                f_k, M_k = (rmp.f[0], rmp.M[0]) if len(rmp.f) == 1 else (rmp.f.sum(0), rmp.M.sum(0))
                 f_direct = f_k if f_direct is None else f_direct + f_k
                 M_direct = M_k if M_direct is None else M_direct + M_k
                 continue
