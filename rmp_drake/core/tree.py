@@ -172,7 +172,7 @@ class RmpNode:
         self.xd: np.ndarray | None = None
         self.map_value: TaskMapValue | None = None
         self._plan: tuple | None = None  # (key, groups, other children)
-        self._fused = False  # whether the last pushforward used the groups
+        self._fused: tuple | None = None  # (groups, others) if the last pushforward fused
 
     def add_child(self, name: str, task_map: TaskMap, policy: LeafPolicy | None = None) -> RmpNode:
         """Adds and returns a child node reached through ``task_map``.
@@ -208,12 +208,12 @@ class RmpNode:
         if not self.children:
             return
         groups, others = self._children_plan()
-        self._fused = bool(groups) and x.shape[0] == 1
-        if self._fused:
+        if groups and x.shape[0] == 1:
+            self._fused = (groups, others)
             for group in groups:
                 group.pushforward(x, xd)
         else:
-            others = self.children
+            self._fused, others = None, self.children
         for child in others:
             value = child.task_map(x, xd)
             child.map_value = value
@@ -233,8 +233,8 @@ class RmpNode:
         if self.policy is not None:
             rmp = self.policy(self.x, self.xd)
             f, M, rank = rmp.f, rmp.M, K * self.dim
-        if self._fused:
-            groups, children = self._children_plan()
+        if self._fused is not None:
+            groups, children = self._fused
             for group in groups:
                 pulled = group.pullback()
                 if pulled is None:
