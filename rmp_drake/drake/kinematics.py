@@ -653,10 +653,11 @@ class PlantTaskMaps:
             points.y, points.yd, R_WO, p_WO
         )
         C, O = phi.shape
-        # ṡ = ∇φ·ṗ_WC and ∇φ·J̇v_WC in one product; J = ∇φᵀ J_WC.
-        rates = np.matmul(grad, np.stack([points.yd, points.Jdot_v], axis=2))  # (C, O, 2)
+        # Instance order: point major (k = c·O + o). J = ∇φᵀ J_WC, ṡ = ∇φ·ṗ_WC,
+        # J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC.
         J = np.matmul(grad, points.J).reshape(C * O, 1, self.nv)
-        # J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC. Instance order: point major (k = c·O + o).
-        bias = (rates[:, :, 1] + curvature).reshape(C * O, 1)
+        yd = np.matmul(grad, points.yd[:, :, None]).reshape(C * O, 1)
+        bias = np.matmul(grad, points.Jdot_v[:, :, None]).reshape(C * O, 1)
+        bias += curvature.reshape(C * O, 1)
         y = (phi - plan.radii[:, None]).reshape(C * O, 1)
-        return TaskSpaceBatch(y, rates[:, :, 0].reshape(C * O, 1), J, bias)
+        return TaskSpaceBatch(y, yd, J, bias)

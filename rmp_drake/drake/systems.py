@@ -9,7 +9,7 @@ Data flow inside an RMPflow controller (see :mod:`rmp_drake.drake.builder`)::
                                                           └─► root_rmp
 
 Kinematics are computed once per state by :class:`RmpKinematics`'s cached output and
-read by every leaf system; the combiner pulls back every leaf kind's RMPs (spec §1) in
+read by every leaf system; the combiner pulls back every leaf kind's RMPs (docs/math.md §1.3) in
 one cache entry that both of its outputs read.
 
 NaN guarantees: a non-finite ``state`` raises ``RuntimeError`` naming the port (in the
@@ -134,7 +134,8 @@ class RmpKinematics(LeafSystem):
 
     def _calc_task_spaces(self, context, output) -> None:
         x = self._state.Eval(context)
-        _raise_if_non_finite("RmpKinematics", "state", state=x)
+        if not _all_finite(x):
+            _raise_if_non_finite("RmpKinematics", "state", state=x)
         task_maps = self.task_maps
         task_maps.plant.SetPositionsAndVelocities(self._plant_context, x)
         poses = None
@@ -447,7 +448,9 @@ class PullbackCombiner(LeafSystem):
         return AbstractValue.Make(RootRmp(np.zeros(nv), np.zeros((nv, nv)), np.zeros(nv)))
 
     def _calc_root(self, context, cache_value) -> None:
-        _raise_if_non_finite("PullbackCombiner", "state", state=self._state.Eval(context))
+        state = self._state.Eval(context)
+        if not _all_finite(state):
+            _raise_if_non_finite("PullbackCombiner", "state", state=state)
         inputs = []  # (kind, TaskSpaceRmp)
         for kind, port in self._rmps.items():
             value = port.Eval(context)
