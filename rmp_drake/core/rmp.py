@@ -1,6 +1,6 @@
 """RMP values in natural form ``[f, M]`` and canonical form ``(a, M)``, and resolve.
 
-Spec: ``rmpflow-math.md`` §1. Every RMP value here is *batched*: ``K`` instances of
+docs/math.md §1. Every RMP value here is *batched*: ``K`` instances of
 one ``m``-dimensional task space are stored together, ``f`` with shape ``(K, m)`` and
 ``M`` with shape ``(K, m, m)``. A single RMP is the case ``K = 1``.
 """
@@ -105,7 +105,7 @@ class Rmp:
         return a, self.M
 
     def __add__(self, other: Rmp) -> Rmp:
-        """Sum of two RMPs on the same space: forces and metrics add (spec §1)."""
+        """Sum of two RMPs on the same space: forces and metrics add (docs/math.md §1.1)."""
         if not isinstance(other, Rmp):
             return NotImplemented
         if self.f.shape != other.f.shape or self.M.shape != other.M.shape:
@@ -130,7 +130,7 @@ class Rmp:
 
 
 def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
-    """Resolves the natural form ``[f, M]`` to the acceleration ``a = M⁺ f`` (spec §1).
+    """Resolves the natural form ``[f, M]`` to the acceleration ``a = M⁺ f`` (docs/math.md §1.4).
 
     ``M`` is symmetrized and inverted through its eigen-decomposition. Eigenvalues with
     ``|λ| <= rcond · max|λ|`` (and all of them when ``M = 0``) are treated as zero, so a

@@ -128,7 +128,7 @@ class AffineMap(TaskMap):
 
 
 class TargetOffsetMap(AffineMap):
-    """``y = x − x_goal``: the attractor spaces of spec §5.3 (goal at the origin).
+    """``y = x − x_goal``: the attractor spaces of docs/math.md §5.3 (goal at the origin).
 
     Args:
         goal: Shape ``(m,)`` or ``(K, m)`` for ``K`` goals on one parent point.

@@ -1,4 +1,4 @@
-"""The RMP-tree: pushforward, pullback and resolve (spec §1).
+"""The RMP-tree: pushforward, pullback and resolve (docs/math.md §1).
 
 Each node holds ``K`` instances of an ``m``-dimensional space (``K = 1`` for an
 ordinary node), so ``K`` task spaces of one kind are one node and one vectorized

@@ -1,4 +1,4 @@
-"""Attractor RMPs on target spaces ``x = y − y_goal`` (goal at the origin), spec §5.3.
+"""Attractor RMPs on target spaces ``x = y − y_goal`` (goal at the origin), docs/math.md §5.3.
 
 Two leaf kinds, both vectorized over ``K`` instances of an ``m``-dimensional space:
 
@@ -14,14 +14,14 @@ Two leaf kinds, both vectorized over ``K`` instances of an ``m``-dimensional spa
 
 - :class:`OriginalAttractorRmp`: the original RMP attractor (eq. 23),
   ``ẍ_d = −γ_p θ_η(x) − γ_d ẋ`` with the soft normalization θ of eq. (22) and *no*
-  curvature term, with the operational-space baselines' metrics (spec §6): constant
+  curvature term, with the operational-space baselines' metrics (docs/math.md §6): constant
   ``w_u I`` (PF-basic, then it *is* a GDS) or ``w(x) I`` (PF-nonlinear, curvature
   ignored: not a GDS).
 
 Both metrics are radial, written as ``M = a(ρ) I + b(ρ) x xᵀ`` with ``ρ = ‖x‖²``; every
 coefficient is an analytic function of ρ, so nothing divides by ``‖x‖`` and the leaves
 are finite (and smooth) at ``x = 0``. The curvature force of such a metric is, with
-``p = xᵀẋ`` and ``′ = d/dρ`` (derived from the definition in spec §2),
+``p = xᵀẋ`` and ``′ = d/dρ`` (derived from the definition in docs/math.md §2),
 
     ξ_M = G̊ₓẋ − ½∇ₓ(ẋᵀMẋ) = 2a′ p ẋ + (b′ p² + (b − a′)‖ẋ‖²) x
         = 2a′ p ẋ + (c′ (x̂ᵀẋ)² + b ‖ẋ_⊥‖² − a′‖ẋ‖²) x,      c := bρ,
@@ -31,7 +31,7 @@ saturates; ``ẋ_⊥ = ẋ − (x̂ᵀẋ)x̂``).
 
 For ``M_uni`` (``a = w``, ``b = 0``) this is ``(ẋẋᵀ − ½‖ẋ‖²I)∇w`` and
 ``−M⁻¹ξ_M = ½‖ẋ‖²(I − 2ẋ̂ẋ̂ᵀ)∇log w`` with ``∇log w = −((w_u − w_l)β/(σ²w)) x``: the
-spec's Householder restatement is right (tests check it against the generic helper).
+Householder form of docs/math.md §5.3 is right (tests check it against the generic helper).
 """
 
 from __future__ import annotations
@@ -323,7 +323,7 @@ class _RadialLeaf(LeafRmp):
 
 
 class AttractorRmp(_RadialLeaf):
-    """The GDS attractor of spec §5.3 (eqs. 21, 24–27) on ``K`` spaces ``x = y − y_goal``.
+    """The GDS attractor of docs/math.md §5.3 (eqs. 21, 24–27) on ``K`` spaces ``x = y − y_goal``.
 
     Natural form ``f = −γ_p M∇Φ̃ − γ_d Mẋ − ξ_M``, metric ``M`` (eq. 21 times ``M``),
     with ``∇Φ̃ = tanh(η‖x‖) x̂`` (eq. 25), ``w = βw_u + (1 − β)w_l``,
@@ -609,7 +609,7 @@ class AttractorRmp(_RadialLeaf):
         return self._assemble(x, a, b)
 
     def curvature_force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """The curvature terms ``ξ_M(x, ẋ)`` (spec §2), shape ``(K, dim)``.
+        """The curvature terms ``ξ_M(x, ẋ)`` (docs/math.md §2), shape ``(K, dim)``.
 
         Args:
             x: Offsets from the goals, shape ``(K, dim)``.
@@ -675,7 +675,7 @@ class AttractorRmp(_RadialLeaf):
         return p1["gain"] * (closed + quad)
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Instance ``k`` as the GDS ``(M, M, γ_d M, Φ)`` (spec §5.3, Lemma 6).
+        """Instance ``k`` as the GDS ``(M, M, γ_d M, Φ)`` (docs/math.md §5.3, Lemma 6).
 
         ``G`` is eq. (26)/(27) written literally with ``∇Φ̃ = tanh(η‖x‖) x̂`` (computed
         as ``η T(η²‖x‖²) x``, complex-safe and finite at 0); ``B = γ_d G``;
@@ -730,7 +730,7 @@ class OriginalAttractorRmp(_RadialLeaf):
     ``θ_η(v) = v/h_η(‖v‖)``, ``h_η(ζ) = ζ + (1/η) log(1 + e^{−2ηζ})`` (called α in
     the paper); natural form ``[M ẍ_d, M]`` with
 
-    - ``metric="constant"``: ``M = w_u I`` (PF-basic, spec §6). Constant, so no
+    - ``metric="constant"``: ``M = w_u I`` (PF-basic, docs/math.md §6). Constant, so no
       curvature exists: this *is* the GDS ``(M, M, γ_d M, Φ)``, ``∇Φ = γ_p w_u θ_η``.
     - ``metric="uniform"``: ``M = w(x) I`` (PF-nonlinear), curvature ignored. This is
       *not* a GDS (stability is not guaranteed; Appendix D.4 "Revisiting the
@@ -903,7 +903,7 @@ class OriginalAttractorRmp(_RadialLeaf):
     def corrected_gds(self, k: int = 0) -> GdsSpec:
         """The GDS ``(M, M, γ_d M, Φ)`` this leaf would be with ``−M⁻¹ξ_M`` kept.
 
-        Its natural form is this leaf's minus ``ξ_M`` (spec §5.3: adding the curvature
+        Its natural form is this leaf's minus ``ξ_M`` (docs/math.md §5.3: adding the curvature
         term makes eq. 23 provably stable). Equals :meth:`gds` for the constant metric.
 
         Args:

@@ -1,4 +1,4 @@
-"""Axis targets: attractors on a frame's axis-direction spaces (Fig. 6, spec §5).
+"""Axis targets: attractors on a frame's axis-direction spaces (Fig. 6, docs/math.md §5.3).
 
 A frame ``F`` with rotation ``R_WF`` has the axis spaces ``a_i = R_WF e_i ∈ R³``
 (``ax, ay, az``: the axes as unit vectors in world). An axis target is an attractor on
@@ -29,7 +29,7 @@ AXES = {"x": 0, "y": 1, "z": 2}
 class AxisTargetRmp(AttractorRmp):
     """:class:`AttractorRmp` on a 3-D axis space ``x = a − a_goal`` (``‖x‖ ≤ 2``).
 
-    The policy is exactly the GDS attractor of spec §5.3 (eqs. 21, 24–27); only the
+    The policy is exactly the GDS attractor of docs/math.md §5.3 (eqs. 21, 24–27); only the
     defaults differ, scaled to ``‖x‖ = 2 sin(θ/2)`` (θ the axis angle error):
     ``η = 2`` so ``‖∇Φ̃‖ = tanh(2‖x‖)`` saturates beyond ~60°, ``σ = σ_α = 0.5`` so the
     weight rises to ``w_u`` within ~30°, and ``γ_d = 3 ≈ 2√(γ_p η)`` (slightly
