@@ -78,7 +78,22 @@ for _c in range(3):
     for _k in range(3):
         _TWIST_ROWS[3 * _c + _k, :3] = _LEVI[3 * _k : 3 * _k + 3, _c]
     _TWIST_ROWS[9 + _c, 3 + _c] = 1.0
-_LEVI.flags.writeable = _TWIST_ROWS.flags.writeable = False
+#: ``(36, 6)``: the spatial cross product ``V ×̂ S = (ω_V × ω_S, v_V × ω_S + ω_V × v_S)`` of
+#: twists ``V = (ω_V, v_V)``, ``S = (ω_S, v_S)`` from their outer product ``V Sᵀ`` (row
+#: ``6a + b`` holds ``V_a S_b``).
+_SPATIAL_CROSS = np.zeros((36, 6))
+#: ``(36, 3)``: ``α × y + ω × ẏ`` from the outer product of ``(α, ω)`` and ``(y, ẏ)``.
+_BIAS_CROSS = np.zeros((36, 3))
+for _i in range(3):
+    for _j in range(3):
+        _e = _LEVI[3 * _i + _j]
+        _SPATIAL_CROSS[6 * _i + _j, :3] = _e
+        _SPATIAL_CROSS[6 * (3 + _i) + _j, 3:] = _e
+        _SPATIAL_CROSS[6 * _i + 3 + _j, 3:] = _e
+        _BIAS_CROSS[6 * _i + _j] = _e
+        _BIAS_CROSS[6 * (3 + _i) + 3 + _j] = _e
+for _table in (_LEVI, _TWIST_ROWS, _SPATIAL_CROSS, _BIAS_CROSS):
+    _table.flags.writeable = False
 #: Joint types of the analytic path (docstring).
 _ANALYTIC_JOINTS = ("revolute", "prismatic")
 
@@ -122,7 +137,7 @@ class _Plan:
     vector_masks: np.ndarray  # (N, nv): m_Bi of each vector's body
     vector_masks3: np.ndarray  # (N, 1, nv): the same, to scale J
     # Analytic path:
-    twist_masks: np.ndarray  # (N + nv, nv): vector masks, then each joint's child body's
+    child_masks: np.ndarray  # (nv, nv): m_Ci of each joint's child body C (0: no joint)
     revolute: np.ndarray | None  # (nv, 1): 1 for revolute velocities (None: all are)
     prismatic: np.ndarray | None  # (nv, 1): 1 for prismatic velocities
     # General path:
@@ -468,7 +483,7 @@ class PlantTaskMaps:
             is_point=np.array([[1.0]] * P + [[0.0]] * (N - P)).reshape(N, 1),
             vector_masks=vector_masks,
             vector_masks3=vector_masks[:, None, :].copy(),
-            twist_masks=np.concatenate([vector_masks, child_masks]),
+            child_masks=child_masks,
             revolute=None if all_revolute else revolute,
             prismatic=None if all_revolute else prismatic,
             body_masks=body_masks,
@@ -503,28 +518,29 @@ class PlantTaskMaps:
         return X, np.matmul(X[plan.item_body], plan.item_offsets)[:, :, 0]
 
     def _analytic_twists(self, items: np.ndarray, plan: _Plan, v: np.ndarray):
-        """``S`` and the vectors' ``V``, ``(α, A0)`` from the joint axes (module docstring).
+        """``S`` and the vectors' body quantities from the joint axes (module docstring).
 
         Returns:
-            ``(S (nv, 2, 3), V (N, 2, 3), alpha (N, 3), A0 (N, 3))``: the columns
-            ``(ω_i, v0_i)``, each vector's body twist ``(ω_B, V0_B)`` and bias
-            acceleration ``(α_B, A0_B)``.
+            ``(S (nv, 6), B (N, 12))``: the columns ``(ω_i, v0_i)``, and per vector its
+            body's ``(α_B, ω_B, A0_B, V0_B)`` (bias acceleration and twist interleaved so
+            that ``(α_B, ω_B)`` are adjacent).
         """
         N, nv = plan.num_vectors, self.nv
         origin, axis = items[N : N + nv], items[N + nv :]
         if plan.revolute is None:  # all revolute: S_i = (â_i, o_i × â_i)
-            S = np.stack([axis, _cross(origin, axis)], axis=1)
+            S = np.concatenate([axis, _cross(origin, axis)], axis=1)
         else:  # revolute (â_i, o_i × â_i), prismatic (0, â_i), others 0
             rev = plan.revolute
-            S = np.stack([rev * axis, rev * _cross(origin, axis) + plan.prismatic * axis], axis=1)
-        Sv = S * v[:, None, None]
-        # V_B for every vector's body and every joint's child body C, in one product.
-        V = (plan.twist_masks @ Sv.reshape(nv, 6)).reshape(N + nv, 2, 3)
-        # Ṡ_i = V_C ×̂ S_i: every pair (ω_C or V0_C) × (ω_i or v0_i) at once.
-        pairs = _cross(V[N:, :, None, :], S[:, None, :, :])  # (nv, 2, 2, 3)
-        A = plan.vector_masks @ (pairs * v[:, None, None, None]).reshape(nv, 12)
-        # α = Σ m v (ω_C × ω_i); A0 = Σ m v (V0_C × ω_i + ω_C × v0_i).
-        return S, V[:N], A[:, 0:3], A[:, 6:9] + A[:, 3:6]
+            S = np.concatenate(
+                [rev * axis, rev * _cross(origin, axis) + plan.prismatic * axis], axis=1
+            )
+        Sv = S * v[:, None]
+        V_child = plan.child_masks @ Sv  # each joint's child body twist V_C
+        # Ṡ_i = V_C ×̂ S_i, from the outer products in one product.
+        Sdot = (V_child[:, :, None] * S[:, None, :]).reshape(nv, 36) @ _SPATIAL_CROSS
+        Sdot_v = Sdot * v[:, None]
+        columns = [Sdot_v[:, :3], Sv[:, :3], Sdot_v[:, 3:], Sv[:, 3:]]
+        return S, plan.vector_masks @ np.concatenate(columns, axis=1)
 
     def _general_twists(self, context, X: np.ndarray, plan: _Plan, v: np.ndarray):
         """:meth:`_analytic_twists` from Drake's spatial Jacobians and accelerations."""
@@ -542,17 +558,17 @@ class PlantTaskMaps:
                 columns = J
             else:  # only the columns no earlier representative gave
                 np.copyto(columns, J, where=plan.column_owner[k - 1])
-        S = columns.T.reshape(nv, 2, 3)
-        V_B = (plan.body_masks @ (S * v[:, None, None]).reshape(nv, 6)).reshape(-1, 2, 3)
+        S = columns.T.copy()
+        V_B = plan.body_masks @ (S * v[:, None])  # (U, 6): (ω_B, V0_B)
         # Drake's bias accelerations (α_B, a_Bo) of the body origins; at the world origin
         # A0_B = a_Bo − α_B × p_WBo − ω_B × v_Bo with v_Bo = V0_B + ω_B × p_WBo.
         accelerations = plant.CalcSpatialAccelerationsFromVdot(context, plan.zero_vdot)
-        A_B = np.array([accelerations[i].get_coeffs() for i in plan.body_indices]).reshape(-1, 2, 3)
-        w_B = V_B[:, 0]
-        v_Bo = V_B[:, 1] + _cross(w_B, p_WB)
-        A0_B = A_B[:, 1] - _cross(A_B[:, 0], p_WB) - _cross(w_B, v_Bo)
-        b = plan.vector_body
-        return S, V_B[b], A_B[b, 0], A0_B[b]
+        A_B = np.array([accelerations[i].get_coeffs() for i in plan.body_indices])
+        w_B = V_B[:, :3]
+        v_Bo = V_B[:, 3:] + _cross(w_B, p_WB)
+        A0_B = A_B[:, 3:] - _cross(A_B[:, :3], p_WB) - _cross(w_B, v_Bo)
+        bodies = np.concatenate([A_B[:, :3], w_B, A0_B, V_B[:, 3:]], axis=1)
+        return S, bodies[plan.vector_body]
 
     def _vector_spaces(self, context, plan: _Plan, v: np.ndarray) -> TaskSpaceBatch:
         """Every point (``y = p_WC``) and direction (``y = u``) as a 3-D space.
@@ -564,18 +580,19 @@ class PlantTaskMaps:
         """
         X, items = self._items(context, plan)
         if plan.analytic:
-            S, V, alpha, A0 = self._analytic_twists(items, plan, v)
+            S, B = self._analytic_twists(items, plan, v)
         else:
-            S, V, alpha, A0 = self._general_twists(context, X, plan, v)
+            S, B = self._general_twists(context, X, plan, v)
         N, nv, pi = plan.num_vectors, self.nv, plan.is_point
         y = items[:N]
-        T = (_TWIST_ROWS @ S.reshape(nv, 6).T).reshape(4, 3 * nv)
+        T = (_TWIST_ROWS @ S.T).reshape(4, 3 * nv)
         J = (np.concatenate([y, pi], axis=1) @ T).reshape(N, 3, nv)
         J *= plan.vector_masks3
         yd = (J.reshape(3 * N, nv) @ v).reshape(N, 3)
-        # α × y and ω × ẏ in one product.
-        crosses = _cross(np.stack([alpha, V[:, 0]], axis=1), np.stack([y, yd], axis=1))
-        bias = crosses[:, 0] + crosses[:, 1] + pi * A0
+        # α × y + ω × ẏ from the outer products of (α, ω) and (y, ẏ), in one product.
+        outer = B[:, :6, None] * np.concatenate([y, yd], axis=1)[:, None, :]
+        bias = outer.reshape(N, 36) @ _BIAS_CROSS
+        bias += pi * B[:, 6:9]
         return TaskSpaceBatch(y, yd, J, bias)
 
     def compute(
