@@ -45,8 +45,8 @@ class TaskSpaceRmp:
         J: Task-map Jacobians, ``(K, m, nv)``.
         Jdot_v: Task-map bias accelerations ``J̇v``, ``(K, m)``.
         identity: Whether every map is the identity (``J = I``, ``J̇v = 0``: the
-            ``"configuration"`` space), so that the pullback is ``Σ f`` and ``Σ M``
-            without products.
+            ``"configuration"`` space), so that the pullback adds ``f`` and ``M`` as they
+            are (no ``M J`` or ``M J̇v`` products).
     """
 
     f: np.ndarray
@@ -458,34 +458,27 @@ class PullbackCombiner(LeafSystem):
                 inputs += [(kind, rmp) for rmp in value]
             else:
                 inputs.append((kind, value))
-        # Identity maps (docs/math.md §1: J = I, J̇v = 0) add f and M as they are; every other
-        # kind contributes rows J, g = f − M J̇v and M J, stacked so that Σ Jᵀg and Σ JᵀMJ
-        # over all the kinds are one product each.
-        f_direct = M_direct = None
+        # Every kind contributes rows J, g = f − M J̇v and M J, stacked so that Σ Jᵀg and Σ JᵀMJ
+        # over all the kinds are one product each. Identity maps (docs/math.md §1.3: J = I,
+        # J̇v = 0) contribute (I, f, M) as they are, without products.
         Js, gs, MJs = [], [], []
         for _, rmp in inputs:
-            if rmp.identity:
-                f_k, M_k = (rmp.f[0], rmp.M[0]) if len(rmp.f) == 1 else (rmp.f.sum(0), rmp.M.sum(0))
-                f_direct = f_k if f_direct is None else f_direct + f_k
-                M_direct = M_k if M_direct is None else M_direct + M_k
-                continue
             K, m, nv = rmp.J.shape
-            g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
+            if rmp.identity:
+                g, MJ = rmp.f, rmp.M
+            else:
+                g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
             Js.append(rmp.J.reshape(K * m, nv))
             gs.append(g.reshape(K * m))
             MJs.append(MJ.reshape(K * m, nv))
-        if Js:
+        if not Js:  # no leaf kinds: the zero RMP
+            f, M = np.zeros(self.nv), np.zeros((self.nv, self.nv))
+        else:
             if len(Js) == 1:
                 J_all, g_all, MJ_all = Js[0], gs[0], MJs[0]
             else:
                 J_all, g_all, MJ_all = np.concatenate(Js), np.concatenate(gs), np.concatenate(MJs)
             f, M = J_all.T @ g_all, J_all.T @ MJ_all
-            if f_direct is not None:
-                f, M = f + f_direct, M + M_direct
-        elif f_direct is not None:
-            f, M = f_direct, M_direct
-        else:
-            f, M = np.zeros(self.nv), np.zeros((self.nv, self.nv))
         # One check of the sums instead of one per input: a non-finite input makes them
         # non-finite (NaN and inf propagate through the pullback); only then is the
         # offending input looked for, to name its port.

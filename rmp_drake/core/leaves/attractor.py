@@ -104,8 +104,8 @@ def _tanh_ratio_series(u: np.ndarray) -> np.ndarray:
 
 
 #: :class:`AttractorRmp` evaluates up to this many instances per instance in float
-#: arithmetic (faster than numpy's per-call cost below ~16 instances), more in numpy.
-SCALAR_MAX_INSTANCES = 16
+#: arithmetic (faster than numpy's per-call cost below 10–14 instances, measured), more in numpy.
+SCALAR_MAX_INSTANCES = 12
 
 
 def _dots(x: list[float], xd: list[float]) -> tuple[float, float, float]:
