@@ -304,30 +304,34 @@ def breakdown(args) -> None:
 
 
 def scaling(args) -> None:
-    """The step median over control points × obstacles, and its linear fit."""
+    """The step median (and minimum) over control points × obstacles, and their linear fits."""
     repeats, warmup = args.scaling_repeats, 50
-    grid = np.zeros((len(SCALING_POINTS), len(SCALING_OBSTACLES)))
+    shape = (len(SCALING_POINTS), len(SCALING_OBSTACLES))
+    medians, minima = np.zeros(shape), np.zeros(shape)
     for a, C in enumerate(SCALING_POINTS):
         for b, O in enumerate(SCALING_OBSTACLES):
             rmp, controller, targets, q0 = build_controller(C, O)
             assert len(rmp.task_maps.control_points) == C and len(rmp.task_maps.obstacles) == O
             c = _Controller(rmp, controller, targets, q0, warmup + repeats, args.seed)
             times = [c.step(i)[0] for i in range(warmup + repeats)][warmup:]
-            grid[a, b] = _median_us(times)
-    print(f"\nScaling: step median (us) of {repeats}, rows control points C, columns obstacles O")
-    print(f"{'C / O':>8}" + "".join(f"{O:>10d}" for O in SCALING_OBSTACLES))
-    for a, C in enumerate(SCALING_POINTS):
-        print(f"{C:>8d}" + "".join(f"{t:10.1f}" for t in grid[a]))
+            medians[a, b], minima[a, b] = _median_us(times), min(times) * 1e6
     Cs, Os = np.meshgrid(SCALING_POINTS, SCALING_OBSTACLES, indexing="ij")
     design = np.stack([np.ones(Cs.size), Cs.ravel(), (Cs * Os).ravel()], axis=1)
-    coefficients, *_ = np.linalg.lstsq(design, grid.ravel(), rcond=None)
-    residual = grid.ravel() - design @ coefficients
-    t0, per_point, per_leaf = coefficients
-    print(
-        f"fit t = t0 + a*C + b*C*O: t0 = {t0:.1f} us, a = {per_point:.2f} us per control "
-        f"point, b = {per_leaf:.3f} us per distance leaf; largest residual "
-        f"{np.abs(residual).max():.1f} us ({100 * np.abs(residual / grid.ravel()).max():.1f}%)"
-    )
+    for label, grid in (("median", medians), ("minimum", minima)):
+        print(
+            f"\nScaling: step {label} (us) of {repeats}; rows control points C, columns obstacles O"
+        )
+        print(f"{'C / O':>8}" + "".join(f"{O:>10d}" for O in SCALING_OBSTACLES))
+        for a, C in enumerate(SCALING_POINTS):
+            print(f"{C:>8d}" + "".join(f"{t:10.1f}" for t in grid[a]))
+        coefficients, *_ = np.linalg.lstsq(design, grid.ravel(), rcond=None)
+        residual = grid.ravel() - design @ coefficients
+        t0, per_point, per_leaf = coefficients
+        print(
+            f"fit t = t0 + a*C + b*C*O: t0 = {t0:.1f} us, a = {per_point:.2f} us per control "
+            f"point, b = {per_leaf:.3f} us per distance leaf; largest residual "
+            f"{np.abs(residual).max():.1f} us ({100 * np.abs(residual / grid.ravel()).max():.1f}%)"
+        )
     print(f"({_load()})")
 
 
