@@ -111,15 +111,23 @@ class _AffineGroup:
         yd_all = self.A_rows @ xd[0]
         make = TaskMapValue._trusted
         for child, A, zero, rows, shape in self.entries:
-            y = y_all[rows].reshape(shape)
+            y, yd = y_all[rows].reshape(shape), yd_all[rows].reshape(shape)
             child.map_value = make(y, A, zero, True)
-            child._pushforward(y, yd_all[rows].reshape(shape))
+            if child.children:
+                child._pushforward(y, yd)
+            else:  # a leaf: its state is all there is to push
+                child.x, child.xd = y, yd
 
     def pullback(self) -> tuple[np.ndarray, np.ndarray, int] | None:
         """``(f, M, rank bound)`` of the children pulled back into the parent, or ``None``."""
         fs, Ms, rank, any_rmp = [], [], 0, False
         for child, _, _, _, (K, m) in self.entries:
-            rmp, child_rank = child._pullback()
+            if child.children:
+                rmp, child_rank = child._pullback()
+            elif child.policy is not None:  # a leaf: its policy's RMP
+                rmp, child_rank = child.policy(child.x, child.xd), K * m
+            else:
+                rmp = None
             if rmp is None:  # no policy below: zero rows
                 fs.append(np.zeros(K * m))
                 Ms.append(np.zeros(K * m) if self.unit else np.zeros((K, m, m)))
@@ -298,8 +306,11 @@ class RmpRoot(RmpNode):
         Raises:
             ValueError: if ``q`` or ``q̇`` has the wrong shape or a non-finite entry.
         """
-        q = check_finite("q", q).reshape(-1)
-        qd = check_finite("qd", qd).reshape(-1)
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.asarray(qd, dtype=float).reshape(-1)
+        if not math.isfinite(q.sum() + qd.sum()):  # (a NaN or inf makes the sum non-finite)
+            check_finite("q", q)
+            check_finite("qd", qd)
         if q.size != self.dim or qd.size != self.dim:
             raise ValueError(f"root of dim {self.dim} got q {q.shape} and qd {qd.shape}")
         self._pushforward(q[None], qd[None])
