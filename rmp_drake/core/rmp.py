@@ -1,6 +1,6 @@
 """RMP values in natural form ``[f, M]`` and canonical form ``(a, M)``, and resolve.
 
-Spec: ``rmpflow-math.md`` §1. Every RMP value here is *batched*: ``K`` instances of
+docs/math.md §1. Every RMP value here is *batched*: ``K`` instances of
 one ``m``-dimensional task space are stored together, ``f`` with shape ``(K, m)`` and
 ``M`` with shape ``(K, m, m)``. A single RMP is the case ``K = 1``.
 """
@@ -19,6 +19,7 @@ import numpy as np
 RESOLVE_RCOND = 1e-12
 
 _EPS = float(np.finfo(float).eps)
+_FLOAT = np.dtype(float)
 
 
 def check_finite(name: str, value: np.ndarray) -> np.ndarray:
@@ -53,17 +54,22 @@ class Rmp:
     M: np.ndarray
 
     def __post_init__(self) -> None:
-        f = np.asarray(self.f, dtype=float)
-        M = np.asarray(self.M, dtype=float)
+        f, M = self.f, self.M
+        if type(f) is not np.ndarray or f.dtype != _FLOAT:  # (float arrays pass as they are)
+            f = np.asarray(f, dtype=float)
+            object.__setattr__(self, "f", f)
+        if type(M) is not np.ndarray or M.dtype != _FLOAT:
+            M = np.asarray(M, dtype=float)
+            object.__setattr__(self, "M", M)
         if f.ndim == 1 and M.ndim == 2:  # one RMP given unbatched
             f, M = f[None, :], M[None, :, :]
+            object.__setattr__(self, "f", f)
+            object.__setattr__(self, "M", M)
         if f.ndim != 2 or M.shape != (f.shape[0], f.shape[1], f.shape[1]):
             raise ValueError(
                 f"Rmp needs f of shape (K, m) and M of shape (K, m, m); got f {f.shape}, "
                 f"M {M.shape}"
             )
-        object.__setattr__(self, "f", f)
-        object.__setattr__(self, "M", M)
 
     @property
     def batch_size(self) -> int:
@@ -99,12 +105,12 @@ class Rmp:
         return a, self.M
 
     def __add__(self, other: Rmp) -> Rmp:
-        """Sum of two RMPs on the same space: forces and metrics add (spec §1)."""
+        """Sum of two RMPs on the same space: forces and metrics add (docs/math.md §1.1)."""
         if not isinstance(other, Rmp):
             return NotImplemented
-        if self.f.shape != other.f.shape:
+        if self.f.shape != other.f.shape or self.M.shape != other.M.shape:
             raise ValueError(f"cannot add RMPs of shapes {self.f.shape} and {other.f.shape}")
-        return Rmp(self.f + other.f, self.M + other.M)
+        return Rmp._trusted(self.f + other.f, self.M + other.M)
 
     @classmethod
     def _trusted(cls, f: np.ndarray, M: np.ndarray) -> Rmp:
@@ -114,8 +120,7 @@ class Rmp:
         the conversions and shape checks of the constructor (same object otherwise).
         """
         rmp = object.__new__(cls)
-        object.__setattr__(rmp, "f", f)
-        object.__setattr__(rmp, "M", M)
+        rmp.__dict__.update(f=f, M=M)  # (what the frozen dataclass's __init__ stores)
         return rmp
 
     @classmethod
@@ -125,7 +130,7 @@ class Rmp:
 
 
 def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
-    """Resolves the natural form ``[f, M]`` to the acceleration ``a = M⁺ f`` (spec §1).
+    """Resolves the natural form ``[f, M]`` to the acceleration ``a = M⁺ f`` (docs/math.md §1.4).
 
     ``M`` is symmetrized and inverted through its eigen-decomposition. Eigenvalues with
     ``|λ| <= rcond · max|λ|`` (and all of them when ``M = 0``) are treated as zero, so a
@@ -155,35 +160,47 @@ def resolve(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.nd
     return _resolve_valid(f, M, rcond)
 
 
-def _resolve_valid(f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND) -> np.ndarray:
-    """:func:`resolve` for inputs already known finite, float and of matching shapes."""
+def _resolve_valid(
+    f: np.ndarray, M: np.ndarray, rcond: float = RESOLVE_RCOND, may_be_definite: bool = True
+) -> np.ndarray:
+    """:func:`resolve` for inputs already known finite, float and of matching shapes.
+
+    ``may_be_definite=False`` (the caller knows ``M`` singular, e.g. its rank is bounded
+    below ``n``) skips the Cholesky attempt, which could only fail: the same result.
+    """
     S = 0.5 * (M + M.T)
-    a = _resolve_definite(f, S, rcond)
-    if a is not None:
-        return a
-    eigenvalues, eigenvectors = np.linalg.eigh(S)
-    largest = np.max(np.abs(eigenvalues), initial=0.0)
-    keep = np.abs(eigenvalues) > rcond * largest
-    if largest == 0.0 or not np.any(keep):
+    if may_be_definite:
+        a = _resolve_definite(f, S, rcond)
+        if a is not None:
+            return a
+    if f.size == 0:
         return np.zeros_like(f)
-    V = eigenvectors[:, keep]
-    return V @ ((V.T @ f) / eigenvalues[keep])
+    eigenvalues, eigenvectors = np.linalg.eigh(S)
+    # Ascending eigenvalues: the largest magnitude is at one end.
+    largest = max(-float(eigenvalues[0]), float(eigenvalues[-1]))
+    if largest == 0.0:
+        return np.zeros_like(f)
+    keep = np.abs(eigenvalues) > rcond * largest
+    # M⁺f = Σ_kept v_i (v_iᵀ f)/λ_i, the cut directions weighted 0.
+    inverse = np.divide(1.0, eigenvalues, out=np.zeros_like(eigenvalues), where=keep)
+    return eigenvectors @ (inverse * (eigenvectors.T @ f))
 
 
 def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray | None:
     """``S⁻¹ f`` if a Cholesky factorization proves that :func:`resolve` cuts nothing.
 
-    With ``N = ‖S‖_∞ ≥ λ_max`` (an induced norm bounds the spectral radius), factor
-    ``S − τI`` with ``τ = max(rcond, 0)·N + δ``. If that succeeds, ``S − τI + E ≻ 0``
-    for the factorization's backward error ``E``, ``‖E‖₂ ≤ γ_{n+1}/(1 − γ_{n+1})·tr S``
+    With ``N = ‖S‖_F ≥ ‖S‖₂ = max|λ|`` (one dot product), factor ``S − τI`` with
+    ``τ = max(rcond, 0)·N + δ``. If that succeeds, ``S − τI + E ≻ 0`` for the
+    factorization's backward error ``E``, ``‖E‖₂ ≤ γ_{n+1}/(1 − γ_{n+1})·tr S``
     (Higham, *Accuracy and Stability of Numerical Algorithms*, Thm. 10.5, with
     ``‖r_i‖² ≤ a_ii/(1 − γ)``), plus ``u(N + τ)`` for rounding ``S − τI``. ``δ`` covers
-    both, ``(n + 1)·eps·tr S + eps·N``, and twice an eigen-solver error bound
-    ``10·n·eps·N``; so ``λ_min(S) > rcond·λ_max + 10·n·eps·N·(1 + rcond)``: every
-    eigenvalue the eigen-decomposition of ``S`` would compute exceeds the cut-off, no
-    direction is cut, ``S⁺ = S⁻¹``, and the solve gives the same acceleration as the
+    both, ``(n + 1)·eps·√n·N + eps·N`` (``|tr S| ≤ √n‖S‖_F``), and twice an eigen-solver
+    error bound ``10·n·eps·N``; so ``λ_min(S) > rcond·λ_max + 10·n·eps·N·(1 + rcond)``:
+    every eigenvalue the eigen-decomposition of ``S`` would compute exceeds the cut-off,
+    no direction is cut, ``S⁺ = S⁻¹``, and the solve gives the same acceleration as the
     eigen-decomposition (to rounding). Otherwise (singular, indefinite or
-    ill-conditioned ``S``: ``λ_min ≲ 1.1·rcond·λ_max`` for ``n = 14``) returns ``None``.
+    ill-conditioned ``S``: ``λ_min ≲ rcond·‖S‖_F``, at most ``√n·rcond·λ_max``) returns
+    ``None`` and the eigen-decomposition decides.
 
     Args:
         f: Force, ``(n,)``, finite.
@@ -193,10 +210,10 @@ def _resolve_definite(f: np.ndarray, S: np.ndarray, rcond: float) -> np.ndarray 
     n = f.size
     if n == 0:
         return None
-    N = float(np.abs(S).sum(axis=1).max())
-    trace = float(S.trace())
-    tau = max(rcond, 0.0) * N + 20.0 * n * _EPS * N + (n + 1) * _EPS * abs(trace) + _EPS * N
-    if not tau > 0.0:  # S = 0 (or all but zero): nothing to prove
+    entries = S.ravel()
+    N = math.sqrt(float(entries @ entries))
+    tau = N * (max(rcond, 0.0) + _EPS * (20.0 * n + (n + 1) * math.sqrt(n) + 1.0))
+    if not (tau > 0.0 and math.isfinite(tau)):  # S = 0 (nothing to prove), or overflow
         return None
     shifted = S.copy()
     shifted.flat[:: n + 1] -= tau

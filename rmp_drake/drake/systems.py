@@ -9,7 +9,7 @@ Data flow inside an RMPflow controller (see :mod:`rmp_drake.drake.builder`)::
                                                           └─► root_rmp
 
 Kinematics are computed once per state by :class:`RmpKinematics`'s cached output and
-read by every leaf system; the combiner pulls back every leaf kind's RMPs (spec §1) in
+read by every leaf system; the combiner pulls back every leaf kind's RMPs (docs/math.md §1.3) in
 one cache entry that both of its outputs read.
 
 NaN guarantees: a non-finite ``state`` raises ``RuntimeError`` naming the port (in the
@@ -44,12 +44,16 @@ class TaskSpaceRmp:
         M: Metrics, ``(K, m, m)``.
         J: Task-map Jacobians, ``(K, m, nv)``.
         Jdot_v: Task-map bias accelerations ``J̇v``, ``(K, m)``.
+        identity: Whether every map is the identity (``J = I``, ``J̇v = 0``: the
+            ``"configuration"`` space), so that the pullback adds ``f`` and ``M`` as they
+            are (no ``M J`` or ``M J̇v`` products).
     """
 
     f: np.ndarray
     M: np.ndarray
     J: np.ndarray
     Jdot_v: np.ndarray
+    identity: bool = False
 
 
 @dataclass
@@ -130,19 +134,22 @@ class RmpKinematics(LeafSystem):
 
     def _calc_task_spaces(self, context, output) -> None:
         x = self._state.Eval(context)
-        _raise_if_non_finite("RmpKinematics", "state", state=x)
-        plant = self.task_maps.plant
-        plant.SetPositionsAndVelocities(self._plant_context, x)
+        if not _all_finite(x):
+            _raise_if_non_finite("RmpKinematics", "state", state=x)
+        task_maps = self.task_maps
+        task_maps.plant.SetPositionsAndVelocities(self._plant_context, x)
         poses = None
         if self._obstacles is not None and self._obstacles.HasValue(context):
             poses = self._obstacles.Eval(context)
-            if len(poses) != len(self.task_maps.obstacles):
+            if len(poses) != len(task_maps.obstacles):
                 raise RuntimeError(
                     f"RmpKinematics: input port 'obstacle_poses' has {len(poses)} poses; "
-                    f"expected {len(self.task_maps.obstacles)} "
-                    f"({[o.name for o in self.task_maps.obstacles]})"
+                    f"expected {len(task_maps.obstacles)} "
+                    f"({[o.name for o in task_maps.obstacles]})"
                 )
-        output.set_value(self.task_maps.compute(self._plant_context, poses))
+        # compute() with q and v taken from the state (q̇ = v: nq = nv), not re-read.
+        nq = task_maps.nv
+        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses))
 
 
 @dataclass
@@ -255,7 +262,20 @@ class RmpLeafSystem(LeafSystem):
         )
         self._order = None if np.array_equal(order, np.arange(order.size)) else order
         self._same_dim = len({g.leaf.dim for g in groups}) <= 1
+        # The configuration space's map is the identity: the combiner adds f and M as they are.
+        self._identity = bool(groups) and all(g.space == "configuration" for g in groups)
         self._goal_ports, self._zero_goal = self._plan_goals(), np.zeros((1, 3))
+        # The goals of every batch's instances, recomputed only when a goal input changes.
+        self._batch_goals = None
+        if self._goal_ports:
+            self._batch_goals = self.DeclareCacheEntry(
+                "batch_goals",
+                ValueProducer(allocate=lambda: AbstractValue.Make([]), calc=self._calc_batch_goals),
+                prerequisites_of_calc={
+                    self.input_port_ticket(self._goals[name].get_index())
+                    for name, _ in self._goal_ports
+                },
+            )
         self.DeclareAbstractOutputPort("rmp", lambda: AbstractValue.Make(None), self._calc_rmp)
 
     def _plan_goals(self) -> list[tuple[str, bool]]:
@@ -307,6 +327,12 @@ class RmpLeafSystem(LeafSystem):
                 _raise_if_non_finite(self.kind, name, goal=value)
         return np.concatenate([self._zero_goal, *values])
 
+    def _calc_batch_goals(self, context, cache_value) -> None:
+        goals = self._goal_matrix(context)
+        cache_value.set_value(
+            [None if b.goal_rows is None else goals[b.goal_rows] for b in self._batches]
+        )
+
     @staticmethod
     def _make_batches(groups: list[LeafGroup]) -> list[_Batch]:
         batches: list[_Batch] = []
@@ -325,16 +351,19 @@ class RmpLeafSystem(LeafSystem):
 
     def _calc_rmp(self, context, output) -> None:
         spaces: dict[str, TaskSpaceBatch] = self._spaces.Eval(context)
-        goals = self._goal_matrix(context) if self._goal_ports else None
+        goals = self._batch_goals.Eval(context) if self._batch_goals is not None else None
         parts = []  # (f, M, J, Jdot_v) per batch
-        for batch in self._batches:
+        for b, batch in enumerate(self._batches):
             space = spaces[batch.space]
             rows = batch.rows
-            y = space.y[rows]
-            if batch.goal_rows is not None:
-                y = y - goals[batch.goal_rows]
-            rmp: Rmp = batch.leaf(y, space.yd[rows])
-            parts.append((rmp.f, rmp.M, space.J[rows], space.Jdot_v[rows]))
+            if type(rows) is slice and rows.start == 0 and rows.stop == space.y.shape[0]:
+                y, yd, J, Jdot_v = space.y, space.yd, space.J, space.Jdot_v  # all of them
+            else:
+                y, yd, J, Jdot_v = space.y[rows], space.yd[rows], space.J[rows], space.Jdot_v[rows]
+            if goals is not None and goals[b] is not None:
+                y = y - goals[b]
+            rmp: Rmp = batch.leaf(y, yd)
+            parts.append((rmp.f, rmp.M, J, Jdot_v))
         if not self._same_dim:  # groups of different dimensions: keep them apart
             output.set_value(self._split(parts))
             return
@@ -344,8 +373,9 @@ class RmpLeafSystem(LeafSystem):
             f, M, J, b = (np.concatenate([p[i] for p in parts]) for i in range(4))
         if self._order is not None:
             f, M, J, b = f[self._order], M[self._order], J[self._order], b[self._order]
-        _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
-        output.set_value(TaskSpaceRmp(f, M, J, b))
+        if not _all_finite(f, M):
+            _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
+        output.set_value(TaskSpaceRmp(f, M, J, b, self._identity))
 
     def _split(self, parts) -> list[TaskSpaceRmp]:
         """One :class:`TaskSpaceRmp` per group, in group order (mixed dimensions)."""
@@ -355,16 +385,9 @@ class RmpLeafSystem(LeafSystem):
             start = 0
             for group in batch.groups:
                 k = slice(start, start + len(group.indices))
-                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k])
+                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k], self._identity)
                 start = k.stop
         return [by_group[id(g)] for g in self.groups]
-
-
-def _pullback_terms(rmp: TaskSpaceRmp, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(J, f − M J̇v, M J)`` of one leaf kind's RMPs, flattened to ``K·m`` rows."""
-    K, m, _ = rmp.J.shape
-    g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
-    return rmp.J.reshape(K * m, nv), g.reshape(K * m), MJ.reshape(K * m, nv)
 
 
 class PullbackCombiner(LeafSystem):
@@ -425,16 +448,37 @@ class PullbackCombiner(LeafSystem):
         return AbstractValue.Make(RootRmp(np.zeros(nv), np.zeros((nv, nv)), np.zeros(nv)))
 
     def _calc_root(self, context, cache_value) -> None:
-        _raise_if_non_finite("PullbackCombiner", "state", state=self._state.Eval(context))
-        inputs, terms = [], []
+        state = self._state.Eval(context)
+        if not _all_finite(state):
+            _raise_if_non_finite("PullbackCombiner", "state", state=state)
+        inputs = []  # (kind, TaskSpaceRmp)
         for kind, port in self._rmps.items():
             value = port.Eval(context)
-            for rmp in value if isinstance(value, list) else [value]:
-                inputs.append((kind, rmp))
-                terms.append(_pullback_terms(rmp, self.nv))
-        # Σ_kinds Jᵀg and Σ_kinds JᵀMJ as one product each over all the kinds' rows.
-        J_all, g_all, MJ_all = (np.concatenate(parts) for parts in zip(*terms, strict=True))
-        f, M = J_all.T @ g_all, J_all.T @ MJ_all
+            if isinstance(value, list):
+                inputs += [(kind, rmp) for rmp in value]
+            else:
+                inputs.append((kind, value))
+        # Every kind contributes rows J, g = f − M J̇v and M J, stacked so that Σ Jᵀg and Σ JᵀMJ
+        # over all the kinds are one product each. Identity maps (docs/math.md §1.3: J = I,
+        # J̇v = 0) contribute (I, f, M) as they are, without products.
+        Js, gs, MJs = [], [], []
+        for _, rmp in inputs:
+            K, m, nv = rmp.J.shape
+            if rmp.identity:
+                g, MJ = rmp.f, rmp.M
+            else:
+                g, MJ = pullback_terms(rmp.f, rmp.M, rmp.J, rmp.Jdot_v)
+            Js.append(rmp.J.reshape(K * m, nv))
+            gs.append(g.reshape(K * m))
+            MJs.append(MJ.reshape(K * m, nv))
+        if not Js:  # no leaf kinds: the zero RMP
+            f, M = np.zeros(self.nv), np.zeros((self.nv, self.nv))
+        else:
+            if len(Js) == 1:
+                J_all, g_all, MJ_all = Js[0], gs[0], MJs[0]
+            else:
+                J_all, g_all, MJ_all = np.concatenate(Js), np.concatenate(gs), np.concatenate(MJs)
+            f, M = J_all.T @ g_all, J_all.T @ MJ_all
         # One check of the sums instead of one per input: a non-finite input makes them
         # non-finite (NaN and inf propagate through the pullback); only then is the
         # offending input looked for, to name its port.
