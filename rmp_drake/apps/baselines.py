@@ -1,18 +1,31 @@
-"""The operational-space baselines of Appendix E (spec §6) as RMP trees with other leaves.
+"""The operational-space baselines of Appendix E (docs/math.md §6) as RMP trees.
 
 - **PF-basic**: the same control points and TCP attractor as RMPflow, but a collision
   controller on each control point's own 3-D position space with a constant isotropic
   metric ``G_o = w_o^max I``, and the attractor ``G_a = w_a^max I`` (eq. 23 attractor,
   :class:`OriginalAttractorRmp` with ``metric="constant"``). No curvature terms exist.
 - **PF-nonlinear**: as PF-basic with ``G_o = w_o(s) I`` and ``G_a = w_a(x) I`` from
-  RMPflow's weight functions (D.3 ``w(s)`` and D.4 ``w(x)``); curvature terms ignored.
+  RMPflow's weight functions; curvature terms ignored (common OSC practice).
 - **Scalings** multiply (obstacle metric, C-space posture metric): ``low`` (3, 10),
-  ``med`` (5, 50), ``high`` (10, 100); ``none`` keeps RMPflow's weights.
+  ``med`` (5, 50), ``high`` (10, 100); ``none`` keeps the weights matching RMPflow.
 
-The collision controller of control point ``C`` against obstacle ``O`` is
-``a = α (1 − s/r_w)₊ n̂ − η min(0, ṡ) n̂`` — the same repulsive profile as RMPflow's
-D.3 leaf, plus damping of the approach speed — applied along the obstacle normal
-``n̂ = ∇φ_O(p_WC)``, with its metric on all three directions of the point.
+What "matching RMPflow" means here (Appendix E.1: "w_o^max matching the value RMPflow
+uses", "weight functions matching RMPflow"), all read from :class:`YumiRmpParams`:
+
+- ``w_o^max`` is RMPflow's collision weight at contact, ``κ`` (``collision_kappa``);
+  ``w_o(s) = κ (1 − s/r_w)₊² / (1 + s/ℓ)`` is RMPflow's collision weight (the bounded
+  D.3 weight of :class:`~rmp_drake.core.leaves.collision_bounded.BoundedCollisionRmp`,
+  continued along its tangent below contact), with RMPflow's ``r_w`` and ``ℓ``.
+- ``w_a^max`` is the attractor's weight at the target ``w_u``; ``w_a(x)`` its blend
+  from ``w_l`` far away to ``w_u`` at the target.
+- The collision controller is RMPflow's collision acceleration along the obstacle
+  normal ``n̂ = ∇φ_O(p_WC)``: ``a = α (1 − s/r_w)₊ − k_d γ(ṡ) ṡ`` (RMPflow's rest
+  repulsion ``α`` and velocity-gated approach braking ``k_d γ(ṡ)``,
+  ``γ = 1 − exp(−ṡ²/2σ²)`` for ``ṡ < 0``); its metric acts on all three directions of
+  the point and is zero beyond ``r_w`` (where the controller is zero).
+
+So only the metrics differ from RMPflow: isotropic instead of stretched along the
+obstacle normal and gated by the approach speed.
 """
 
 from __future__ import annotations
@@ -34,20 +47,17 @@ from rmp_drake.core.leaves.attractor import OriginalAttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.obstacle_distance import from_drake_shape
+from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
 from rmp_drake.scenario import Target
 from rmp_drake.yumi import OBSTACLE_PREFIX
 
-#: (obstacle metric scale, C-space posture metric scale) per scaling name (spec §6).
+#: (obstacle metric scale, C-space posture metric scale) per scaling name (docs/math.md §6).
 SCALINGS: dict[str, tuple[float, float]] = {
     "none": (1.0, 1.0),
     "low": (3.0, 10.0),
     "med": (5.0, 50.0),
     "high": (10.0, 100.0),
 }
-#: Unscaled obstacle metric weight ``w_o^max`` of the baselines (the attractor's far
-#: weight ``w_l``; scalings multiply it).
-PF_OBSTACLE_WEIGHT = 1.0
 #: The baseline kinds.
 KINDS = ("pf_basic", "pf_nonlinear")
 
@@ -55,19 +65,21 @@ KINDS = ("pf_basic", "pf_nonlinear")
 class PotentialFieldObstacleRmp(LeafRmp):
     """Collision controllers on control-point positions (3-D), against static obstacles.
 
-    Instance ``k`` is control point ``k`` (``x = p_WC``); for each obstacle ``O`` it adds
-    ``[G_o a, G_o]`` with ``a`` the repulsion along the normal (module docstring) and
-    ``G_o = w_max I`` (``nonlinear=False``) or ``w(s) I`` with ``w(s) = w_max·(r_w − s)₊²/s``
-    clipped to ``w_max·r_w`` as ``s → 0`` (``nonlinear=True``; the D.3 weight, bounded so
-    the metric stays finite in contact).
+    Instance ``k`` is control point ``k`` (``x = p_WC``); for each obstacle ``O`` within
+    ``r_w`` it adds ``[G_o a n̂, G_o]`` with ``a`` the acceleration along the normal (module
+    docstring) and ``G_o = w_max I`` (``nonlinear=False``) or ``w(s) I`` with
+    ``w(s) = w_max (1 − s/r_w)₊²/(1 + s/ℓ)`` (``nonlinear=True``; below contact its
+    tangent ``w_max (1 − (2/r_w + 1/ℓ) s)``, so it stays finite).
 
     Args:
         obstacles: ``(shape, X_WO)`` pairs (``pydrake.geometry`` shapes).
         radii: Control-point radii, shape ``(K,)`` (m).
         r_w: Activation distance (m), > 0.
-        alpha: Repulsion gain (m/s²), ≥ 0.
-        eta: Approach damping gain (1/s), ≥ 0.
-        w_max: Metric weight (see above), > 0.
+        alpha: Rest repulsion at contact (m/s²), ≥ 0.
+        damping: Approach braking rate ``k_d`` (1/s), ≥ 0.
+        sigma: Approach-speed scale of the braking gate (m/s), > 0.
+        ell: Contact length ``ℓ`` of the nonlinear weight (m), > 0.
+        w_max: Metric weight at contact (see above), > 0.
         nonlinear: Distance-dependent weight (PF-nonlinear) instead of constant.
     """
 
@@ -77,49 +89,57 @@ class PotentialFieldObstacleRmp(LeafRmp):
         self,
         obstacles: list[tuple[object, RigidTransform]],
         radii: np.ndarray,
-        r_w: float = 0.12,
-        alpha: float = 10.0,
-        eta: float = 2.0,
-        w_max: float = 1.0,
+        r_w: float = 0.05,
+        alpha: float = 30.0,
+        damping: float = 50.0,
+        sigma: float = 0.1,
+        ell: float = 0.005,
+        w_max: float = 100.0,
         nonlinear: bool = False,
     ) -> None:
-        for name, value, low in (("r_w", r_w, 0.0), ("w_max", w_max, 0.0)):
-            if not (np.isfinite(value) and value > low):
+        positive = (("r_w", r_w), ("sigma", sigma), ("ell", ell), ("w_max", w_max))
+        for name, value in positive:
+            if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be > 0, got {value}")
-        for name, value in (("alpha", alpha), ("eta", eta)):
+        for name, value in (("alpha", alpha), ("damping", damping)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be ≥ 0, got {value}")
         self.radii = np.asarray(radii, dtype=float).reshape(-1)
         self.batch_size = self.radii.size
-        self.shapes = [
-            (from_drake_shape(s), X.rotation().matrix(), X.translation()) for s, X in obstacles
-        ]
-        self.r_w, self.alpha, self.eta, self.w_max = r_w, alpha, eta, w_max
+        # All (point, obstacle) pairs in one vectorized call per shape type.
+        self.obstacle_set = ObstacleSet(
+            [from_drake_shape(s) for s, _ in obstacles],
+            np.array([X.rotation().matrix() for _, X in obstacles]).reshape(-1, 3, 3),
+            np.array([X.translation() for _, X in obstacles]).reshape(-1, 3),
+        )
+        self.r_w, self.alpha, self.damping, self.w_max = r_w, alpha, damping, w_max
+        self.sigma, self.ell = sigma, ell
         self.nonlinear = nonlinear
+
+    def weight(self, s: np.ndarray) -> np.ndarray:
+        """The metric weight at distances ``s`` (0 beyond ``r_w``), shape of ``s``."""
+        s = np.asarray(s, dtype=float)
+        inside = s < self.r_w
+        if not self.nonlinear:
+            return np.where(inside, self.w_max, 0.0)
+        s_pos = np.clip(s, 0.0, self.r_w)
+        w = self.w_max * (1.0 - s_pos / self.r_w) ** 2 / (1.0 + s_pos / self.ell)
+        below = self.w_max * (1.0 - (2.0 / self.r_w + 1.0 / self.ell) * s)
+        return np.where(s < 0, below, np.where(inside, w, 0.0))
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs of the ``K`` control points at ``(x, ẋ)`` (``(K, 3)``)."""
-        K = x.shape[0]
-        f = np.zeros((K, 3))
-        w_total = np.zeros(K)
-        for shape, R, p in self.shapes:
-            phi, n, _ = shape.distance(x, R, p)
-            s = phi - self.radii
-            sd = np.sum(n * xd, axis=1)
-            a = self.alpha * np.clip(1.0 - s / self.r_w, 0.0, None) - self.eta * np.minimum(sd, 0)
-            a = np.where(s < self.r_w, a, 0.0)
-            if self.nonlinear:
-                s_pos = np.maximum(s, self.r_w * 1e-3)
-                w = np.minimum(np.clip(self.r_w - s_pos, 0, None) ** 2 / s_pos, self.r_w)
-                w = self.w_max * w
-            else:
-                w = np.where(s < self.r_w, self.w_max, 0.0)
-            f += (w * a)[:, None] * n
-            w_total += w
-        return Rmp(f, w_total[:, None, None] * np.eye(3))
+        phi, n, _ = self.obstacle_set.distance(x)  # (K, O), (K, O, 3)
+        s = phi - self.radii[:, None]
+        sd = np.einsum("koi,ki->ko", n, xd)
+        gate = np.where(sd < 0, -np.expm1(-(sd**2) / (2.0 * self.sigma**2)), 0.0)
+        a = self.alpha * np.clip(1.0 - s / self.r_w, 0.0, None) - self.damping * gate * sd
+        w = self.weight(s)
+        f = np.einsum("ko,koi->ki", w * a, n)
+        return Rmp(f, w.sum(axis=1)[:, None, None] * np.eye(3))
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Not a GDS (curvature ignored, velocity-gated damping): raises."""
+        """Not a GDS (isotropic metric, curvature ignored): raises."""
         raise NotImplementedError(
             "PotentialFieldObstacleRmp is an operational-space baseline, not a GDS"
         )
@@ -198,10 +218,12 @@ def build_baseline(
     obstacle_leaf = PotentialFieldObstacleRmp(
         _scene_obstacles(plant, scene_graph),
         np.array([c.radius for c in points]),
-        r_w=p.pf_r_w,
-        alpha=p.pf_alpha,
-        eta=p.pf_approach_damping,
-        w_max=obstacle_scale * PF_OBSTACLE_WEIGHT,
+        r_w=p.collision_r_w,
+        alpha=p.collision_alpha,
+        damping=p.collision_damping,
+        sigma=p.collision_sigma,
+        ell=p.collision_ell,
+        w_max=obstacle_scale * p.collision_kappa,
         nonlinear=kind == "pf_nonlinear",
     )
     rmp.add_leaf("pf_obstacles", "point", np.arange(len(points)), obstacle_leaf)
