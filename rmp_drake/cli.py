@@ -4,8 +4,9 @@ Subcommands:
     demo: the dual-arm YuMi reaching through clutter (the main job).
     sim: run any scenario file the same way.
     demo2d: the Section 5.1 1-D and 2-D demonstrations (figures into docs/figures).
+    bench: the Appendix E benchmark (RMPflow against the potential-field baselines).
 
-Before ``demo`` and ``sim`` simulate, the scenario is loaded
+Before ``demo``, ``sim`` and ``bench`` simulate, the scenario is loaded
 (:func:`rmp_drake.scenario.load_scenario`) and checked
 (:func:`rmp_drake.preflight.validate_for_run`: joint limits and clearance at
 ``q0``, targets outside obstacles, above the table and reachable, sane sizes), and
@@ -241,6 +242,75 @@ def _demo2d(args: argparse.Namespace) -> int:
     return int(run_section51(out_dir=str(out), quiet=args.quiet) or 0)
 
 
+def _bench(args: argparse.Namespace) -> int:
+    """``rmp-drake bench``: exit 0 when every selected trial finished and no RMPflow
+    trial collided, 1 when an RMPflow trial collided."""
+    import shlex
+
+    from rmp_drake.apps.bench import (
+        QUICK,
+        BenchError,
+        BenchPlan,
+        parse_controllers,
+        parse_targets,
+        plan_benchmark,
+        resolve_envs,
+        run_benchmark,
+        save_generated,
+    )
+    from rmp_drake.apps.bench_store import StoreError
+
+    out = check_output_folder(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers {args.workers}: must be at least 1")
+    if args.ray_address and args.executor != "ray":
+        raise CliError("--ray-address needs --executor ray")
+    try:
+        if args.quick:
+            if args.controllers or args.envs or args.targets:
+                raise CliError("--quick selects its own controllers, envs and targets")
+            controllers = list(QUICK["controllers"])
+            env_names, targets = list(QUICK["envs"]), parse_targets(QUICK["targets"])
+        else:
+            controllers = parse_controllers(args.controllers)
+            env_names, targets = args.envs, parse_targets(args.targets)
+        envs, generated = resolve_envs(env_names, out)
+        for env in envs:
+            check_before_run(env.scenario, display_path(str(env.path)), force=args.force)
+        plan = BenchPlan(controllers, envs, plan_benchmark(controllers, envs, targets), generated)
+    except BenchError as e:
+        raise CliError(str(e)) from None
+    created = make_output_folder(out)
+    save_generated(plan)
+    print(
+        f"rmp-drake: bench: {len(plan.trials)} trials ({len(controllers)} controllers,"
+        f" {len(envs)} environments); outputs in {display_path(str(out))}",
+        flush=True,
+    )
+    command = "rmp-drake " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    try:
+        run = run_benchmark(
+            plan,
+            out,
+            workers=args.workers,
+            executor=args.executor,
+            ray_address=args.ray_address,
+            quiet=args.quiet,
+            command=command,
+        )
+    except (BenchError, StoreError) as e:
+        remove_if_empty(created)
+        raise CliError(str(e)) from None
+    print(
+        f"rmp-drake: bench: ran {run.ran} trials in {run.wall_time:.1f} s wall,"
+        f" {run.skipped} already done"
+    )
+    for path in run.outputs:
+        print(f"output: {display_path(str(path))}")
+    rmp = run.summary.get("rmpflow")
+    return 1 if rmp and rmp["collisions"] else 0
+
+
 def _add_common_options(parser: argparse.ArgumentParser) -> None:
     # SUPPRESS: a subcommand's default must not overwrite a --debug given before it.
     parser.add_argument(
@@ -285,6 +355,43 @@ def build_parser() -> argparse.ArgumentParser:
     demo2d.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_common_options(demo2d)
     demo2d.set_defaults(func=_demo2d)
+    bench = sub.add_parser(
+        "bench",
+        help="the Appendix E benchmark: controllers x trials, resumable (docs/benchmark.md)",
+        description="Runs RMPflow and the potential-field baselines on the reaching-through-"
+        "clutter trials in parallel; re-running the same command finishes only the trials "
+        "missing from --out. Exit 0 when done, 1 if an RMPflow trial collided.",
+    )
+    bench.add_argument(
+        "--controllers",
+        nargs="+",
+        help="controllers (default: all nine): rmpflow, pf_basic[_low|_med|_high],"
+        " pf_nonlinear[_low|_med|_high]",
+    )
+    bench.add_argument(
+        "--envs",
+        nargs="+",
+        help="environments (default: the six env_*): names in sims/scenarios, scenario"
+        " files, or generated:SEED (held-out scenes of both kinds)",
+    )
+    bench.add_argument("--targets", help="target indices per environment, e.g. 0-9 or 0,3,5")
+    bench.add_argument(
+        "--quick", action="store_true", help="2 environments x 3 targets x 3 controllers"
+    )
+    bench.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
+    bench.add_argument("--workers", type=int, help="parallel trials (default: all local cores)")
+    bench.add_argument(
+        "--executor", choices=("process", "ray"), default="process", help="process pool or Ray"
+    )
+    bench.add_argument("--ray-address", help="Ray cluster address (default: a local Ray)")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench.add_argument(
+        "--force",
+        action="store_true",
+        help="run scenarios that fail the pre-run checks (each problem printed as a warning)",
+    )
+    _add_common_options(bench)
+    bench.set_defaults(func=_bench)
     return parser
 
 

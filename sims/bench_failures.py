@@ -1,0 +1,210 @@
+"""Why RMPflow did not reach a target: diagnostics of a benchmark run's RMPflow trials.
+
+For every RMPflow trial of a ``rmp-drake bench`` output folder, this measures
+(docs/benchmark.md, "Trials that do not reach their target"):
+
+- ``ik_free``: a local IK from ``q0`` without obstacles (Drake ``InverseKinematics``,
+  SNOPT, TCP within 1 mm per axis of the target, the other arm at ``q0``, cost
+  ``‖q − q0‖²``, initial guess ``q0``) finds a posture: whether any local method
+  started at ``q0`` reaches the target even in free space;
+- ``free_reached``: the same RMPflow tree (frozen parameters) with the cylinders
+  removed (table kept) reaches it (≤ 1 cm);
+- ``weak_posture_reached``: in the real scene, with the posture metric ``λ_C``
+  divided by 100 (a diagnostic variant, not a tuning), it reaches it;
+- at the trial's final state: the smallest joint-limit margin of the target arm and
+  which joint, the smallest control-point sphere distance to a cylinder, and whether
+  the trial converged or timed out with the TCP still moving.
+
+and classifies each trial that did not reach its target (first rule that applies):
+
+1. ``kinematic``: ``ik_free`` fails: no local solution from ``q0`` exists even without
+   obstacles (the certificate ``q_ik`` lies in another IK branch);
+2. ``oscillation``: the trial timed out without converging;
+3. ``obstacle local minimum``: it reaches without cylinders but not with them, and a
+   control point ends within the collision radius of influence of a cylinder;
+4. ``joint limit``: a joint of the arm ends inside its limit barrier (0.2 rad);
+5. ``posture pull``: it reaches with the weak posture;
+6. ``other``.
+
+Usage (from the repository root; heavy: ~2 s per trial, run it alone)::
+
+    .venv/bin/python sims/bench_failures.py out/bench [--json out/bench/failures.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
+
+from rmp_drake.apps.bench_collision import sphere_scene_distances
+from rmp_drake.apps.bench_store import read_trials_csv
+from rmp_drake.apps.bench_trial import REACHED_DISTANCE, TrialSpec, run_trial, scenario_hash
+from rmp_drake.apps.yumi_rmpflow import YumiRmpParams
+from rmp_drake.scenario import load_scenario, save_scenario, targets_by_phase
+from rmp_drake.yumi import (
+    arm_position_indices,
+    build_yumi_scene,
+    load_control_points,
+    tcp_frame_name,
+)
+
+#: Width of the joint-limit barrier of the frozen parameters (rad).
+BARRIER = YumiRmpParams().joint_limit_barrier_length
+#: Radius of influence of the collision RMPs (m).
+R_W = YumiRmpParams().collision_r_w
+#: IK position tolerance per axis (m).
+IK_TOL = 1e-3
+
+
+def local_ik(scene, arm: str, p_WT: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
+    """A local IK from ``q0`` for the arm's TCP at ``p_WT`` (no collision constraint)."""
+    plant = scene.plant
+    context = scene.diagram.CreateDefaultContext()
+    ik = InverseKinematics(plant, plant.GetMyMutableContextFromRoot(context))
+    q = ik.q()
+    prog = ik.get_mutable_prog()
+    frame = plant.GetFrameByName(tcp_frame_name(arm))
+    ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p_WT - IK_TOL, p_WT + IK_TOL)
+    free = arm_position_indices(plant, arm)
+    for k in range(plant.num_positions()):
+        if k not in free:
+            prog.AddBoundingBoxConstraint(q0[k], q0[k], q[k])
+    prog.AddQuadraticErrorCost(np.eye(len(q0)), q0, q)
+    result = Solve(prog, q0)
+    if not result.is_success():
+        return None
+    qs = result.GetSolution(q)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, qs)
+    err = np.linalg.norm(frame.CalcPoseInWorld(ctx).translation() - p_WT)
+    return qs if err <= 2 * IK_TOL else None
+
+
+def _cylinder_clearance(scenario, scene, q: np.ndarray) -> float:
+    """Smallest control-point sphere distance to a cylinder at ``q`` (m)."""
+    if not scenario.obstacles:
+        return np.inf
+    no_table = dataclasses.replace(
+        scenario,
+        table=dataclasses.replace(scenario.table, p_WB=[0.0, 0.0, -100.0], size=[1, 1, 1]),
+    )
+    points = load_control_points()
+    plant = scene.plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    p = []
+    for c in points:
+        X = plant.GetBodyByName(c.body).EvalPoseInWorld(ctx)
+        p.append(X.translation() + X.rotation().matrix() @ np.asarray(c.p_BC))
+    radii = np.array([c.radius for c in points])
+    return float(sphere_scene_distances(no_table, np.array(p), radii).min())
+
+
+def diagnose(folder: Path, work: Path) -> list[dict]:
+    """Diagnoses every RMPflow trial of a bench folder (see the module docstring)."""
+    rows = [r for r in read_trials_csv(folder / "trials.csv") if r.controller == "rmpflow"]
+    scenarios = {}
+    weak = dataclasses.replace(YumiRmpParams(), posture_lam=YumiRmpParams().posture_lam / 100)
+    work.mkdir(parents=True, exist_ok=True)
+    out = []
+    for row in sorted(rows, key=lambda r: (r.env, r.trial)):
+        if row.env not in scenarios:
+            path = _scenario_path(folder, row.env)
+            scenario = load_scenario(path)
+            free = dataclasses.replace(scenario, obstacles=[], name=f"{scenario.name}_free")
+            free_path = work / f"{free.name}.yaml"
+            save_scenario(free, free_path)
+            scenarios[row.env] = (path, scenario, build_yumi_scene(scenario), free_path)
+        path, scenario, scene, free_path = scenarios[row.env]
+        target = list(targets_by_phase(scenario).values())[row.trial][0]
+        q0 = np.asarray(scenario.q0, dtype=float)
+        p_WT = np.asarray(target.p_WT, dtype=float)
+        ik = local_ik(scene, target.arm, p_WT, q0)
+        free_spec = TrialSpec(
+            "rmpflow", free_path.stem, str(free_path), row.trial, scenario_hash(free_path)
+        )
+        free_row = run_trial(free_spec)
+        q_final = np.asarray(row.q_final)
+        idx = arm_position_indices(scene.plant, target.arm)
+        lo = scene.plant.GetPositionLowerLimits()[idx]
+        hi = scene.plant.GetPositionUpperLimits()[idx]
+        margins = np.minimum(q_final[idx] - lo, hi - q_final[idx])
+        entry = {
+            "env": row.env,
+            "trial": row.trial,
+            "target": row.target,
+            "arm": row.arm,
+            "reached": row.reached,
+            "final_distance": row.final_distance,
+            "converged": row.converged,
+            "ik_free": ik is not None,
+            "free_reached": free_row.reached,
+            "free_final_distance": free_row.final_distance,
+            "joint_margin": float(margins.min()),
+            "joint": int(np.argmin(margins)),
+            "cylinder_clearance": _cylinder_clearance(scenario, scene, q_final),
+            "weak_posture_reached": None,
+        }
+        if not row.reached:
+            spec = TrialSpec("rmpflow", row.env, str(path), row.trial, scenario_hash(path))
+            entry["weak_posture_reached"] = run_trial(spec, params=weak).reached
+        entry["class"] = classify(entry)
+        out.append(entry)
+        print(json.dumps(entry), flush=True)
+    return out
+
+
+def classify(e: dict) -> str:
+    """The first rule of the module docstring that applies ('reached' if reached)."""
+    if e["reached"]:
+        return "reached"
+    if not e["ik_free"]:
+        return "kinematic"
+    if not e["converged"]:
+        return "oscillation"
+    if e["free_reached"] and e["cylinder_clearance"] < R_W:
+        return "obstacle local minimum"
+    if e["joint_margin"] < BARRIER:
+        return "joint limit"
+    if e["weak_posture_reached"]:
+        return "posture pull"
+    return "other"
+
+
+def _scenario_path(folder: Path, env: str) -> Path:
+    """The scenario file of ``env``: a held-out one in the folder, else sims/scenarios."""
+    held_out = folder / "scenarios" / f"{env}.yaml"
+    if held_out.exists():
+        return held_out
+    return Path(__file__).resolve().parent / "scenarios" / f"{env}.yaml"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path, help="a rmp-drake bench output folder")
+    parser.add_argument("--json", type=Path, help="write the diagnoses here")
+    args = parser.parse_args(argv)
+    entries = diagnose(args.folder, args.folder / "diagnostics")
+    if args.json:
+        args.json.write_text(json.dumps(entries, indent=1) + "\n")
+    failed = [e for e in entries if not e["reached"]]
+    print(f"{len(entries)} RMPflow trials, {len(failed)} not reached (> {REACHED_DISTANCE} m):")
+    for name in ("kinematic", "oscillation", "obstacle local minimum", "joint limit"):
+        print(f"  {name}: {sum(e['class'] == name for e in failed)}")
+    for name in ("posture pull", "other"):
+        print(f"  {name}: {sum(e['class'] == name for e in failed)}")
+    print(f"  local IK from q0 without obstacles solves {sum(e['ik_free'] for e in entries)}")
+    print(f"  RMPflow without cylinders reaches {sum(e['free_reached'] for e in entries)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

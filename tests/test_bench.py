@@ -1,0 +1,316 @@
+"""The Appendix E benchmark (``rmp-drake bench``): the quick run, resume after a kill,
+Ray, the trial drive, the collision checker, the results store and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from rmp_drake.apps.bench import QUICK, parse_targets
+from rmp_drake.apps.bench_collision import PREFILTER_MARGIN, SceneGraphCollisionChecker
+from rmp_drake.apps.bench_store import ResultsStore, StoreError, read_trials_csv
+from rmp_drake.apps.bench_trial import (
+    CONTROLLERS,
+    RESULT_FIELDS,
+    TrialSpec,
+    build_controller,
+    run_trial,
+    scenario_hash,
+)
+from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
+from rmp_drake.cli import main
+from rmp_drake.drake.drive import add_kinematic_drive
+from rmp_drake.scenario import load_scenario, targets_by_phase
+from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene, build_yumi_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = ROOT / "sims" / "scenarios" / "env_small_0.yaml"
+
+
+def _spec(controller: str, trial: int, path: Path = ENV) -> TrialSpec:
+    return TrialSpec(controller, path.stem, str(path), trial, scenario_hash(path))
+
+
+# ----------------------------------------------------------------------------
+# The quick run (CI): RMPflow collision-free, outputs written, summary = CSV.
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench_quick")
+    start = time.perf_counter()
+    code = main(["bench", "--quick", "--quiet", "--out", str(out)])
+    return out, code, time.perf_counter() - start
+
+
+def test_quick_run_writes_every_output_and_rmpflow_does_not_collide(quick_run):
+    out, code, _ = quick_run
+    assert code == 0  # 1 would mean an RMPflow trial collided
+    for name in ("trials.csv", "run.json", "summary.md", "summary.json", "fig4.png"):
+        assert (out / name).stat().st_size > 0, name
+    from PIL import Image
+
+    with Image.open(out / "fig4.png") as image:
+        assert image.format == "PNG" and image.size[0] > 1000
+    with open(out / "trials.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    expected = len(QUICK["envs"]) * len(parse_targets(QUICK["targets"])) * 3
+    assert len(rows) == expected == 18
+    assert {r["controller"] for r in rows} == set(QUICK["controllers"])
+    assert {r["env"] for r in rows} == set(QUICK["envs"])
+    rmp = [r for r in rows if r["controller"] == "rmpflow"]
+    assert rmp and all(r["collision"] == "false" for r in rmp)
+    assert all(float(r["min_distance"]) > 0 for r in rmp)
+
+
+def test_quick_summary_is_recomputed_from_the_csv(quick_run):
+    """Every number of summary.json follows from trials.csv (read here with csv alone)."""
+    out = quick_run[0]
+    with open(out / "trials.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    summary = json.loads((out / "summary.json").read_text())["controllers"]
+    markdown = (out / "summary.md").read_text()
+    assert list(summary) == [c for c in CONTROLLERS if c in QUICK["controllers"]]
+    for name, stats in summary.items():
+        mine = [r for r in rows if r["controller"] == name]
+        colliding = [r for r in mine if r["collision"] == "true"]
+        columns = {
+            "time_to_goal": [float(r["time_to_goal"]) for r in mine],
+            "path_length": [float(r["path_length"]) for r in mine],
+            "goal_distance": [float(r["goal_distance"]) for r in mine],
+            "collision_intensity": [float(r["collision_fraction"]) for r in colliding],
+            "collision_failure": [float(r["collision"] == "true") for r in mine],
+        }
+        for measure, values in columns.items():
+            n = len(values)
+            mean = sum(values) / n if n else 0.0
+            std = math.sqrt(sum((v - mean) ** 2 for v in values) / n) if n else 0.0
+            assert stats[measure]["n"] == n
+            # Rounding only: the two computations sum the same doubles in other orders.
+            assert stats[measure]["mean"] == pytest.approx(mean, rel=1e-12, abs=1e-15)
+            assert stats[measure]["std"] == pytest.approx(std, rel=1e-9, abs=1e-12)
+        assert stats["trials"] == len(mine)
+        assert stats["reached"] == sum(r["reached"] == "true" for r in mine)
+        assert stats["collisions"] == len(colliding)
+        row = f"| {stats['label']} | {len(mine)} | {stats['time_to_goal']['mean']:.2f} ± "
+        assert row in markdown
+
+
+def test_quick_run_is_resumed_without_running_anything(quick_run, capsys):
+    out, _, first = quick_run
+    before = (out / "trials.csv").read_bytes()
+    start = time.perf_counter()
+    assert main(["bench", "--quick", "--quiet", "--out", str(out)]) == 0
+    assert "ran 0 trials" in capsys.readouterr().out
+    assert (out / "trials.csv").read_bytes() == before
+    assert time.perf_counter() - start < first
+
+
+# ----------------------------------------------------------------------------
+# Killing a run and re-running it finishes only the missing trials.
+
+
+def test_killed_run_resumes_with_only_the_missing_trials(tmp_path):
+    out = tmp_path / "bench"
+    args = [
+        sys.executable,
+        "-m",
+        "rmp_drake.cli",
+        "bench",
+        "--envs",
+        "env_small_0",
+        "--targets",
+        "0-3",
+        "--controllers",
+        "rmpflow",
+        "--workers",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    process = subprocess.Popen(args, cwd=ROOT, env=env, start_new_session=True)
+    csv_path = out / "trials.csv"
+    deadline = time.time() + 120
+    done = 0
+    while time.time() < deadline and process.poll() is None:
+        if csv_path.exists():
+            done = len(csv_path.read_text().splitlines()) - 1
+            if done >= 2:
+                break
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGKILL)  # the run and anything it started
+    process.wait()
+    assert 2 <= done < 4, "the run must be killed halfway"
+    kept = read_trials_csv(csv_path)
+    # A kill during a write leaves a torn line: simulate one; it must be dropped.
+    with open(csv_path, "a") as f:
+        f.write("rmpflow,env_small_0,3,targ")
+    result = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert f"ran {4 - len(kept)} trials" in result.stdout
+    assert f"{len(kept)} already done" in result.stdout
+    rows = read_trials_csv(csv_path)
+    assert sorted(r.trial for r in rows) == [0, 1, 2, 3]
+    assert rows[: len(kept)] == kept  # nothing finished was lost or rerun
+
+
+# ----------------------------------------------------------------------------
+# Ray gives the same results as the process pool.
+
+
+def test_ray_executor_matches_the_process_pool(quick_run, tmp_path):
+    pytest.importorskip("ray", reason="Ray not installed (optional extra: pip install .[cluster])")
+    out = tmp_path / "ray"
+    argv = ["bench", "--envs", "env_small_0", "env_large_0", "--targets", "0-1"]
+    argv += ["--controllers", "rmpflow", "--quiet", "--executor", "ray", "--workers", "2"]
+    assert main([*argv, "--out", str(out)]) == 0
+    ray_rows = {(r.env, r.trial): r for r in read_trials_csv(out / "trials.csv")}
+    pool_rows = {
+        (r.env, r.trial): r
+        for r in read_trials_csv(quick_run[0] / "trials.csv")
+        if r.controller == "rmpflow" and r.trial < 2
+    }
+    assert len(ray_rows) == len(pool_rows) == 4
+    for key, row in ray_rows.items():
+        a, b = row.as_row(), pool_rows[key].as_row()
+        a.pop("cpu_time"), b.pop("cpu_time")
+        assert a == b, key  # the same computation: bit-identical
+
+
+# ----------------------------------------------------------------------------
+# The trial's drive is the KinematicIntegrator's fixed-rate drive.
+
+
+def test_lean_loop_equals_the_simulator_with_the_kinematic_drive():
+    steps = 25
+    result = run_trial(_spec("rmpflow", 0), max_steps=steps)
+    scenario = load_scenario(ENV)
+    targets = targets_by_phase(scenario)[0]
+    builder = DiagramBuilder()
+    plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
+    q0 = np.asarray(scenario.q0)
+    _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, None, builder)
+    h = scenario.controller.control_period
+    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, h)
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    integrator.set_state(integrator.GetMyContextFromRoot(context), q0)
+    controller.GetInputPort(f"p_WT_{targets[0].arm}").FixValue(
+        controller.GetMyContextFromRoot(context), np.asarray(targets[0].p_WT)
+    )
+    simulator.AdvanceTo(steps * h)  # updates at 0, h, ..., (steps − 1) h
+    x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(context))
+    assert result.steps == steps
+    # The same arithmetic in the same order: equal to rounding of the state update.
+    np.testing.assert_allclose(result.q_final, x[:14], rtol=0, atol=1e-12)
+    assert np.max(np.abs(x[:14] - q0)) > 1e-3  # it moved
+
+
+def test_every_controller_builds_with_its_goal_port():
+    scenario = load_scenario(ENV)
+    targets = targets_by_phase(scenario)[0]
+    for name in CONTROLLERS:
+        _, diagram = build_controller(name, scenario, targets)
+        assert diagram.HasInputPort(f"p_WT_{targets[0].arm}"), name
+    with pytest.raises(ValueError, match="pf_basic_low"):
+        build_controller("pf_basic_lo", scenario, targets)
+
+
+# ----------------------------------------------------------------------------
+# The collision checker: its prefilter never hides a distance below its margin.
+
+
+def test_checker_is_exact_below_its_margin_and_a_lower_bound_above():
+    scenario = load_scenario(ENV)
+    scene = build_yumi_scene(scenario)
+    checker = SceneGraphCollisionChecker(scenario, scene)
+    plant = scene.plant
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    rng = np.random.default_rng(3)
+    q0 = np.asarray(scenario.q0)
+    # From far away to deep penetration: random joint offsets of growing size around q0.
+    qs = np.array([np.clip(q0 + rng.normal(0, s, 14), lo, hi) for s in np.linspace(0, 1.5, 200)])
+    d = checker.min_signed_distance(qs)
+    context = scene.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    sg_context = scene.scene_graph.GetMyContextFromRoot(context)
+    inspector = scene.scene_graph.model_inspector()
+    near = 0
+    for qi, di in zip(qs, d, strict=True):
+        plant.SetPositions(plant_context, qi)
+        query = scene.scene_graph.get_query_output_port().Eval(sg_context)
+        pairs = [
+            p.distance
+            for p in query.ComputeSignedDistancePairwiseClosestPoints(1.0)
+            if inspector.GetName(p.id_A).startswith(OBSTACLE_PREFIX)
+            != inspector.GetName(p.id_B).startswith(OBSTACLE_PREFIX)
+        ]
+        truth = min(pairs)
+        if truth < PREFILTER_MARGIN:
+            near += 1
+            assert di == pytest.approx(truth, abs=1e-12)
+        else:
+            assert PREFILTER_MARGIN <= di <= truth + 1e-12
+    # The sample covers contact and collision (counts of this seed: see the message).
+    assert near >= 20 and np.sum(d < 0) >= 10, (near, int(np.sum(d < 0)))
+
+
+# ----------------------------------------------------------------------------
+# The store and bad input.
+
+
+def _protocol():
+    from rmp_drake.apps.bench import protocol
+
+    return protocol()
+
+
+def test_store_refuses_another_protocol_and_a_changed_scene(tmp_path):
+    ResultsStore(tmp_path, _protocol())
+    with pytest.raises(StoreError, match="converged_tcp_speed"):
+        ResultsStore(tmp_path, {**_protocol(), "converged_tcp_speed_m_per_s": 1.0})
+    row = run_trial(_spec("pf_nonlinear_high", 0), max_steps=3)
+    store = ResultsStore(tmp_path, _protocol())
+    store.append(row)
+    assert read_trials_csv(tmp_path / "trials.csv") == [row]
+    reopened = ResultsStore(tmp_path, _protocol())
+    assert list(reopened.rows.values()) == [row]
+    with pytest.raises(StoreError, match="another version of its scenario"):
+        reopened.check_scenes({row.env: "0" * 16})
+    header = (tmp_path / "trials.csv").read_text().splitlines()[0]
+    assert header == ",".join(RESULT_FIELDS)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--controllers", "pf_fancy"], "unknown controller 'pf_fancy'; valid: rmpflow"),
+        (["--envs", "env_medium_0"], "valid names: env_large_0"),
+        (["--envs", "generated:x"], "generated:SEED"),
+        (["--targets", "3-1"], "--targets '3-1'"),
+        (["--envs", "env_small_0", "--targets", "25"], "env_small_0 has 20 targets"),
+        (["--quick", "--controllers", "rmpflow"], "--quick selects"),
+        (["--workers", "0"], "--workers 0"),
+        (["--ray-address", "auto"], "--ray-address needs --executor ray"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "never"
+    assert main(["bench", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
