@@ -19,7 +19,9 @@ and classifies each trial that did not reach its target (first rule that applies
 
 1. ``kinematic``: ``ik_free`` fails: no local solution from ``q0`` exists even without
    obstacles (the certificate ``q_ik`` lies in another IK branch);
-2. ``oscillation``: the trial timed out without converging;
+2. ``oscillation``: the trial timed out without converging, moving (> 0.05 rad of
+   C-space path in its last second) without coming closer (< 2 mm); otherwise
+   ``still approaching at the time-out``;
 3. ``obstacle local minimum``: it reaches without cylinders but not with them, and a
    control point ends within the collision radius of influence of a cylinder;
 4. ``joint limit``: a joint of the arm ends inside its limit barrier (0.2 rad);
@@ -49,6 +51,7 @@ from rmp_drake.apps.bench_trial import REACHED_DISTANCE, TrialSpec, run_trial, s
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams
 from rmp_drake.scenario import load_scenario, save_scenario, targets_by_phase
 from rmp_drake.yumi import (
+    arm_joint_names,
     arm_position_indices,
     build_yumi_scene,
     load_control_points,
@@ -127,12 +130,12 @@ def diagnose(folder: Path, work: Path) -> list[dict]:
         q0 = np.asarray(scenario.q0, dtype=float)
         p_WT = np.asarray(target.p_WT, dtype=float)
         ik = local_ik(scene, target.arm, p_WT, q0)
+        idx = arm_position_indices(scene.plant, target.arm)
         free_spec = TrialSpec(
             "rmpflow", free_path.stem, str(free_path), row.trial, scenario_hash(free_path)
         )
         free_row = run_trial(free_spec)
         q_final = np.asarray(row.q_final)
-        idx = arm_position_indices(scene.plant, target.arm)
         lo = scene.plant.GetPositionLowerLimits()[idx]
         hi = scene.plant.GetPositionUpperLimits()[idx]
         margins = np.minimum(q_final[idx] - lo, hi - q_final[idx])
@@ -145,16 +148,25 @@ def diagnose(folder: Path, work: Path) -> list[dict]:
             "final_distance": row.final_distance,
             "converged": row.converged,
             "ik_free": ik is not None,
+            # How far the scene's certificate is from q0 (the largest joint change, rad).
+            "q_ik_offset": float(np.max(np.abs(np.asarray(target.q_ik) - q0[idx]))),
             "free_reached": free_row.reached,
             "free_final_distance": free_row.final_distance,
             "joint_margin": float(margins.min()),
-            "joint": int(np.argmin(margins)),
+            "joint": arm_joint_names(target.arm)[int(np.argmin(margins))],
             "cylinder_clearance": _cylinder_clearance(scenario, scene, q_final),
             "weak_posture_reached": None,
         }
+        entry["last_second_path"] = entry["last_second_progress"] = None
         if not row.reached:
             spec = TrialSpec("rmpflow", row.env, str(path), row.trial, scenario_hash(path))
             entry["weak_posture_reached"] = run_trial(spec, params=weak).reached
+            if not row.converged:  # what the last second of the timed-out trial did
+                earlier = run_trial(
+                    spec, max_steps=row.steps - int(round(1.0 / row.control_period))
+                )
+                entry["last_second_path"] = row.path_length - earlier.path_length
+                entry["last_second_progress"] = earlier.final_distance - row.final_distance
         entry["class"] = classify(entry)
         out.append(entry)
         print(json.dumps(entry), flush=True)
@@ -168,7 +180,11 @@ def classify(e: dict) -> str:
     if not e["ik_free"]:
         return "kinematic"
     if not e["converged"]:
-        return "oscillation"
+        # Moving (> 0.05 rad of C-space path in the last second) without coming closer
+        # (< 2 mm): an oscillation; else still approaching when the time ran out.
+        if e["last_second_path"] > 0.05 and e["last_second_progress"] < 0.002:
+            return "oscillation"
+        return "still approaching at the time-out"
     if e["free_reached"] and e["cylinder_clearance"] < R_W:
         return "obstacle local minimum"
     if e["joint_margin"] < BARRIER:
@@ -197,9 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(entries, indent=1) + "\n")
     failed = [e for e in entries if not e["reached"]]
     print(f"{len(entries)} RMPflow trials, {len(failed)} not reached (> {REACHED_DISTANCE} m):")
-    for name in ("kinematic", "oscillation", "obstacle local minimum", "joint limit"):
-        print(f"  {name}: {sum(e['class'] == name for e in failed)}")
-    for name in ("posture pull", "other"):
+    for name in sorted({e["class"] for e in failed}):
         print(f"  {name}: {sum(e['class'] == name for e in failed)}")
     print(f"  local IK from q0 without obstacles solves {sum(e['ik_free'] for e in entries)}")
     print(f"  RMPflow without cylinders reaches {sum(e['free_reached'] for e in entries)}")

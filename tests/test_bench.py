@@ -270,6 +270,28 @@ def test_checker_is_exact_below_its_margin_and_a_lower_bound_above():
 
 
 # ----------------------------------------------------------------------------
+# Held-out scenes: generated:SEED[:TARGETS].
+
+
+def test_generated_envs_are_both_kinds_valid_and_read_back(tmp_path):
+    from rmp_drake.apps.bench import BenchPlan, plan_benchmark, resolve_envs, save_generated
+    from rmp_drake.scenario_check import check_scenario
+
+    envs, pending = resolve_envs(["generated:7:1"], tmp_path)
+    assert [e.name for e in envs] == ["gen7_small", "gen7_large"]
+    assert [len(e.scenario.obstacles) for e in envs] == [4, 2]
+    assert len(pending) == 2 and not (tmp_path / "scenarios").exists()  # nothing written yet
+    for env in envs:
+        assert check_scenario(env.scenario) == [], env.name
+        assert env.scenario.obstacles != load_scenario(ENV).obstacles
+    plan = BenchPlan(["rmpflow"], envs, plan_benchmark(["rmpflow"], envs, None), pending)
+    save_generated(plan)
+    again, pending = resolve_envs(["generated:7:1"], tmp_path)  # read back, not regenerated
+    assert pending == [] and [e.scenario for e in again] == [e.scenario for e in envs]
+    assert {t.scene_hash for t in plan.trials} == {scenario_hash(e.path) for e in again}
+
+
+# ----------------------------------------------------------------------------
 # The store and bad input.
 
 
