@@ -11,6 +11,11 @@ For every RMPflow trial of a ``rmp-drake bench`` output folder, this measures
   removed (table kept) reaches it (≤ 1 cm);
 - ``weak_posture_reached``: in the real scene, with the posture metric ``λ_C``
   divided by 100 (a diagnostic variant, not a tuning), it reaches it;
+- ``ik_free_inside_barrier``: the local IK with the arm's joint limits moved inward by
+  the joint-limit barrier's width (0.2 rad) still solves: whether the target needs a
+  joint inside the barrier;
+- for a trial that timed out: its last second (C-space path, progress), and whether
+  it converges / reaches at a 1 ms control period (``converged_at_1ms``);
 - at the trial's final state: the smallest joint-limit margin of the target arm and
   which joint, the smallest control-point sphere distance to a cylinder, and whether
   the trial converged or timed out with the TCP still moving.
@@ -24,13 +29,16 @@ and classifies each trial that did not reach its target (first rule that applies
    ``still approaching at the time-out``;
 3. ``obstacle local minimum``: it reaches without cylinders but not with them, and a
    control point ends within the collision radius of influence of a cylinder;
-4. ``joint limit``: a joint of the arm ends inside its limit barrier (0.2 rad);
+4. ``joint limit``: a joint of the arm ends inside its limit barrier (0.2 rad) and
+   the target needs that (``ik_free_inside_barrier`` fails) or RMPflow does not reach
+   it in free space either;
 5. ``posture pull``: it reaches with the weak posture;
 6. ``other``.
 
 Usage (from the repository root; heavy: ~2 s per trial, run it alone)::
 
     .venv/bin/python sims/bench_failures.py out/bench [--json out/bench/failures.json]
+        [--markdown table.md] [--from-json out/bench/failures.json]
 """
 
 from __future__ import annotations
@@ -66,8 +74,11 @@ R_W = YumiRmpParams().collision_r_w
 IK_TOL = 1e-3
 
 
-def local_ik(scene, arm: str, p_WT: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
-    """A local IK from ``q0`` for the arm's TCP at ``p_WT`` (no collision constraint)."""
+def local_ik(
+    scene, arm: str, p_WT: np.ndarray, q0: np.ndarray, shrink: float = 0.0
+) -> np.ndarray | None:
+    """A local IK from ``q0`` for the arm's TCP at ``p_WT`` (no collision constraint),
+    with the arm's joint limits moved inward by ``shrink`` (rad)."""
     plant = scene.plant
     context = scene.diagram.CreateDefaultContext()
     ik = InverseKinematics(plant, plant.GetMyMutableContextFromRoot(context))
@@ -76,9 +87,12 @@ def local_ik(scene, arm: str, p_WT: np.ndarray, q0: np.ndarray) -> np.ndarray | 
     frame = plant.GetFrameByName(tcp_frame_name(arm))
     ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p_WT - IK_TOL, p_WT + IK_TOL)
     free = arm_position_indices(plant, arm)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     for k in range(plant.num_positions()):
         if k not in free:
             prog.AddBoundingBoxConstraint(q0[k], q0[k], q[k])
+        elif shrink > 0:
+            prog.AddBoundingBoxConstraint(lo[k] + shrink, hi[k] - shrink, q[k])
     prog.AddQuadraticErrorCost(np.eye(len(q0)), q0, q)
     result = Solve(prog, q0)
     if not result.is_success():
@@ -157,7 +171,9 @@ def diagnose(folder: Path, work: Path) -> list[dict]:
             "cylinder_clearance": _cylinder_clearance(scenario, scene, q_final),
             "weak_posture_reached": None,
         }
+        entry["ik_free_inside_barrier"] = local_ik(scene, target.arm, p_WT, q0, BARRIER) is not None
         entry["last_second_path"] = entry["last_second_progress"] = None
+        entry["reached_at_1ms"] = entry["converged_at_1ms"] = None
         if not row.reached:
             spec = TrialSpec("rmpflow", row.env, str(path), row.trial, scenario_hash(path))
             entry["weak_posture_reached"] = run_trial(spec, params=weak).reached
@@ -167,6 +183,21 @@ def diagnose(folder: Path, work: Path) -> list[dict]:
                 )
                 entry["last_second_path"] = row.path_length - earlier.path_length
                 entry["last_second_progress"] = earlier.final_distance - row.final_distance
+                # The same trial at a 1 ms control period: is it the 4 ms discretization?
+                fine = dataclasses.replace(
+                    scenario,
+                    name=f"{scenario.name}_1ms",
+                    controller=dataclasses.replace(scenario.controller, control_period=0.001),
+                )
+                fine_path = work / f"{fine.name}.yaml"
+                if not fine_path.exists():
+                    save_scenario(fine, fine_path)
+                fine_spec = TrialSpec(
+                    "rmpflow", fine.name, str(fine_path), row.trial, scenario_hash(fine_path)
+                )
+                fine_row = run_trial(fine_spec)
+                entry["reached_at_1ms"] = fine_row.reached
+                entry["converged_at_1ms"] = fine_row.converged
         entry["class"] = classify(entry)
         out.append(entry)
         print(json.dumps(entry), flush=True)
@@ -187,11 +218,59 @@ def classify(e: dict) -> str:
         return "still approaching at the time-out"
     if e["free_reached"] and e["cylinder_clearance"] < R_W:
         return "obstacle local minimum"
-    if e["joint_margin"] < BARRIER:
+    if e["joint_margin"] < BARRIER and (not e["ik_free_inside_barrier"] or not e["free_reached"]):
         return "joint limit"
     if e["weak_posture_reached"]:
         return "posture pull"
     return "other"
+
+
+def markdown_table(entries: list[dict]) -> str:
+    """The unreached trials as a Markdown table, grouped by class."""
+
+    def mm(x) -> str:
+        return "–" if x is None else f"{1000 * x:.0f}"
+
+    lines = [
+        "| class | scene | trial | arm | final (mm) | converged | IK from q0 | IK inside barrier "
+        "| q_ik offset (rad) | no cylinders (mm) | joint margin (rad) | cylinder clearance (mm) "
+        "| weak posture | last 1 s: path (rad), progress (mm) | at 1 ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    order = {c: k for k, c in enumerate(CLASSES)}
+    failed = sorted(
+        (e for e in entries if not e["reached"]),
+        key=lambda e: (order.get(e["class"], 99), e["env"], e["trial"]),
+    )
+    for e in failed:
+        last = "–"
+        if e["last_second_path"] is not None:
+            last = f"{e['last_second_path']:.3f}, {mm(e['last_second_progress'])}"
+        fine = "–"
+        if e.get("reached_at_1ms") is not None:
+            fine = "converged" if e["converged_at_1ms"] else "timed out"
+            fine += ", reached" if e["reached_at_1ms"] else ", not reached"
+        lines.append(
+            f"| {e['class']} | {e['env']} | {e['trial']} | {e['arm']} | {mm(e['final_distance'])} "
+            f"| {'yes' if e['converged'] else 'no'} | {'yes' if e['ik_free'] else 'no'} "
+            f"| {'yes' if e['ik_free_inside_barrier'] else 'no'} | {e['q_ik_offset']:.2f} "
+            f"| {'reached' if e['free_reached'] else 'no'} ({mm(e['free_final_distance'])}) "
+            f"| {e['joint_margin']:.3f} {e['joint']} | {mm(e['cylinder_clearance'])} "
+            f"| {'reached' if e['weak_posture_reached'] else 'no'} | {last} | {fine} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+#: The classes, in rule order.
+CLASSES = (
+    "kinematic",
+    "oscillation",
+    "still approaching at the time-out",
+    "obstacle local minimum",
+    "joint limit",
+    "posture pull",
+    "other",
+)
 
 
 def _scenario_path(folder: Path, env: str) -> Path:
@@ -207,10 +286,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="a rmp-drake bench output folder")
     parser.add_argument("--json", type=Path, help="write the diagnoses here")
+    parser.add_argument(
+        "--from-json", type=Path, help="read the diagnoses from here instead of computing them"
+    )
+    parser.add_argument("--markdown", type=Path, help="write the table of unreached trials")
     args = parser.parse_args(argv)
-    entries = diagnose(args.folder, args.folder / "diagnostics")
+    if args.from_json:
+        entries = json.loads(args.from_json.read_text())
+    else:
+        entries = diagnose(args.folder, args.folder / "diagnostics")
     if args.json:
         args.json.write_text(json.dumps(entries, indent=1) + "\n")
+    if args.markdown:
+        args.markdown.write_text(markdown_table(entries))
     failed = [e for e in entries if not e["reached"]]
     print(f"{len(entries)} RMPflow trials, {len(failed)} not reached (> {REACHED_DISTANCE} m):")
     for name in sorted({e["class"] for e in failed}):

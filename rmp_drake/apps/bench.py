@@ -308,9 +308,9 @@ def _run_process_pool(
             for future in done:
                 on_result(future.result())
     except BaseException:
+        # Ctrl-C (also delivered to the workers) or a failed trial: drop the queue; what
+        # finished is in the store already.
         pool.shutdown(wait=False, cancel_futures=True)
-        for process in list(getattr(pool, "_processes", {}).values()):
-            process.terminate()  # our own workers: stop them mid-trial on Ctrl-C
         raise
     pool.shutdown()
 
