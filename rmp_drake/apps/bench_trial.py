@@ -5,9 +5,11 @@ controller (``controller.control_period`` of the scenario, 4 ms by default): ``q
 evaluated at each control step, held for the period, and integrated exactly,
 ``q⁺ = q + h v + ½h²q̈``, ``v⁺ = v + h q̈`` — the update of
 :class:`~rmp_drake.drake.drive.KinematicIntegrator`, run as a lean loop (the controller
-Diagram's ``desired_acceleration`` evaluated with its ``state`` input fixed) rather than
-through a ``Simulator``, which would add its event machinery to every step for the
-same states (``tests/test_bench.py`` checks that both give the same trajectory).
+Diagram's ``desired_acceleration`` evaluated with its ``state`` input fixed). It gives
+the states of a ``Simulator`` over ``add_kinematic_drive`` (``tests/test_bench.py``) at
+about its cost per step (``sims/bench_drive.py``), and stops exactly at convergence,
+keeps every step's state for the batched collision check, and turns a controller's
+non-finite output into a diverged trial.
 
 It ends at convergence (:data:`CONVERGENCE_WINDOW`, :data:`CONVERGED_TCP_SPEED`,
 :data:`CONVERGED_PROGRESS`), on divergence, or at the scenario's ``duration`` (5 s).
