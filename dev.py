@@ -5,8 +5,9 @@
     python3 dev.py test [ARGS...]   # set up, then run `pytest ARGS...`
 
 The environment is ``.venv`` beside this file, with the package installed editable with
-its ``test``, ``sims`` and ``dev`` extras. It is (re)installed only when ``pyproject.toml``
-changed since the last install, so a second run reuses it.
+its ``test``, ``sims``, ``dev`` and ``cluster`` (Ray, for the benchmark's Ray executor
+test) extras. It is (re)installed only when ``pyproject.toml`` changed since the last
+install, so a second run reuses it.
 """
 
 from __future__ import annotations
@@ -31,10 +32,10 @@ def ensure_environment() -> None:
     digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
     if STAMP.exists() and STAMP.read_text() == digest:
         return
-    print("dev.py: installing rmp_drake with its test, sims and dev extras", flush=True)
+    print("dev.py: installing rmp_drake with its test, sims, dev and cluster extras", flush=True)
     pip = [str(PYTHON), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
     subprocess.check_call([*pip, "--upgrade", "pip"])
-    subprocess.check_call([*pip, "-e", f"{ROOT}[test,sims,dev]"])
+    subprocess.check_call([*pip, "-e", f"{ROOT}[test,sims,dev,cluster]"])
     STAMP.write_text(digest)
 
 
