@@ -104,6 +104,10 @@ def test_quick_summary_is_recomputed_from_the_csv(quick_run):
         assert stats["trials"] == len(mine)
         assert stats["reached"] == sum(r["reached"] == "true" for r in mine)
         assert stats["collisions"] == len(colliding)
+        smallest = min(float(r["min_distance"]) for r in mine)
+        assert stats["min_distance"] == smallest
+        # At or above the checker's exact range the distance is its lower bound, marked.
+        assert stats["min_distance_is_bound"] == (smallest >= PREFILTER_MARGIN)
         row = f"| {stats['label']} | {len(mine)} | {stats['time_to_goal']['mean']:.2f} ± "
         assert row in markdown
 

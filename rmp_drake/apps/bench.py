@@ -15,6 +15,7 @@ use, read back afterwards; 10 targets each by default).
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -423,7 +424,7 @@ def run_benchmark(
             bar.close()
     wall = time.perf_counter() - start
     rows = [store.rows[t.key] for t in plan.trials]
-    summary = summarize(rows, plan.controllers)
+    summary = summarize(rows, plan.controllers, getattr(CHECKER, "EXACT_BELOW", math.inf))
     info = {
         "command": command or "(python API)",
         "trials": len(rows),

@@ -109,6 +109,10 @@ class SceneGraphCollisionChecker:
             point (the prefilter would not cover it).
     """
 
+    #: ``exact_below`` of the default construction (what the benchmark builds); a checker
+    #: class without this attribute is taken as exact everywhere.
+    EXACT_BELOW = PREFILTER_MARGIN
+
     def __init__(
         self, scenario: Scenario, scene: YumiScene | None = None, margin: float = PREFILTER_MARGIN
     ) -> None:

@@ -183,7 +183,9 @@ def _mean_std(values: list[float]) -> dict:
     return {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
 
 
-def summarize(rows: list[TrialResult], controllers: list[str]) -> dict:
+def summarize(
+    rows: list[TrialResult], controllers: list[str], exact_below: float = math.inf
+) -> dict:
     """The Fig. 4 measures per controller (experiment protocol, docs/benchmark.md).
 
     Mean and (population) standard deviation over the controller's trials of time to
@@ -196,6 +198,8 @@ def summarize(rows: list[TrialResult], controllers: list[str]) -> dict:
     Args:
         rows: The trials.
         controllers: The controllers to summarize, in output order.
+        exact_below: The collision checker's ``exact_below``: a smallest distance at or
+            above it is a lower bound (``min_distance_is_bound``).
     """
     out = {}
     for name in controllers:
@@ -214,6 +218,7 @@ def summarize(rows: list[TrialResult], controllers: list[str]) -> dict:
             "diverged": sum(r.diverged for r in mine),
             "collisions": len(colliding),
             "min_distance": min((r.min_distance for r in mine), default=math.nan),
+            "min_distance_is_bound": min((r.min_distance for r in mine), default=0) >= exact_below,
         }
     return out
 
@@ -232,7 +237,7 @@ def summary_markdown(summary: dict, title: str = "Benchmark summary") -> str:
         "",
         "| controller | trials | time to goal (s) | path length (rad) | goal distance (m) "
         "| collision intensity | collision failure | reached (≤ 1 cm) | converged | diverged "
-        "| min distance (mm) |",
+        "| min distance (mm; ≥: a lower bound) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary.values():
@@ -241,7 +246,8 @@ def summary_markdown(summary: dict, title: str = "Benchmark summary") -> str:
             f"| {_fmt(s['path_length'], 2)} | {_fmt(s['goal_distance'], 3)} "
             f"| {_fmt(s['collision_intensity'], 3)} (n = {s['collision_intensity']['n']}) "
             f"| {_fmt(s['collision_failure'], 3)} | {s['reached']} | {s['converged']} "
-            f"| {s['diverged']} | {1000 * s['min_distance']:.1f} |"
+            f"| {s['diverged']} | {'≥ ' if s.get('min_distance_is_bound') else ''}"
+            f"{1000 * s['min_distance']:.1f} |"
         )
     return "\n".join(lines) + "\n"
 
