@@ -192,7 +192,14 @@ def test_ray_executor_matches_the_process_pool(quick_run, tmp_path):
     for key, row in ray_rows.items():
         a, b = row.as_row(), pool_rows[key].as_row()
         a.pop("cpu_time"), b.pop("cpu_time")
-        assert a == b, key  # the same computation: bit-identical
+        # The same computation; between processes numpy's vectorized reductions may round
+        # the last bit differently (memory alignment), so floats agree to rounding (seen:
+        # 1e-15 relative after 1250 steps) and every discrete outcome exactly.
+        for name in a:
+            if isinstance(a[name], float) or name == "q_final":
+                np.testing.assert_allclose(a[name], b[name], rtol=1e-9, atol=1e-12, err_msg=name)
+            else:
+                assert a[name] == b[name], (key, name)
 
 
 # ----------------------------------------------------------------------------
