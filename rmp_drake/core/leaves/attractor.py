@@ -1,8 +1,7 @@
 """Attractor RMPs on target spaces ``x = y − y_goal`` (goal at the origin), docs/math.md §5.3.
 
-Two leaf kinds, both vectorized over ``K`` instances of an ``m``-dimensional space:
-
-- :class:`AttractorRmp`: the GDS attractor of Appendix D.4. Target form (eq. 21)
+:class:`AttractorRmp`, vectorized over ``K`` instances of an ``m``-dimensional space, is
+the GDS attractor of Appendix D.4. Target form (eq. 21)
 
       ẍ_d = −γ_p ∇Φ̃(x) − γ_d ẋ − M(x)⁻¹ ξ_M(x, ẋ),
 
@@ -12,11 +11,9 @@ Two leaf kinds, both vectorized over ``K`` instances of an ``m``-dimensional spa
 
       f = −γ_p M ∇Φ̃ − γ_d M ẋ − ξ_M,      metric M      (velocity-free: Ξ = 0).
 
-- :class:`OriginalAttractorRmp`: the original RMP attractor (eq. 23),
-  ``ẍ_d = −γ_p θ_η(x) − γ_d ẋ`` with the soft normalization θ of eq. (22) and *no*
-  curvature term, with the operational-space baselines' metrics (docs/math.md §6): constant
-  ``w_u I`` (PF-basic, then it *is* a GDS) or ``w(x) I`` (PF-nonlinear, curvature
-  ignored: not a GDS).
+The original RMP attractor of eq. (23), without curvature term, for the baselines, is
+:class:`~rmp_drake.core.leaves.attractor_original.OriginalAttractorRmp` (importable from
+here too); the helpers both share are in :mod:`rmp_drake.core.leaves.radial`.
 
 Both metrics are radial, written as ``M = a(ρ) I + b(ρ) x xᵀ`` with ``ρ = ‖x‖²``; every
 coefficient is an analytic function of ρ, so nothing divides by ``‖x‖`` and the leaves
@@ -37,70 +34,36 @@ Householder form of docs/math.md §5.3 is right (tests check it against the gene
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
-from rmp_drake.core.rmp import Rmp, check_finite
+from rmp_drake.core.leaves.attractor_original import ORIGINAL_METRICS, OriginalAttractorRmp
+from rmp_drake.core.leaves.base import GdsSpec
+from rmp_drake.core.leaves.radial import (
+    _GAUSS_CUT,
+    _SERIES_BELOW,
+    _BatchedParameters,
+    _eye,
+    _log_cosh,
+    _radial_quadrature,
+    _RadialLeaf,
+    _single_instance,
+    _tanh_ratio,
+    _tanh_ratio_series,
+    _weight,
+)
+from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`AttractorRmp`: eq. (26) and eq. (27).
 METRICS = ("stretch", "uniform")
-#: Metric names of :class:`OriginalAttractorRmp`: PF-basic ``w_u I`` and PF-nonlinear ``w(x) I``.
-ORIGINAL_METRICS = ("constant", "uniform")
 
-# Taylor coefficients of tanh(z)/z = Σ_n c_n z^{2n} (from the Bernoulli numbers,
-# c_n = 2^{2n+2}(2^{2n+2} − 1) B_{2n+2} / (2n+2)!), used for u = z² below _SERIES_BELOW.
-_TANH_RATIO_SERIES = (
-    1.0,
-    -1.0 / 3.0,
-    2.0 / 15.0,
-    -17.0 / 315.0,
-    62.0 / 2835.0,
-    -1382.0 / 155925.0,
-    21844.0 / 6081075.0,
-)
-# Below u = 0.01 the 7-term series is exact to ~1e-17 (next term ≤ 1.5e-3·u⁷); above it
-# tanh(z)/z has no cancellation.
-_SERIES_BELOW = 1e-2
-
-# Gauss–Legendre rule for the radial potentials: 20 nodes per panel, panels no wider
-# than the smallest length scale (σ, σ_α, 2/η) of the integrand. The integrands are
-# analytic with singularities ≥ π/(2η) off the real axis, so each panel's error is far
-# below double precision; the total is accurate to rounding (~1e-15 · Φ, tested).
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(20)
-# Gaussian factors exp(−r²/2σ²) are below e^{-45} ≈ 3e-20 beyond r = √90 σ, and
-# e^{-2ηr} terms below e^{-50} beyond r = 25/η: the integrals' tails are cut there.
-_GAUSS_CUT = np.sqrt(90.0)
-_EXP_CUT = 25.0
-
-
-def _tanh_ratio(u: np.ndarray) -> np.ndarray:
-    """``T(u) = tanh(√u)/√u``, analytic in ``u`` (even in ``√u``), ``T(0) = 1``.
-
-    Complex-safe (branches on ``Re u``), so it serves the complex-step metric functions
-    of :meth:`AttractorRmp.gds`. ``tanh(η‖x‖)/‖x‖ = η T(η²‖x‖²)``.
-    """
-    u = np.asarray(u)
-    small = np.real(u) < _SERIES_BELOW
-    # Each branch is evaluated only if some entry takes it (the result is the same).
-    any_small = bool(small.any())
-    if any_small and bool(small.all()):
-        return _tanh_ratio_series(u)
-    z = np.sqrt(np.where(small, 1.0, u) if any_small else u)
-    ratio = np.tanh(z) / z
-    return np.where(small, _tanh_ratio_series(u), ratio) if any_small else ratio
-
-
-def _tanh_ratio_series(u: np.ndarray) -> np.ndarray:
-    """The Taylor series of :func:`_tanh_ratio` by Horner's rule (for ``u < 0.01``)."""
-    # Starting from the leading coefficient is the same arithmetic as starting from
-    # 0·u + c (a zero array), without allocating it.
-    coefficients = _TANH_RATIO_SERIES[::-1]
-    series = coefficients[0]
-    for c in coefficients[1:]:
-        series = series * u + c
-    return series
+__all__ = [
+    "METRICS",
+    "ORIGINAL_METRICS",
+    "SCALAR_MAX_INSTANCES",
+    "AttractorRmp",
+    "OriginalAttractorRmp",
+]
 
 
 #: :class:`AttractorRmp` evaluates up to this many instances per instance in float
@@ -172,154 +135,6 @@ def _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e):
     )
     cv = -(c["damping"] * a) - (2.0 * da) * pv
     return a, b, cx, cv
-
-
-_EYES: dict[int, np.ndarray] = {}
-
-
-def _eye(m: int) -> np.ndarray:
-    """``I_m`` as a read-only ``(1, m, m)`` array, cached per ``m``."""
-    eye = _EYES.get(m)
-    if eye is None:
-        eye = _EYES[m] = np.eye(m)[None, :, :]
-        eye.flags.writeable = False
-    return eye
-
-
-def _log_cosh(z: np.ndarray) -> np.ndarray:
-    """``log cosh z`` for real ``z ≥ 0``, accurate to rounding relative for all ``z``."""
-    z = np.asarray(z, dtype=float)
-    small = z < 1.0
-    t = np.tanh(np.where(small, z, 0.0))
-    large = np.where(small, 1.0, z)
-    return np.where(
-        small, -0.5 * np.log1p(-t * t), large + np.log1p(np.exp(-2.0 * large)) - np.log(2.0)
-    )
-
-
-def _radial_quadrature(
-    integrand: Callable[[np.ndarray], np.ndarray], upper: np.ndarray, panels: np.ndarray
-) -> np.ndarray:
-    """``∫₀^upper integrand(r) dr`` per instance by composite Gauss–Legendre.
-
-    Instance ``k`` uses ``panels[k]`` equal panels on ``[0, upper[k]]`` and the panel
-    sums are accumulated in a fixed order, so an instance's result does not depend on
-    the other instances (vectorized evaluation equals single evaluation bit for bit).
-
-    Args:
-        integrand: Maps radii of shape ``(K, N)`` to values of shape ``(K, N)``.
-        upper: Upper limits, shape ``(K,)``, ``≥ 0``.
-        panels: Number of panels per instance, shape ``(K,)``, ``≥ 1``.
-
-    Returns:
-        The integrals, shape ``(K,)``.
-    """
-    K = upper.shape[0]
-    panels = np.broadcast_to(np.asarray(panels, dtype=int), (K,))
-    width = upper / panels  # (K,)
-    P = int(np.max(panels))
-    left = width[:, None] * np.arange(P)[None, :]  # (K, P)
-    nodes = left[:, :, None] + 0.5 * width[:, None, None] * (1.0 + _GL_NODES)  # (K, P, n)
-    values = integrand(nodes.reshape(K, -1)).reshape(nodes.shape)
-    panel_sums = np.sum(values * _GL_WEIGHTS, axis=2)  # (K, P)
-    total = np.zeros(K)
-    for j in range(P):  # over panels (not instances): a fixed summation order
-        total = total + np.where(j < panels, panel_sums[:, j], 0.0)
-    return 0.5 * width * total
-
-
-class _BatchedParameters:
-    """Validates leaf parameters (scalars or ``(K,)`` arrays) and broadcasts them."""
-
-    def __init__(self, owner: str, values: dict[str, float | np.ndarray]) -> None:
-        self.owner = owner
-        self.values: dict[str, np.ndarray] = {}
-        batch: int | None = None
-        batch_name = ""
-        for name, value in values.items():
-            array = np.asarray(value, dtype=float)
-            if array.ndim > 1:
-                raise ValueError(
-                    f"{owner}: {name} must be a scalar or a (K,) array; got shape {array.shape}"
-                )
-            if not np.all(np.isfinite(array)):
-                raise ValueError(f"{owner}: {name} must be finite; got {array}")
-            if array.ndim == 1:
-                if batch is not None and array.shape[0] != batch:
-                    raise ValueError(
-                        f"{owner}: {name} has {array.shape[0]} instances but {batch_name} "
-                        f"has {batch}"
-                    )
-                if array.shape[0] == 0:
-                    raise ValueError(f"{owner}: {name} must not be empty")
-                batch, batch_name = array.shape[0], name
-            self.values[name] = array
-        self.batch_size = batch
-
-    def require(self, name: str, ok: np.ndarray, condition: str) -> None:
-        """Raises ``ValueError`` naming ``name`` unless ``ok`` holds for every instance."""
-        if not np.all(ok):
-            raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[name]}")
-
-    def broadcast(self) -> dict[str, np.ndarray]:
-        """The parameters shaped to broadcast against ``(K, m)`` states: ``(K, 1)`` or ``()``.
-
-        Built once and cached (the parameters do not change after construction).
-        """
-        cached = self.__dict__.get("_broadcast")
-        if cached is None:
-            cached = {n: v[:, None] if v.ndim else v for n, v in self.values.items()}
-            self._broadcast = cached
-        return cached
-
-    def instance(self, k: int) -> dict[str, float]:
-        """The parameters of instance ``k`` as floats."""
-        if self.batch_size is not None and not 0 <= k < self.batch_size:
-            raise ValueError(f"{self.owner}: instance {k} out of range [0, {self.batch_size})")
-        return {n: float(v if v.ndim == 0 else v[k]) for n, v in self.values.items()}
-
-
-def _weight(rho: np.ndarray, p: dict[str, float]) -> np.ndarray:
-    """``w = (w_u − w_l)β + w_l`` with ``β = exp(−ρ/2σ²)`` (eq. 26's weight); complex-safe."""
-    return (p["w_u"] - p["w_l"]) * np.exp(-rho / (2.0 * p["sigma"] ** 2)) + p["w_l"]
-
-
-class _RadialLeaf(LeafRmp):
-    """Shared state handling of the attractor leaves: ``(K, dim)`` states, parameters."""
-
-    _params: _BatchedParameters
-
-    def _init_common(self, dim: int, metric: str, valid_metrics: tuple[str, ...]) -> None:
-        name = type(self).__name__
-        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-            raise ValueError(f"{name}: dim must be a positive integer; got {dim!r}")
-        if metric not in valid_metrics:
-            raise ValueError(
-                f"{name}: unknown metric {metric!r}; valid: {', '.join(valid_metrics)}"
-            )
-        self.dim = int(dim)
-        self.metric_name = metric
-        self.batch_size = self._params.batch_size
-
-    def _check_state(
-        self, x: np.ndarray, xd: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]]:
-        """Validates ``(K, dim)`` finite states; returns ``(x, xd, parameters)``.
-
-        The parameters are shaped ``(K, 1)`` (per-instance) or ``()`` (shared).
-        """
-        name = type(self).__name__
-        x = check_finite(f"{name}: x", x)
-        if x.ndim != 2 or x.shape[1] != self.dim:
-            raise ValueError(f"{name}: x must have shape (K, {self.dim}); got {x.shape}")
-        K = x.shape[0]
-        if self.batch_size is not None and K != self.batch_size:
-            raise ValueError(f"{name}: x has {K} instances, the parameters {self.batch_size}")
-        if xd is not None:
-            xd = check_finite(f"{name}: xd", xd)
-            if xd.shape != x.shape:
-                raise ValueError(f"{name}: xd must have shape {x.shape}; got {xd.shape}")
-        return x, xd, self._params.broadcast()
 
 
 class AttractorRmp(_RadialLeaf):
@@ -712,201 +527,3 @@ class AttractorRmp(_RadialLeaf):
             return float(single.potential(np.asarray(x, dtype=float)[None, :])[0])
 
         return GdsSpec(G=G, B=B, Phi=Phi, grad_Phi=grad_Phi)
-
-
-def _single_instance(leaf: _RadialLeaf, params: dict[str, np.ndarray]) -> _RadialLeaf:
-    """A copy of ``leaf`` restricted to one instance's (scalar) parameters."""
-    clone = object.__new__(type(leaf))
-    clone.__dict__.update(leaf.__dict__)
-    clone._params = _BatchedParameters(leaf._params.owner, params)
-    clone.batch_size = None
-    return clone
-
-
-class OriginalAttractorRmp(_RadialLeaf):
-    """The original RMP attractor (eq. 23), without curvature term, for the baselines.
-
-    Target form ``ẍ_d = −γ_p θ_η(x) − γ_d ẋ`` with the soft normalization (eq. 22)
-    ``θ_η(v) = v/h_η(‖v‖)``, ``h_η(ζ) = ζ + (1/η) log(1 + e^{−2ηζ})`` (called α in
-    the paper); natural form ``[M ẍ_d, M]`` with
-
-    - ``metric="constant"``: ``M = w_u I`` (PF-basic, docs/math.md §6). Constant, so no
-      curvature exists: this *is* the GDS ``(M, M, γ_d M, Φ)``, ``∇Φ = γ_p w_u θ_η``.
-    - ``metric="uniform"``: ``M = w(x) I`` (PF-nonlinear), curvature ignored. This is
-      *not* a GDS (stability is not guaranteed; Appendix D.4 "Revisiting the
-      attractor"): :meth:`gds` raises, :meth:`corrected_gds` gives the GDS it would be
-      with the curvature term ``−M⁻¹ξ_M`` added back.
-
-    Args:
-        dim: Task-space dimension ``m``.
-        gain: ``γ_p ≥ 0`` (acceleration units).
-        damping: ``γ_d ≥ 0`` (1/s). Linearization at the goal:
-            ``ẍ = −(γ_p η/log 2) x − γ_d ẋ``.
-        eta: Soft-normalization sharpness ``η > 0`` (α of eq. 22), 1/length.
-        metric: ``"constant"`` or ``"uniform"``.
-        w_u: Weight at the goal (and the constant metric's weight), ``> 0``.
-        w_l: Weight far from the goal (uniform metric), ``0 ≤ w_l ≤ w_u``.
-        sigma: Length scale ``σ > 0`` of ``β`` (uniform metric).
-    """
-
-    def __init__(
-        self,
-        dim: int = 3,
-        *,
-        gain: float | np.ndarray = 1.0,
-        damping: float | np.ndarray = 2.0,
-        eta: float | np.ndarray = 1.0,
-        metric: str = "constant",
-        w_u: float | np.ndarray = 10.0,
-        w_l: float | np.ndarray = 1.0,
-        sigma: float | np.ndarray = 1.0,
-    ) -> None:
-        name = type(self).__name__
-        self._params = _BatchedParameters(
-            name, dict(gain=gain, damping=damping, eta=eta, w_u=w_u, w_l=w_l, sigma=sigma)
-        )
-        v = self._params.values
-        self._params.require("gain", v["gain"] >= 0, "≥ 0")
-        self._params.require("damping", v["damping"] >= 0, "≥ 0")
-        self._params.require("eta", v["eta"] > 0, "> 0")
-        self._params.require("w_u", v["w_u"] > 0, "> 0")
-        self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
-        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ w_u")
-        self._params.require("sigma", v["sigma"] > 0, "> 0")
-        self._init_common(dim, metric, ORIGINAL_METRICS)
-
-    def _weight(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> np.ndarray:
-        if self.metric_name == "constant":
-            return p["w_u"] + 0.0 * rho
-        return _weight(rho, p)
-
-    @staticmethod
-    def _soft_normalizer(r: np.ndarray, eta: np.ndarray) -> np.ndarray:
-        """``1/h_η(r)`` (eq. 22), finite at ``r = 0`` (``h_η(0) = log 2/η``)."""
-        return 1.0 / (r + np.log1p(np.exp(-2.0 * eta * r)) / eta)
-
-    def soft_normalization(self, x: np.ndarray) -> np.ndarray:
-        """``θ_η(x) = x/h_η(‖x‖)`` (eq. 22), shape ``(K, dim)``.
-
-        Args:
-            x: Offsets from the goals, shape ``(K, dim)``.
-        """
-        x, _, p = self._check_state(x)
-        r = np.sqrt(np.sum(x * x, axis=1, keepdims=True))
-        return self._soft_normalizer(r, p["eta"]) * x
-
-    def metric(self, x: np.ndarray) -> np.ndarray:
-        """The metrics ``w_u I`` or ``w(x) I``, shape ``(K, dim, dim)``.
-
-        Args:
-            x: Offsets from the goals, shape ``(K, dim)``.
-        """
-        x, _, p = self._check_state(x)
-        w = self._weight(np.sum(x * x, axis=1, keepdims=True), p)
-        return w[:, :, None] * np.eye(self.dim)[None, :, :]
-
-    def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
-        """Natural-form RMPs ``[M(−γ_p θ_η(x) − γ_d ẋ), M]`` (eq. 23, no curvature).
-
-        Args:
-            x: Offsets from the goals, shape ``(K, dim)``.
-            xd: Velocities, shape ``(K, dim)``.
-
-        Raises:
-            ValueError: on non-finite input or wrong shapes.
-        """
-        x, xd, p = self._check_state(x, xd)
-        rho = np.sum(x * x, axis=1, keepdims=True)
-        w = self._weight(rho, p)
-        theta = self._soft_normalizer(np.sqrt(rho), p["eta"]) * x  # eq. (22)
-        f = w * (-p["gain"] * theta - p["damping"] * xd)  # eq. (23) times M = wI
-        return Rmp(f, w[:, :, None] * np.eye(self.dim)[None, :, :])
-
-    def potential(self, x: np.ndarray) -> np.ndarray:
-        """``Φ`` with ``∇Φ = γ_p w θ_η`` and ``Φ(0) = 0`` (radial), shape ``(K,)``.
-
-        For the uniform metric this is the potential of :meth:`corrected_gds`.
-        ``ζ/h_η(ζ) = 1 − O(e^{−2ηζ}/ηζ)``: it is integrated by composite Gauss–Legendre
-        up to ``ζ = 25/η`` and as exactly 1 beyond; the Gaussian part (decaying like
-        ``β``) by Gauss–Legendre up to ``√90 σ``.
-
-        Args:
-            x: Offsets from the goals, shape ``(K, dim)``.
-        """
-        x, _, p = self._check_state(x)
-        r = np.sqrt(np.sum(x * x, axis=1))
-        p1 = {n: np.broadcast_to(v, r.shape + (1,))[:, 0] for n, v in p.items()}
-        eta = p1["eta"]
-        cut_e = _EXP_CUT / eta
-        panels_e = np.full(r.shape, int(np.ceil(_EXP_CUT / 2.0)))  # panels of width ≤ 2/η
-
-        def ratio(rr: np.ndarray) -> np.ndarray:  # ζ/h_η(ζ)
-            return rr * self._soft_normalizer(rr, p["eta"])
-
-        # Beyond cut_e, ζ/h_η(ζ) = 1 to rounding: integrate up to it, add the linear rest.
-        tail = _radial_quadrature(ratio, np.minimum(r, cut_e), panels_e) + np.maximum(
-            r - cut_e, 0.0
-        )
-        if self.metric_name == "constant":
-            return p1["gain"] * p1["w_u"] * tail
-        cut_g = _GAUSS_CUT * p1["sigma"]
-        panels_g = np.ceil(cut_g / np.minimum(p1["sigma"], 2.0 / eta)).astype(int)
-
-        def gaussian_part(rr: np.ndarray) -> np.ndarray:
-            beta = np.exp(-(rr**2) / (2.0 * p["sigma"] ** 2))
-            return (p["w_u"] - p["w_l"]) * beta * ratio(rr)
-
-        quad = _radial_quadrature(gaussian_part, np.minimum(r, cut_g), panels_g)
-        return p1["gain"] * (p1["w_l"] * tail + quad)
-
-    def _gds_functions(self, k: int) -> GdsSpec:
-        p = self._params.instance(k)
-        m, constant = self.dim, self.metric_name == "constant"
-
-        def G(x, xd):
-            if constant:
-                return p["w_u"] * np.eye(m)
-            return _weight(np.sum(x * x), p) * np.eye(m)
-
-        def B(x, xd):
-            return p["damping"] * G(x, xd)
-
-        def grad_Phi(x):
-            x = np.asarray(x, dtype=float)
-            r = np.sqrt(np.sum(x * x))
-            return p["gain"] * np.real(G(x, None)) @ (self._soft_normalizer(r, p["eta"]) * x)
-
-        single = _single_instance(self, {n: np.asarray(v) for n, v in p.items()})
-
-        def Phi(x):
-            return float(single.potential(np.asarray(x, dtype=float)[None, :])[0])
-
-        return GdsSpec(G=G, B=B, Phi=Phi, grad_Phi=grad_Phi)
-
-    def gds(self, k: int = 0) -> GdsSpec:
-        """Instance ``k`` as a GDS; only ``metric="constant"`` is one.
-
-        Args:
-            k: Instance index.
-
-        Raises:
-            NotImplementedError: for ``metric="uniform"``, which drops ``ξ_M``.
-        """
-        if self.metric_name != "constant":
-            raise NotImplementedError(
-                "OriginalAttractorRmp(metric='uniform') ignores the curvature term ξ_M of "
-                "its metric w(x)I (eq. 23, PF-nonlinear), so it is not a GDS; "
-                "corrected_gds(k) gives the GDS with the curvature kept (= AttractorRmp-like)."
-            )
-        return self._gds_functions(k)
-
-    def corrected_gds(self, k: int = 0) -> GdsSpec:
-        """The GDS ``(M, M, γ_d M, Φ)`` this leaf would be with ``−M⁻¹ξ_M`` kept.
-
-        Its natural form is this leaf's minus ``ξ_M`` (docs/math.md §5.3: adding the curvature
-        term makes eq. 23 provably stable). Equals :meth:`gds` for the constant metric.
-
-        Args:
-            k: Instance index.
-        """
-        return self._gds_functions(k)
