@@ -64,7 +64,7 @@ from rmp_drake.apps.yumi_rmpflow import (
 )
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.kinematics import ControlPoint
 from rmp_drake.scenario import load_scenario, targets_by_phase
@@ -118,7 +118,7 @@ def build_controller(num_points: int | None = None, num_obstacles: int | None = 
     add_tcp_targets(
         rmp, targets, attractor, AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     )
-    collision = CollisionAvoidanceRmp(
+    collision = D3CollisionRmp(
         r_w=p.collision_r_w, sigma=p.collision_sigma, alpha=p.collision_alpha, eta=p.collision_eta
     )
     rmp.add_control_points(_scaled_points(num_points or 44), leaf=collision)

@@ -13,7 +13,7 @@ from pydrake.systems.analysis import Simulator
 from rmp_drake.core import PrecomputedMap, Rmp, RmpRoot, TargetOffsetMap, TaskMapValue
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
@@ -130,7 +130,7 @@ def test_unknown_names_raise_listing_valid_ones(arm):
 LEAVES = dict(
     attractor=AttractorRmp(3, gain=2.0, damping=3.0),
     axis=AxisTargetRmp(),
-    collision=CollisionAvoidanceRmp(r_w=0.2, sigma=0.5, alpha=1.0, eta=1.0),
+    collision=D3CollisionRmp(r_w=0.2, sigma=0.5, alpha=1.0, eta=1.0),
     posture_q0=0.1 * np.ones(ARM_DOF),
 )
 

@@ -9,21 +9,21 @@ from hypothesis import strategies as st
 from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
 
 from rmp_drake.core.derivatives import directional_derivative
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp, CollisionBarrierRmp
+from rmp_drake.core.leaves.collision import BarrierCollisionRmp, D3CollisionRmp
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
 #: name -> (factory, radius scale for sampling, s_min)
 CONFIGS = {
-    "d3_default": (lambda: CollisionAvoidanceRmp(), 0.5, 1e-6),
+    "d3_default": (lambda: D3CollisionRmp(), 0.5, 1e-6),
     "d3_tuned": (
-        lambda: CollisionAvoidanceRmp(r_w=0.3, sigma=0.2, alpha=3.0, eta=1.5, s_min=1e-4),
+        lambda: D3CollisionRmp(r_w=0.3, sigma=0.2, alpha=3.0, eta=1.5, s_min=1e-4),
         0.3,
         1e-4,
     ),
-    "barrier_default": (lambda: CollisionBarrierRmp(), 1.0, 1e-3),
+    "barrier_default": (lambda: BarrierCollisionRmp(), 1.0, 1e-3),
     "barrier_cutoff": (
-        lambda: CollisionBarrierRmp(epsilon=0.5, alpha=1.0, eta=0.7, r_w=0.8, s_min=1e-4),
+        lambda: BarrierCollisionRmp(epsilon=0.5, alpha=1.0, eta=0.7, r_w=0.8, s_min=1e-4),
         0.8,
         1e-4,
     ),
@@ -83,7 +83,7 @@ def test_natural_form_matches_generic_gds(config, data):
 )
 def test_d3_is_eq19(s, sd, sigma, alpha):
     # Eq. 19 with η = 0: [−w ∂Φ̃ − ξ, w (u + ½ ṡ u′)], ξ = ½ u w′ ṡ².
-    leaf = CollisionAvoidanceRmp(r_w=0.4, sigma=sigma, alpha=alpha)
+    leaf = D3CollisionRmp(r_w=0.4, sigma=sigma, alpha=alpha)
     rmp = leaf(np.array([[s]]), np.array([[sd]]))
     w, dw, u, du, field = _d3_spec(s, sd, 0.4, sigma, alpha)
     np.testing.assert_allclose(rmp.f[0, 0], -w * field - 0.5 * u * dw * sd**2, rtol=1e-9)
@@ -99,7 +99,7 @@ def test_d3_is_eq19(s, sd, sigma, alpha):
 )
 def test_barrier_is_section_3_6(s, sd, eps, alpha):
     # w = s⁻⁴, u = ε + min(0, ṡ)ṡ, Φ = ½αw², B = ηg.
-    leaf = CollisionBarrierRmp(epsilon=eps, alpha=alpha, eta=0.3)
+    leaf = BarrierCollisionRmp(epsilon=eps, alpha=alpha, eta=0.3)
     rmp = leaf(np.array([[s]]), np.array([[sd]]))
     w, dw, u, du = s**-4.0, -4.0 * s**-5.0, eps + min(0.0, sd) * sd, 2 * min(0.0, sd)
     f = -alpha * w * dw - 0.3 * w * u * sd - 0.5 * u * dw * sd**2
@@ -141,7 +141,7 @@ def test_d3_energy_never_increases_and_contact_is_avoided():
     # leaf only) a trajectory entering from outside meets an infinite curvature
     # deceleration there; in a tree the root metric is non-singular and this is harmless.
     rng = np.random.default_rng(2)
-    for leaf in (CollisionAvoidanceRmp(), CollisionAvoidanceRmp(sigma=0.3, eta=1.0)):
+    for leaf in (D3CollisionRmp(), D3CollisionRmp(sigma=0.3, eta=1.0)):
         x, xd = rng.uniform(0.02, 0.5, (100, 1)), rng.uniform(-2.0, 2.0, (100, 1))
         # V non-increasing and Φ(s) ≤ V keep s > 0 when V₀ < Φ(0) (the clamped barrier).
         assert np.all(leaf.energy(x, xd) < leaf.energy(np.zeros((1, 1)), np.zeros((1, 1))))
@@ -155,12 +155,12 @@ def test_barrier_energy_never_increases_and_contact_is_avoided():
     # Alone, the metric s⁻⁴ has finite geodesic length to s = ∞: receding trajectories
     # escape in finite time, so they are stopped at s > 5.
     run = _assert_energy_descends(
-        CollisionBarrierRmp(eta=0.2), x, xd, done=lambda x, xd: x[:, 0] > 5.0
+        BarrierCollisionRmp(eta=0.2), x, xd, done=lambda x, xd: x[:, 0] > 5.0
     )
     assert np.all(run.x_min > 1e-3)
     # With the cut-off the metric vanishes at r_w; receding trajectories are stopped there.
     x = rng.uniform(0.1, 0.75, (100, 1))
-    leaf = CollisionBarrierRmp(alpha=1e-4, r_w=0.8)
+    leaf = BarrierCollisionRmp(alpha=1e-4, r_w=0.8)
     run = _assert_energy_descends(leaf, x, xd, done=lambda x, xd: x[:, 0] > 0.76)
     assert np.all(run.x_min > 1e-3)
 
@@ -183,7 +183,7 @@ def test_vectorized_equals_single(seed, K):
         eta=rng.uniform(0.0, 2.0, K),
         r_w=rng.uniform(1.0, 2.0, K),
     )
-    for cls, params in ((CollisionAvoidanceRmp, d3), (CollisionBarrierRmp, barrier)):
+    for cls, params in ((D3CollisionRmp, d3), (BarrierCollisionRmp, barrier)):
         batch = cls(**params)(x, xd)
         for k in range(K):
             one = cls(**{n: v[k] for n, v in params.items()})(x[k : k + 1], xd[k : k + 1])
@@ -214,7 +214,7 @@ def test_contact_inside_contact_and_far_away(config):
 
 
 def test_d3_moving_away_has_zero_metric_and_known_barrier_height():
-    leaf = CollisionAvoidanceRmp(r_w=0.5, alpha=2.0, s_min=1e-6)
+    leaf = D3CollisionRmp(r_w=0.5, alpha=2.0, s_min=1e-6)
     s = np.array([[1e-3], [0.1], [0.4]])
     rmp = leaf(s, np.array([[0.0], [1e-9], [2.0]]))
     np.testing.assert_array_equal(rmp.M, 0.0)
@@ -228,24 +228,24 @@ def test_d3_moving_away_has_zero_metric_and_known_barrier_height():
 @pytest.mark.parametrize(
     ("make", "name"),
     [
-        (lambda: CollisionAvoidanceRmp(r_w=0.0), "r_w"),
-        (lambda: CollisionAvoidanceRmp(r_w=-1.0), "r_w"),
-        (lambda: CollisionAvoidanceRmp(sigma=0.0), "sigma"),
-        (lambda: CollisionAvoidanceRmp(alpha=-1.0), "alpha"),
-        (lambda: CollisionAvoidanceRmp(eta=-0.1), "eta"),
-        (lambda: CollisionAvoidanceRmp(s_min=0.0), "s_min"),
-        (lambda: CollisionAvoidanceRmp(r_w=0.1, s_min=0.2), "s_min"),
-        (lambda: CollisionAvoidanceRmp(r_w=np.ones((2, 2))), "r_w"),
-        (lambda: CollisionAvoidanceRmp(r_w=np.nan), "r_w"),
-        (lambda: CollisionAvoidanceRmp(r_w="far"), "r_w"),
-        (lambda: CollisionAvoidanceRmp(r_w=np.ones(2), sigma=np.ones(3)), "K"),
-        (lambda: CollisionBarrierRmp(epsilon=0.0), "epsilon"),
-        (lambda: CollisionBarrierRmp(alpha=-1e-5), "alpha"),
-        (lambda: CollisionBarrierRmp(eta=-1.0), "eta"),
-        (lambda: CollisionBarrierRmp(s_min=-1.0), "s_min"),
-        (lambda: CollisionBarrierRmp(r_w=0.0), "r_w"),
-        (lambda: CollisionBarrierRmp(r_w=1e-4), "s_min"),
-        (lambda: CollisionBarrierRmp(epsilon=np.inf), "epsilon"),
+        (lambda: D3CollisionRmp(r_w=0.0), "r_w"),
+        (lambda: D3CollisionRmp(r_w=-1.0), "r_w"),
+        (lambda: D3CollisionRmp(sigma=0.0), "sigma"),
+        (lambda: D3CollisionRmp(alpha=-1.0), "alpha"),
+        (lambda: D3CollisionRmp(eta=-0.1), "eta"),
+        (lambda: D3CollisionRmp(s_min=0.0), "s_min"),
+        (lambda: D3CollisionRmp(r_w=0.1, s_min=0.2), "s_min"),
+        (lambda: D3CollisionRmp(r_w=np.ones((2, 2))), "r_w"),
+        (lambda: D3CollisionRmp(r_w=np.nan), "r_w"),
+        (lambda: D3CollisionRmp(r_w="far"), "r_w"),
+        (lambda: D3CollisionRmp(r_w=np.ones(2), sigma=np.ones(3)), "K"),
+        (lambda: BarrierCollisionRmp(epsilon=0.0), "epsilon"),
+        (lambda: BarrierCollisionRmp(alpha=-1e-5), "alpha"),
+        (lambda: BarrierCollisionRmp(eta=-1.0), "eta"),
+        (lambda: BarrierCollisionRmp(s_min=-1.0), "s_min"),
+        (lambda: BarrierCollisionRmp(r_w=0.0), "r_w"),
+        (lambda: BarrierCollisionRmp(r_w=1e-4), "s_min"),
+        (lambda: BarrierCollisionRmp(epsilon=np.inf), "epsilon"),
     ],
 )
 def test_bad_parameters_raise(make, name):
@@ -263,6 +263,6 @@ def test_bad_input_raises(config):
     with pytest.raises(ValueError, match="shape"):
         leaf(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="K"):
-        CollisionAvoidanceRmp(r_w=np.ones(2))(np.ones((3, 1)), np.ones((3, 1)))
+        D3CollisionRmp(r_w=np.ones(2))(np.ones((3, 1)), np.ones((3, 1)))
     with pytest.raises(ValueError, match="out of range"):
-        CollisionAvoidanceRmp(r_w=np.ones(2)).gds(2)
+        D3CollisionRmp(r_w=np.ones(2)).gds(2)

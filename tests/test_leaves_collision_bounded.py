@@ -11,14 +11,14 @@ from hypothesis import strategies as st
 from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
 
 from rmp_drake.core.derivatives import directional_derivative
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
-from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
+from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
 CONFIGS = {
-    "default": lambda: BoundedCollisionRmp(),
-    "tuned": lambda: BoundedCollisionRmp(
+    "default": lambda: CollisionRmp(),
+    "tuned": lambda: CollisionRmp(
         r_w=0.12, ell=0.03, kappa=7.0, epsilon=0.5, sigma=0.4, alpha=3.0, damping=5.0
     ),
 }
@@ -45,7 +45,7 @@ def states(r_w: float):
     return pairs.map(lambda p: (np.array(p)[:, :1], np.array(p)[:, 1:]))
 
 
-def _r_w(leaf: BoundedCollisionRmp) -> float:
+def _r_w(leaf: CollisionRmp) -> float:
     return float(leaf._params["r_w"])
 
 
@@ -138,7 +138,7 @@ def test_force_and_metric_bounded_near_and_inside_contact(config):
         rmp = leaf(s, np.full_like(s, v))
         assert np.all(np.abs(rmp.f) <= f_max) and np.all(rmp.M <= m_max)
     # The literal D.3 leaf on the same distances is not: its rest force grows like 1/s.
-    d3 = CollisionAvoidanceRmp(r_w=p["r_w"], alpha=p["alpha"], s_min=1e-12)
+    d3 = D3CollisionRmp(r_w=p["r_w"], alpha=p["alpha"], s_min=1e-12)
     rest = d3(np.array([[1e-8], [1e-10]]), np.zeros((2, 1))).f[:, 0]
     assert rest[1] > 99.0 * rest[0] > 0.0
 
@@ -196,9 +196,9 @@ def test_vectorized_equals_single(seed, K):
         damping=rng.uniform(0.0, 100.0, K),
     )
     x, xd = rng.uniform(-0.05, 0.4, (K, 1)), rng.uniform(-3, 3, (K, 1))
-    batch = BoundedCollisionRmp(**params)(x, xd)
+    batch = CollisionRmp(**params)(x, xd)
     for k in range(K):
-        one = BoundedCollisionRmp(**{n: v[k] for n, v in params.items()})
+        one = CollisionRmp(**{n: v[k] for n, v in params.items()})
         rmp = one(x[k : k + 1], xd[k : k + 1])
         assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
 
@@ -220,14 +220,14 @@ def test_vectorized_equals_single(seed, K):
 )
 def test_bad_parameters_raise(kwargs, name):
     with pytest.raises(ValueError, match=name):
-        BoundedCollisionRmp(**kwargs)
+        CollisionRmp(**kwargs)
 
 
 def test_bad_input_raises():
-    leaf = BoundedCollisionRmp()
+    leaf = CollisionRmp()
     with pytest.raises(ValueError, match="non-finite"):
         leaf(np.array([[np.nan]]), np.array([[0.0]]))
     with pytest.raises(ValueError, match="shape"):
         leaf(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="out of range"):
-        BoundedCollisionRmp(r_w=np.ones(2) * 0.1).gds(2)
+        CollisionRmp(r_w=np.ones(2) * 0.1).gds(2)

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rmp_drake.core.gds import gds_rmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.generic import GdsLeafRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
@@ -379,7 +379,7 @@ def test_generic_leaf_reproduces_closed_form_leaves():
     # A leaf written only as a GDS gives the closed-form leaf's RMP: the path users take.
     rng = np.random.default_rng(11)
     for leaf, lo, hi in (
-        (CollisionAvoidanceRmp(eta=0.5), 1e-3, 0.6),
+        (D3CollisionRmp(eta=0.5), 1e-3, 0.6),
         (JointLimitRmp(-1.0, 1.0, q0=0.3, eta_d=0.5), -1.1, 1.1),
     ):
         spec = leaf.gds()

@@ -40,7 +40,7 @@ from rmp_drake.apps.section51 import (
 )
 from rmp_drake.core.gds import curvature_terms, curvature_xi, gds_rmp
 from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.collision import CollisionAvoidanceRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.task_map import SphereDistanceMap
 
 BARRIER_TEST = Barrier1DConfig(t_end=10.0, dt_out=0.02, rtol=1e-9, atol=1e-11)
@@ -128,7 +128,7 @@ def _d3_states():
 def test_curvature_free_collision_drops_exactly_xi_and_Xi():
     # Reference: the generic complex-step curvature terms of the leaf's own GDS.
     kwargs = dict(r_w=0.5, sigma=0.5, alpha=10.0, eta=0.7)
-    full, free = CollisionAvoidanceRmp(**kwargs), CurvatureFreeCollisionRmp(**kwargs)
+    full, free = D3CollisionRmp(**kwargs), CurvatureFreeCollisionRmp(**kwargs)
     s, sd = _d3_states()
     a, b = full(s, sd), free(s, sd)
     spec = full.gds()

@@ -7,7 +7,7 @@ settings (the ``rmp-drake demo2d`` subcommand and ``python sims/section51.py``).
 
 **1-D barrier (Fig. 2).** Root ``q > −1``, task ``z = ψ(q) = ln(1 + q)`` (monotone,
 concave; ``ψ″/ψ′² = −1``, so ``J̇q̇ = ψ″q̇² = −ż²`` exactly). The designed leaf on ``z``
-is the Section 3.6 barrier :class:`~rmp_drake.core.leaves.collision.CollisionBarrierRmp`
+is the Section 3.6 barrier :class:`~rmp_drake.core.leaves.collision.BarrierCollisionRmp`
 (barrier at ``z = 0``, ``η = 0``) plus a constant pull toward it
 (:class:`ConstantPullRmp`, a GDS with ``G = m_p``, ``Φ = m_p c z``): an undamped
 "bouncing ball" whose energy ``V = ½ g ż² + Φ_b + ½ m_p ż² + m_p c z`` is conserved.
@@ -28,7 +28,7 @@ in ``z``.
 **2-D particle (Fig. 3).** A point ``x ∈ R²`` (the root), one circular obstacle seen
 through :class:`~rmp_drake.core.task_map.SphereDistanceMap` with the Appendix D.3
 velocity-dependent collision RMP
-(:class:`~rmp_drake.core.leaves.collision.CollisionAvoidanceRmp`, ``g = w(s)u(ṡ)``),
+(:class:`~rmp_drake.core.leaves.collision.D3CollisionRmp`, ``g = w(s)u(ṡ)``),
 optionally an :class:`~rmp_drake.core.leaves.attractor.AttractorRmp`, and always a
 constant isotropic metric leaf ``[0, εI]`` (:class:`ConstantMetricRmp`): with only the
 1-D obstacle leaf the root metric ``g nnᵀ`` is rank-1 (and zero when moving away), so
@@ -71,8 +71,8 @@ import numpy as np
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
 from rmp_drake.core.leaves.collision import (
-    CollisionAvoidanceRmp,
-    CollisionBarrierRmp,
+    BarrierCollisionRmp,
+    D3CollisionRmp,
     _SeparableDistanceRmp,
 )
 from rmp_drake.core.leaves.generic import check_state
@@ -395,7 +395,7 @@ class Barrier1DConfig:
     """Parameters of the 1-D barrier demonstration (Fig. 2).
 
     Attributes:
-        epsilon: Barrier metric at rest ``ε`` (:class:`CollisionBarrierRmp`).
+        epsilon: Barrier metric at rest ``ε`` (:class:`BarrierCollisionRmp`).
         alpha: Barrier potential gain ``α`` (``Φ_b = ½ α z⁻⁸``).
         s_min: Barrier evaluation floor.
         pull: Constant pull ``c`` [1/s²] toward the barrier.
@@ -508,7 +508,7 @@ class Barrier1D:
 
     def __init__(self, config: Barrier1DConfig) -> None:
         self.config = config
-        self.barrier = CollisionBarrierRmp(
+        self.barrier = BarrierCollisionRmp(
             epsilon=config.epsilon, alpha=config.alpha, eta=0.0, s_min=config.s_min
         )
         self.pull = ConstantPullRmp(config.pull, config.pull_metric)
@@ -624,12 +624,12 @@ def simulate_barrier_1d(
 # ----------------------------------------------------------------------------------------
 
 
-class CurvatureFreeCollisionRmp(CollisionAvoidanceRmp):
-    """:class:`CollisionAvoidanceRmp` with its curvature terms ignored: ``[−∂ₛΦ − ηgṡ, g]``.
+class CurvatureFreeCollisionRmp(D3CollisionRmp):
+    """:class:`D3CollisionRmp` with its curvature terms ignored: ``[−∂ₛΦ − ηgṡ, g]``.
 
     ``ξ`` and ``Ξ`` are dropped (metric ``g = w u`` instead of ``g + Ξ``). Use it behind
     a :class:`DroppedJdotMap` to drop the root curvature ``η_{G;S}`` entirely (module
-    docstring). Not a GDS. Same arguments as :class:`CollisionAvoidanceRmp`.
+    docstring). Not a GDS. Same arguments as :class:`D3CollisionRmp`.
     """
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
@@ -648,12 +648,12 @@ class CurvatureFreeCollisionRmp(CollisionAvoidanceRmp):
         return Rmp(f[:, None], g[:, None, None])
 
 
-class VelocityFreeCollisionRmp(CollisionAvoidanceRmp):
-    """:class:`CollisionAvoidanceRmp` with the velocity gate removed: ``g = w(s)``.
+class VelocityFreeCollisionRmp(D3CollisionRmp):
+    """:class:`D3CollisionRmp` with the velocity gate removed: ``g = w(s)``.
 
     A GDS with a velocity-free metric (``u ≡ 1``, so ``Ξ = 0`` and ``ξ = ½ w′ ṡ²``); the
     metric no longer vanishes when moving away from the obstacle. Same arguments as
-    :class:`CollisionAvoidanceRmp`.
+    :class:`D3CollisionRmp`.
     """
 
     def _gate(self, sd, p):
@@ -853,7 +853,7 @@ class ParticleFan:
         if variant.obstacle == "velocity_free":
             self.obstacle = VelocityFreeCollisionRmp(**kwargs)
         elif variant.curvature:
-            self.obstacle = CollisionAvoidanceRmp(**kwargs)
+            self.obstacle = D3CollisionRmp(**kwargs)
         else:
             self.obstacle = CurvatureFreeCollisionRmp(**kwargs)
         self.regularizer = ConstantMetricRmp(2, config.epsilon)

@@ -20,7 +20,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
-from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
+from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.kinematics import ControlPoint
 from rmp_drake.scenario import Target
@@ -101,9 +101,9 @@ class YumiRmpParams:
     pf_approach_damping: float = 2.0
     pf_r_w: float = 0.12
 
-    def collision_leaf(self) -> BoundedCollisionRmp:
+    def collision_leaf(self) -> CollisionRmp:
         """The collision RMP these parameters describe (every control point, obstacle)."""
-        return BoundedCollisionRmp(
+        return CollisionRmp(
             r_w=self.collision_r_w,
             ell=self.collision_ell,
             kappa=self.collision_kappa,

@@ -150,7 +150,7 @@ class RmpFlowBuilder:
             points: Spheres fixed on bodies.
             leaf: 1-D collision RMP on every (control point, obstacle) distance (default
                 :func:`~rmp_drake.drake.defaults.default_collision`: a
-                :class:`BoundedCollisionRmp` whose radius of influence is each point's
+                :class:`CollisionRmp` whose radius of influence is each point's
                 radius).
         """
         self.task_maps.add_control_points(list(points))

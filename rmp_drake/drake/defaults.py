@@ -17,7 +17,7 @@ import numpy as np
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
-from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
+from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 
 #: The origin attractor (docs/math.md §5.3): 15 m/s² saturated pull beyond ~2/η = 7 cm,
 #: weight rising from 1 to 10 within σ = 0.2 m of the goal.
@@ -53,7 +53,7 @@ def default_axis_attractor() -> AxisTargetRmp:
     return AxisTargetRmp(**AXIS_ATTRACTOR)
 
 
-def default_collision(radii: np.ndarray, num_obstacles: int) -> BoundedCollisionRmp:
+def default_collision(radii: np.ndarray, num_obstacles: int) -> CollisionRmp:
     """The default collision RMP on every (control point, obstacle) distance.
 
     Args:
@@ -61,10 +61,10 @@ def default_collision(radii: np.ndarray, num_obstacles: int) -> BoundedCollision
         num_obstacles: ``O``; the distances are ordered point-major (``c·O + o``).
 
     Returns:
-        A :class:`BoundedCollisionRmp` with ``C·O`` instances, ``r_w`` the point's radius
+        A :class:`CollisionRmp` with ``C·O`` instances, ``r_w`` the point's radius
         (at least :data:`MIN_RADIUS_OF_INFLUENCE`) and ``ℓ = r_w/10``.
     """
     r_w = np.repeat(
         np.maximum(np.asarray(radii, dtype=float), MIN_RADIUS_OF_INFLUENCE), num_obstacles
     )
-    return BoundedCollisionRmp(r_w=r_w, ell=CONTACT_LENGTH_FRACTION * r_w, **COLLISION)
+    return CollisionRmp(r_w=r_w, ell=CONTACT_LENGTH_FRACTION * r_w, **COLLISION)

@@ -9,8 +9,8 @@ a position-only potential ``Φ(s)`` and the damping ``B = η g ⪰ 0``. The natu
 ``[−∂ₛΦ − η g ṡ − ξ, g + Ξ]``. Stability (Theorem 2, eq. 12) needs ``ṡ u′(ṡ) ≥ 0``,
 which both gates ``u`` satisfy, so ``Ξ ≥ 0`` and ``m ≥ 0``.
 
-- :class:`CollisionAvoidanceRmp`: Appendix D.3, eqs. 17–19 (``w = (r_w − s)₊²/s``).
-- :class:`CollisionBarrierRmp`: the Section 3.6 barrier of the authors' code
+- :class:`D3CollisionRmp`: Appendix D.3, eqs. 17–19 (``w = (r_w − s)₊²/s``).
+- :class:`BarrierCollisionRmp`: the Section 3.6 barrier of the authors' code
   (``w = s⁻⁴``, ``u = ε + min(0, ṡ) ṡ``, ``Φ = ½ α w²``, ``B = η g``).
 
 Contact (``s ≤ 0``) and ``s → 0``: the weight is singular at ``s = 0``, so both leaves
@@ -35,7 +35,18 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_module_attributes
 from rmp_drake.core.rmp import Rmp
+
+#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
+__getattr__ = renamed_module_attributes(
+    __name__,
+    {
+        "CollisionAvoidanceRmp": "D3CollisionRmp (the Appendix D.3 leaf)",
+        "CollisionBarrierRmp": "BarrierCollisionRmp (the Section 3.6 barrier)",
+        "BoundedCollisionRmp": "CollisionRmp from rmp_drake.core.leaves.collision_bounded",
+    },
+)
 
 # Complex-safe elementwise helpers (the GDS functions are differentiated by complex step,
 # so branches test the real part and keep the complex value where it is not clamped).
@@ -195,7 +206,7 @@ class _SeparableDistanceRmp(LeafRmp):
         return GdsSpec(G=G, B=B, Phi=Phi)
 
 
-class CollisionAvoidanceRmp(_SeparableDistanceRmp):
+class D3CollisionRmp(_SeparableDistanceRmp):
     """Collision avoidance on a distance space, Appendix D.3 (eqs. 17–19).
 
     Metric ``g = w(s) u(ṡ)`` with
@@ -309,7 +320,7 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
         return p["alpha"] * r_w**2 * log_series_tail(y, np.log(r_w / s_r))
 
 
-class CollisionBarrierRmp(_SeparableDistanceRmp):
+class BarrierCollisionRmp(_SeparableDistanceRmp):
     """The Section 3.6 barrier collision RMP (as in the authors' public code).
 
         w(s) = s⁻⁴,   u(ṡ) = ε + min(0, ṡ) ṡ,   g = w u,   Φ = ½ α w²,   B = η g

@@ -1,13 +1,13 @@
 """A non-degenerate collision GDS on a distance space ``s`` (docs/math.md §5.6).
 
-Appendix D.3's collision RMP (:class:`~rmp_drake.core.leaves.collision.CollisionAvoidanceRmp`)
+Appendix D.3's collision RMP (:class:`~rmp_drake.core.leaves.collision.D3CollisionRmp`)
 is degenerate as a controller: its weight ``w = (r_w − s)²/s`` and force grow like
 ``1/s``, while its metric ``w (u + ½ṡu′)`` is zero whenever ``ṡ ≥ 0``. A control point
 that dips close and turns away leaves a huge force on a zero metric in the root, and
 the closed loop's spectral radius near contact is far beyond what a fixed control
 period can integrate.
 
-:class:`BoundedCollisionRmp` keeps D.3's structure (a separable velocity-gated metric
+:class:`CollisionRmp` keeps D.3's structure (a separable velocity-gated metric
 ``g = w(s) u(ṡ)`` with exact curvature terms, eqs. 12–16) and removes the degeneracy:
 
     w(s) = κ (1 − s/r_w)₊² / (1 + s/ℓ)              s ≥ 0  (D.3's weight, regularized)
@@ -50,7 +50,18 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_module_attributes
 from rmp_drake.core.rmp import Rmp
+
+#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
+__getattr__ = renamed_module_attributes(
+    __name__,
+    {
+        "BoundedCollisionRmp": "CollisionRmp (the default collision leaf)",
+        "CollisionAvoidanceRmp": "D3CollisionRmp from rmp_drake.core.leaves.collision",
+        "CollisionBarrierRmp": "BarrierCollisionRmp from rmp_drake.core.leaves.collision",
+    },
+)
 
 
 def _real_lt(v, bound) -> np.ndarray:
@@ -58,7 +69,7 @@ def _real_lt(v, bound) -> np.ndarray:
     return np.real(v) < bound
 
 
-class BoundedCollisionRmp(LeafRmp):
+class CollisionRmp(LeafRmp):
     """Collision avoidance on a distance space with bounded force and metric (module doc).
 
     The default collision RMP of :class:`~rmp_drake.drake.builder.RmpFlowBuilder`: a GDS
