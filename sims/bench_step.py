@@ -64,7 +64,6 @@ from rmp_drake.apps.yumi_rmpflow import (
 )
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
-from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.kinematics import ControlPoint
 from rmp_drake.scenario import load_scenario, targets_by_phase
@@ -109,19 +108,16 @@ def build_controller(num_points: int | None = None, num_obstacles: int | None = 
         3,
         gain=p.attractor_gain,
         damping=p.attractor_damping,
-        eta=p.attractor_eta,
-        w_u=p.attractor_w_u,
-        w_l=p.attractor_w_l,
-        sigma=p.attractor_sigma,
-        sigma_alpha=p.attractor_sigma,
+        sharpness=p.attractor_eta,
+        weight_goal=p.attractor_w_u,
+        weight_far=p.attractor_w_l,
+        blend_length=p.attractor_sigma,
+        isotropy_length=p.attractor_sigma,
     )
     add_tcp_targets(
         rmp, targets, attractor, AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     )
-    collision = D3CollisionRmp(
-        r_w=p.collision_r_w, sigma=p.collision_sigma, alpha=p.collision_alpha, eta=p.collision_eta
-    )
-    rmp.add_control_points(_scaled_points(num_points or 44), leaf=collision)
+    rmp.add_control_points(_scaled_points(num_points or 44), leaf=p.collision_leaf())
     _add_obstacles(rmp, scene_graph, num_obstacles or 4)
     add_joint_space_leaves(rmp, p, q0)
     return rmp, rmp.build(), targets, q0

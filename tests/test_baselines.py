@@ -21,8 +21,8 @@ def cylinder_leaf(nonlinear: bool, K: int = 3) -> PotentialFieldObstacleRmp:
     return PotentialFieldObstacleRmp(
         [(Cylinder(0.1, 1.0), RigidTransform())],
         np.full(K, 0.02),
-        r_w=0.2,
-        w_max=2.0,
+        influence_radius=0.2,
+        weight=2.0,
         nonlinear=nonlinear,
     )
 
@@ -57,7 +57,11 @@ def test_pf_nonlinear_weight_grows_toward_contact_and_stays_finite():
 
 @pytest.mark.parametrize(
     "kwargs, name",
-    [(dict(r_w=0.0), "r_w"), (dict(w_max=-1.0), "w_max"), (dict(alpha=-1.0), "alpha")],
+    [
+        (dict(influence_radius=0.0), "influence_radius"),
+        (dict(weight=-1.0), "weight"),
+        (dict(repulsion=-1.0), "repulsion"),
+    ],
 )
 def test_pf_obstacle_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):

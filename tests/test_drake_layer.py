@@ -130,7 +130,7 @@ def test_unknown_names_raise_listing_valid_ones(arm):
 LEAVES = dict(
     attractor=AttractorRmp(3, gain=2.0, damping=3.0),
     axis=AxisTargetRmp(),
-    collision=D3CollisionRmp(r_w=0.2, sigma=0.5, alpha=1.0, eta=1.0),
+    collision=D3CollisionRmp(influence_radius=0.2, speed_scale=0.5, repulsion=1.0, damping=1.0),
     posture_q0=0.1 * np.ones(ARM_DOF),
 )
 
@@ -141,8 +141,8 @@ def build_controller(plant, scene_graph):
     rmp.add_position_target("elbow", "arm_link3", leaf=LEAVES["attractor"])
     rmp.add_control_points(arm_control_points(), leaf=LEAVES["collision"])
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
-    rmp.add_joint_limits(sigma=0.2)
-    rmp.add_posture(LEAVES["posture_q0"], lam=0.05)
+    rmp.add_joint_limits(speed_scale=0.2)
+    rmp.add_posture(LEAVES["posture_q0"], weight=0.05)
     rmp.add_damping(0.5)
     return rmp, rmp.build()
 
@@ -185,12 +185,12 @@ def test_diagram_equals_pure_core_tree(arm):
     lower, upper = rmp.task_maps.joint_limits()
     for k in range(ARM_DOF):
         node(f"j{k}", "joint", k).policy = JointLimitRmp(
-            lower[k], upper[k], **{**JOINT_LIMITS, "sigma": 0.2}
+            lower[k], upper[k], **{**JOINT_LIMITS, "speed_scale": 0.2}
         )
     node("posture", "configuration", 0).policy = PostureRmp(
-        LEAVES["posture_q0"], **{**POSTURE, "lam": 0.05}
+        LEAVES["posture_q0"], **{**POSTURE, "weight": 0.05}
     )
-    node("damping", "configuration", 0).policy = DampingRmp(0.01 * np.ones(ARM_DOF), 0.5)
+    node("damping", "configuration", 0).policy = DampingRmp(0.01 * np.ones(ARM_DOF), damping=0.5)
     reference = root.solve(q, v)
     root_rmp = controller.GetOutputPort("root_rmp").Eval(context)
     np.testing.assert_allclose(root_rmp.M, reference.M, rtol=1e-12, atol=1e-10)
@@ -216,12 +216,12 @@ def reach(dynamic: bool, time_step: float = 1e-3):
     builder, plant, scene_graph = make_arm_plant(time_step=0.0)
     rmp = RmpFlowBuilder(plant)
     rmp.add_position_target(
-        "tool", "arm_tool", leaf=AttractorRmp(3, gain=10.0, damping=7.0, eta=10.0)
+        "tool", "arm_tool", leaf=AttractorRmp(3, gain=10.0, damping=7.0, sharpness=10.0)
     )
     rmp.add_control_points(arm_control_points(), leaf=LEAVES["collision"])
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
-    rmp.add_joint_limits(lam=0.01)
-    rmp.add_posture(0.2 * np.ones(ARM_DOF), lam=0.01)
+    rmp.add_joint_limits(weight=0.01)
+    rmp.add_posture(0.2 * np.ones(ARM_DOF), weight=0.01)
     rmp.add_damping(0.5)
     controller = rmp.build(builder)
     goal = np.array([0.15, 0.2, 0.55])

@@ -38,12 +38,12 @@ def attractor_params(draw):
     return dict(
         gain=draw(st.floats(0.0, 5.0)),
         damping=draw(st.floats(0.0, 5.0)),
-        eta=draw(st.floats(0.1, 20.0)),
-        w_u=w_u,
-        w_l=w_u * draw(st.floats(0.01, 1.0)),
-        sigma=draw(st.floats(0.05, 5.0)),
-        sigma_alpha=draw(st.floats(0.05, 5.0)),
-        epsilon=draw(st.floats(1e-3, 1.0)),
+        sharpness=draw(st.floats(0.1, 20.0)),
+        weight_goal=w_u,
+        weight_far=w_u * draw(st.floats(0.01, 1.0)),
+        blend_length=draw(st.floats(0.05, 5.0)),
+        isotropy_length=draw(st.floats(0.05, 5.0)),
+        isotropic_floor=draw(st.floats(1e-3, 1.0)),
     )
 
 
@@ -106,7 +106,9 @@ def test_natural_form_matches_gds_helper(params, metric, m, seed, x_scale, xd_sc
 @pytest.mark.parametrize("metric", ["stretch", "uniform"])
 def test_natural_form_matches_helper_at_the_goal(metric):
     """x = 0 exactly: finite, and f = −γ_d M(0) ẋ with M(0) = w_u(1 + ε)I or w_u I."""
-    leaf = AttractorRmp(3, metric=metric, gain=1.5, damping=2.5, w_u=7.0, epsilon=0.2)
+    leaf = AttractorRmp(
+        3, metric=metric, gain=1.5, damping=2.5, weight_goal=7.0, isotropic_floor=0.2
+    )
     for xd in (np.zeros(3), np.array([0.3, -1.0, 2.0])):
         rmp = check_against_helper(leaf, np.zeros(3), xd)
         w0 = 7.0 * (1.2 if metric == "stretch" else 1.0)
@@ -120,9 +122,12 @@ def test_uniform_curvature_is_householder_form(params, m, seed, x_scale):
     """Spec §5.3: −M_uni⁻¹ξ = ½‖ẋ‖²(I − 2ẋ̂ẋ̂ᵀ)∇log w, ∇log w = −((w_u − w_l)β/(σ²w))x."""
     leaf = AttractorRmp(m, metric="uniform", **params)
     x, xd = random_state(seed, m, x_scale, 1.0)
-    beta = np.exp(-(x @ x) / (2 * params["sigma"] ** 2))
-    w = beta * params["w_u"] + (1 - beta) * params["w_l"]
-    grad_log_w = -((params["w_u"] - params["w_l"]) * beta / (params["sigma"] ** 2 * w)) * x
+    beta = np.exp(-(x @ x) / (2 * params["blend_length"] ** 2))
+    w = beta * params["weight_goal"] + (1 - beta) * params["weight_far"]
+    grad_log_w = (
+        -((params["weight_goal"] - params["weight_far"]) * beta / (params["blend_length"] ** 2 * w))
+        * x
+    )
     u = xd / np.linalg.norm(xd)
     householder = 0.5 * (xd @ xd) * (np.eye(m) - 2 * np.outer(u, u)) @ grad_log_w
     xi = curvature_terms(leaf.gds(0).G, x, xd)[1]
@@ -137,11 +142,11 @@ def test_metric_is_eq26_literally(params, m, seed, x_scale):
     """M_stretch = w((1 − α)∇Φ̃∇Φ̃ᵀ + (α + ε)I) with ∇Φ̃ = tanh(η‖x‖)x̂ (eqs. 25–26)."""
     x, _ = random_state(seed, m, x_scale, 0.0)
     r = np.linalg.norm(x)
-    g = np.tanh(params["eta"] * r) * x / r
-    beta = np.exp(-(r**2) / (2 * params["sigma"] ** 2))
-    alpha = np.exp(-(r**2) / (2 * params["sigma_alpha"] ** 2))
-    w = beta * params["w_u"] + (1 - beta) * params["w_l"]
-    M = w * ((1 - alpha) * np.outer(g, g) + (alpha + params["epsilon"]) * np.eye(m))
+    g = np.tanh(params["sharpness"] * r) * x / r
+    beta = np.exp(-(r**2) / (2 * params["blend_length"] ** 2))
+    alpha = np.exp(-(r**2) / (2 * params["isotropy_length"] ** 2))
+    w = beta * params["weight_goal"] + (1 - beta) * params["weight_far"]
+    M = w * ((1 - alpha) * np.outer(g, g) + (alpha + params["isotropic_floor"]) * np.eye(m))
     leaf = AttractorRmp(m, **params)
     assert np.allclose(leaf.metric(x[None])[0], M, rtol=1e-13, atol=1e-13 * w)
     uniform = AttractorRmp(m, metric="uniform", **params)
@@ -189,10 +194,17 @@ def test_proposition1_vdot_is_minus_damping(params, metric, seed):
     "leaf",
     [
         AttractorRmp(3),
-        AttractorRmp(3, metric="uniform", eta=3.0, sigma=0.5),
-        AttractorRmp(2, eta=10.0, sigma=0.2, sigma_alpha=3.0, w_l=0.0, epsilon=0.5),
+        AttractorRmp(3, metric="uniform", sharpness=3.0, blend_length=0.5),
+        AttractorRmp(
+            2,
+            sharpness=10.0,
+            blend_length=0.2,
+            isotropy_length=3.0,
+            weight_far=0.0,
+            isotropic_floor=0.5,
+        ),
         OriginalAttractorRmp(3),
-        OriginalAttractorRmp(3, metric="uniform", eta=3.0, sigma=0.5),
+        OriginalAttractorRmp(3, metric="uniform", sharpness=3.0, blend_length=0.5),
     ],
     ids=["stretch", "uniform", "stretch-wl0", "original-constant", "original-uniform"],
 )
@@ -216,10 +228,10 @@ def test_potential_gradient_and_zero(leaf):
 @pytest.mark.parametrize(
     "leaf",
     [
-        AttractorRmp(3, eta=3.0, sigma=0.4, sigma_alpha=0.7),
-        AttractorRmp(3, metric="uniform", eta=0.5, sigma=2.0),
-        OriginalAttractorRmp(3, eta=2.0),
-        OriginalAttractorRmp(3, metric="uniform", eta=5.0, sigma=0.3),
+        AttractorRmp(3, sharpness=3.0, blend_length=0.4, isotropy_length=0.7),
+        AttractorRmp(3, metric="uniform", sharpness=0.5, blend_length=2.0),
+        OriginalAttractorRmp(3, sharpness=2.0),
+        OriginalAttractorRmp(3, metric="uniform", sharpness=5.0, blend_length=0.3),
     ],
     ids=["stretch", "uniform", "original-constant", "original-uniform"],
 )
@@ -243,7 +255,9 @@ def test_potential_matches_independent_line_integral(leaf):
 
 def test_potential_closed_form_for_constant_weight():
     """w_u = w_l: Φ = γ_p w (Φ̃ − log 2/η) with Φ̃ of eq. (24), to rounding."""
-    leaf = AttractorRmp(3, metric="uniform", gain=1.5, eta=3.0, w_u=2.0, w_l=2.0)
+    leaf = AttractorRmp(
+        3, metric="uniform", gain=1.5, sharpness=3.0, weight_goal=2.0, weight_far=2.0
+    )
     x = np.random.default_rng(0).normal(size=(50, 3)) * np.geomspace(1e-3, 30, 50)[:, None]
     r = np.linalg.norm(x, axis=1)
     phi_tilde = r + np.log1p(np.exp(-2 * 3.0 * r)) / 3.0
@@ -313,7 +327,15 @@ def random_starts(seed, K, m, x_max, xd_max):
 
 # Steep weights, under-damped (critical would be 2√(γ_p η) ≈ 5.7): fast inward motion
 # through the steep part of w is where a wrong curvature term would inject energy.
-SHARP = dict(gain=2.0, damping=3.0, eta=4.0, w_u=50.0, w_l=0.5, sigma=0.5, sigma_alpha=0.3)
+SHARP = dict(
+    gain=2.0,
+    damping=3.0,
+    sharpness=4.0,
+    weight_goal=50.0,
+    weight_far=0.5,
+    blend_length=0.5,
+    isotropy_length=0.3,
+)
 
 
 @pytest.mark.parametrize("metric", ["stretch", "uniform"])
@@ -330,7 +352,7 @@ def test_lyapunov_decreases_and_converges(metric, params):
 
 def test_original_attractor_constant_metric_lyapunov():
     """With M = w_u I the original attractor is a GDS: V decreases there too."""
-    leaf = OriginalAttractorRmp(3, eta=2.0, damping=3.0)
+    leaf = OriginalAttractorRmp(3, sharpness=2.0, damping=3.0)
     x0, xd0 = random_starts(8, 100, 3, 3.0, 3.0)
     x, _, _ = lyapunov_run(leaf, x0, xd0, dt=0.04, steps=400)
     assert np.all(np.linalg.norm(x, axis=1) < 1e-2)
@@ -351,7 +373,7 @@ def test_original_attractor_constant_metric_lyapunov():
 )
 def test_original_attractor_is_eq23(gain, damping, eta, metric, seed, x_scale, xd_scale):
     """a = M⁻¹f = −γ_p θ_η(x) − γ_d ẋ with θ_η(v) = v/h_η(‖v‖) (eqs. 22–23); f = M a."""
-    leaf = OriginalAttractorRmp(3, gain=gain, damping=damping, eta=eta, metric=metric)
+    leaf = OriginalAttractorRmp(3, gain=gain, damping=damping, sharpness=eta, metric=metric)
     x, xd = random_state(seed, 3, x_scale, xd_scale)
     r = np.linalg.norm(x)
     h = np.logaddexp(eta * r, -eta * r) / eta  # h_η(ζ) = (1/η) log(e^{ηζ} + e^{−ηζ})
@@ -378,7 +400,7 @@ def test_original_attractor_gds_and_missing_curvature(
     gain, damping, eta, metric, seed, x_scale, xd_scale
 ):
     """Constant metric: f is its gds's f. Uniform: f − ξ_M is the corrected GDS's f."""
-    leaf = OriginalAttractorRmp(3, gain=gain, damping=damping, eta=eta, metric=metric)
+    leaf = OriginalAttractorRmp(3, gain=gain, damping=damping, sharpness=eta, metric=metric)
     x, xd = random_state(seed, 3, x_scale, xd_scale)
     spec = leaf.corrected_gds(0)
     ref = gds_rmp(spec.G, spec.B, x, xd, spec.Phi, spec.grad_Phi)
@@ -397,13 +419,17 @@ def test_original_attractor_gds_and_missing_curvature(
 
 def test_original_uniform_attractor_is_not_a_gds():
     """gds() refuses; and V can increase (V̇ = −γ_d w‖ẋ‖² + ½ẇ‖ẋ‖² > 0 at speed)."""
-    leaf = OriginalAttractorRmp(3, metric="uniform", w_u=50.0, w_l=1.0, sigma=0.5, damping=1.0)
+    leaf = OriginalAttractorRmp(
+        3, metric="uniform", weight_goal=50.0, weight_far=1.0, blend_length=0.5, damping=1.0
+    )
     with pytest.raises(NotImplementedError, match="corrected_gds"):
         leaf.gds(0)
     x, xd = np.array([0.5, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])  # fast, toward the goal
     spec = leaf.corrected_gds(0)
     assert vdot(spec, leaf(x[None], xd[None]), x, xd) > 0
-    fixed = AttractorRmp(3, metric="uniform", w_u=50.0, w_l=1.0, sigma=0.5, damping=1.0)
+    fixed = AttractorRmp(
+        3, metric="uniform", weight_goal=50.0, weight_far=1.0, blend_length=0.5, damping=1.0
+    )
     fixed_spec = fixed.gds(0)
     assert vdot(fixed_spec, fixed(x[None], xd[None]), x, xd) < 0
 
@@ -448,10 +474,10 @@ def test_original_vectorized_equals_single():
     x, xd = rng.normal(size=(4, 2)), rng.normal(size=(4, 2))
     gains, etas = np.array([0.5, 1.0, 2.0, 3.0]), np.array([0.3, 1.0, 4.0, 9.0])
     for metric in ("constant", "uniform"):
-        batched = OriginalAttractorRmp(2, gain=gains, eta=etas, metric=metric)
+        batched = OriginalAttractorRmp(2, gain=gains, sharpness=etas, metric=metric)
         rmp = batched(x, xd)
         for k in range(4):
-            one = OriginalAttractorRmp(2, gain=gains[k], eta=etas[k], metric=metric)
+            one = OriginalAttractorRmp(2, gain=gains[k], sharpness=etas[k], metric=metric)
             assert np.array_equal(rmp.f[k], one(x[k : k + 1], xd[k : k + 1]).f[0])
             assert np.array_equal(rmp.M[k], one(x[k : k + 1], xd[k : k + 1]).M[0])
 
@@ -468,22 +494,22 @@ def test_leaf_in_tree_reproduces_target_form():
 
 
 BAD_PARAMETERS = [
-    (dict(sigma=0.0), "sigma"),
-    (dict(sigma=-1.0), "sigma"),
-    (dict(sigma_alpha=0.0), "sigma_alpha"),
-    (dict(w_u=1.0, w_l=2.0), "w_l"),
-    (dict(w_l=-0.1), "w_l"),
-    (dict(w_u=0.0, w_l=0.0), "w_u"),
+    (dict(blend_length=0.0), "blend_length"),
+    (dict(blend_length=-1.0), "blend_length"),
+    (dict(isotropy_length=0.0), "isotropy_length"),
+    (dict(weight_goal=1.0, weight_far=2.0), "weight_far"),
+    (dict(weight_far=-0.1), "weight_far"),
+    (dict(weight_goal=0.0, weight_far=0.0), "weight_goal"),
     (dict(gain=-1.0), "gain"),
     (dict(damping=-0.5), "damping"),
-    (dict(eta=0.0), "eta"),
-    (dict(epsilon=0.0), "epsilon"),
-    (dict(epsilon=-1.0, metric="uniform"), "epsilon"),
-    (dict(sigma=np.nan), "sigma"),
+    (dict(sharpness=0.0), "sharpness"),
+    (dict(isotropic_floor=0.0), "isotropic_floor"),
+    (dict(isotropic_floor=-1.0, metric="uniform"), "isotropic_floor"),
+    (dict(blend_length=np.nan), "blend_length"),
     (dict(gain=np.inf), "gain"),
-    (dict(sigma=np.ones((2, 2))), "sigma"),
-    (dict(sigma=[1.0, 2.0], gain=[1.0, 2.0, 3.0]), "gain"),
-    (dict(sigma=[1.0, -2.0]), "sigma"),
+    (dict(blend_length=np.ones((2, 2))), "blend_length"),
+    (dict(blend_length=[1.0, 2.0], gain=[1.0, 2.0, 3.0]), "gain"),
+    (dict(blend_length=[1.0, -2.0]), "blend_length"),
     (dict(metric="spherical"), "stretch, uniform"),
     (dict(dim=0), "dim"),
     (dict(dim=2.5), "dim"),
@@ -501,13 +527,13 @@ def test_bad_parameters_raise(kwargs, name):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        (dict(sigma=0.0), "sigma"),
-        (dict(w_u=1.0, w_l=2.0), "w_l"),
+        (dict(blend_length=0.0), "blend_length"),
+        (dict(weight_goal=1.0, weight_far=2.0), "weight_far"),
         (dict(gain=-1.0), "gain"),
         (dict(damping=-1.0), "damping"),
-        (dict(eta=-1.0), "eta"),
+        (dict(sharpness=-1.0), "sharpness"),
         (dict(metric="stretch"), "constant, uniform"),
-        (dict(w_u=[1.0, 2.0], eta=[1.0, 2.0, 3.0]), "eta"),
+        (dict(weight_goal=[1.0, 2.0], sharpness=[1.0, 2.0, 3.0]), "sharpness"),
     ],
 )
 def test_original_bad_parameters_raise(kwargs, name):
@@ -555,13 +581,21 @@ def test_per_instance_and_vectorized_paths_give_the_same_bits(metric, m, monkeyp
 
     rng = np.random.default_rng(3)
     K = attractor.SCALAR_MAX_INSTANCES + 9
-    params = dict(gain=rng.uniform(0, 5, K), eta=rng.uniform(0.1, 20, K), w_u=rng.uniform(1, 50, K))
-    leaf = AttractorRmp(m, metric=metric, sigma=0.3, sigma_alpha=0.7, **params)
+    params = dict(
+        gain=rng.uniform(0, 5, K),
+        sharpness=rng.uniform(0.1, 20, K),
+        weight_goal=rng.uniform(1, 50, K),
+    )
+    leaf = AttractorRmp(m, metric=metric, blend_length=0.3, isotropy_length=0.7, **params)
     x, xd = _hard_states(rng, K, m)
     vectorized = leaf(x, xd)
     for k in range(K):  # one instance at a time: the per-instance path
         single = AttractorRmp(
-            m, metric=metric, sigma=0.3, sigma_alpha=0.7, **{n: v[k] for n, v in params.items()}
+            m,
+            metric=metric,
+            blend_length=0.3,
+            isotropy_length=0.7,
+            **{n: v[k] for n, v in params.items()},
         )
         one = single(x[k : k + 1], xd[k : k + 1])
         assert np.array_equal(vectorized.f[k], one.f[0]) and np.array_equal(
@@ -580,7 +614,7 @@ def test_call_is_the_natural_form_of_its_parts(metric, K):
     curvature_force() (which keep the term-by-term evaluation) to rounding: the fused
     evaluation regroups sums, 1e-13 relative to the largest term bounds that."""
     rng = np.random.default_rng(K)
-    leaf = AttractorRmp(3, metric=metric, gain=2.0, damping=3.0, eta=5.0, sigma=0.4)
+    leaf = AttractorRmp(3, metric=metric, gain=2.0, damping=3.0, sharpness=5.0, blend_length=0.4)
     x, xd = _hard_states(rng, K)
     rmp = leaf(x, xd)
     M = leaf.metric(x)

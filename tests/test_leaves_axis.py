@@ -25,12 +25,12 @@ seeds = st.integers(0, 2**32 - 1)
 DEFAULTS = dict(
     gain=1.0,
     damping=3.0,
-    eta=2.0,
-    w_u=10.0,
-    w_l=1.0,
-    sigma=0.5,
-    sigma_alpha=0.5,
-    epsilon=0.1,
+    sharpness=2.0,
+    weight_goal=10.0,
+    weight_far=1.0,
+    blend_length=0.5,
+    isotropy_length=0.5,
+    isotropic_floor=0.1,
     metric="uniform",
 )
 
@@ -120,10 +120,10 @@ def test_vectorized_equals_single():
     x[0] = 0.0
     gains, sigmas = rng.uniform(0.1, 3, K), rng.uniform(0.1, 2, K)
     for metric in ("uniform", "stretch"):
-        batched = AxisTargetRmp(gain=gains, sigma=sigmas, metric=metric)
+        batched = AxisTargetRmp(gain=gains, blend_length=sigmas, metric=metric)
         rmp, phi = batched(x, xd), batched.potential(x)
         for k in range(K):
-            one = AxisTargetRmp(gain=gains[k], sigma=sigmas[k], metric=metric)
+            one = AxisTargetRmp(gain=gains[k], blend_length=sigmas[k], metric=metric)
             single = one(x[k : k + 1], xd[k : k + 1])
             assert np.array_equal(rmp.f[k], single.f[0])
             assert np.array_equal(rmp.M[k], single.M[0])
@@ -146,15 +146,15 @@ def test_lyapunov_in_axis_space(metric):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        (dict(sigma=0.0), "sigma"),
-        (dict(sigma_alpha=-1.0), "sigma_alpha"),
-        (dict(w_u=1.0, w_l=5.0), "w_l"),
+        (dict(blend_length=0.0), "blend_length"),
+        (dict(isotropy_length=-1.0), "isotropy_length"),
+        (dict(weight_goal=1.0, weight_far=5.0), "weight_far"),
         (dict(gain=-1.0), "gain"),
         (dict(damping=-1.0), "damping"),
-        (dict(eta=0.0), "eta"),
-        (dict(epsilon=0.0, metric="stretch"), "epsilon"),
+        (dict(sharpness=0.0), "sharpness"),
+        (dict(isotropic_floor=0.0, metric="stretch"), "isotropic_floor"),
         (dict(metric="cosine"), "stretch, uniform"),
-        (dict(gain=[1.0, 2.0], sigma=[1.0, 2.0, 3.0]), "sigma"),
+        (dict(gain=[1.0, 2.0], blend_length=[1.0, 2.0, 3.0]), "blend_length"),
     ],
 )
 def test_bad_parameters_raise(kwargs, name):

@@ -17,13 +17,17 @@ SETTINGS = settings(max_examples=60, deadline=None)
 CONFIGS = {
     "d3_default": (lambda: D3CollisionRmp(), 0.5, 1e-6),
     "d3_tuned": (
-        lambda: D3CollisionRmp(r_w=0.3, sigma=0.2, alpha=3.0, eta=1.5, s_min=1e-4),
+        lambda: D3CollisionRmp(
+            influence_radius=0.3, speed_scale=0.2, repulsion=3.0, damping=1.5, distance_floor=1e-4
+        ),
         0.3,
         1e-4,
     ),
     "barrier_default": (lambda: BarrierCollisionRmp(), 1.0, 1e-3),
     "barrier_cutoff": (
-        lambda: BarrierCollisionRmp(epsilon=0.5, alpha=1.0, eta=0.7, r_w=0.8, s_min=1e-4),
+        lambda: BarrierCollisionRmp(
+            rest_fraction=0.5, gain=1.0, damping=0.7, influence_radius=0.8, distance_floor=1e-4
+        ),
         0.8,
         1e-4,
     ),
@@ -83,7 +87,7 @@ def test_natural_form_matches_generic_gds(config, data):
 )
 def test_d3_is_eq19(s, sd, sigma, alpha):
     # Eq. 19 with η = 0: [−w ∂Φ̃ − ξ, w (u + ½ ṡ u′)], ξ = ½ u w′ ṡ².
-    leaf = D3CollisionRmp(r_w=0.4, sigma=sigma, alpha=alpha)
+    leaf = D3CollisionRmp(influence_radius=0.4, speed_scale=sigma, repulsion=alpha)
     rmp = leaf(np.array([[s]]), np.array([[sd]]))
     w, dw, u, du, field = _d3_spec(s, sd, 0.4, sigma, alpha)
     np.testing.assert_allclose(rmp.f[0, 0], -w * field - 0.5 * u * dw * sd**2, rtol=1e-9)
@@ -99,7 +103,7 @@ def test_d3_is_eq19(s, sd, sigma, alpha):
 )
 def test_barrier_is_section_3_6(s, sd, eps, alpha):
     # w = s⁻⁴, u = ε + min(0, ṡ)ṡ, Φ = ½αw², B = ηg.
-    leaf = BarrierCollisionRmp(epsilon=eps, alpha=alpha, eta=0.3)
+    leaf = BarrierCollisionRmp(rest_fraction=eps, gain=alpha, damping=0.3)
     rmp = leaf(np.array([[s]]), np.array([[sd]]))
     w, dw, u, du = s**-4.0, -4.0 * s**-5.0, eps + min(0.0, sd) * sd, 2 * min(0.0, sd)
     f = -alpha * w * dw - 0.3 * w * u * sd - 0.5 * u * dw * sd**2
@@ -141,7 +145,7 @@ def test_d3_energy_never_increases_and_contact_is_avoided():
     # leaf only) a trajectory entering from outside meets an infinite curvature
     # deceleration there; in a tree the root metric is non-singular and this is harmless.
     rng = np.random.default_rng(2)
-    for leaf in (D3CollisionRmp(), D3CollisionRmp(sigma=0.3, eta=1.0)):
+    for leaf in (D3CollisionRmp(), D3CollisionRmp(speed_scale=0.3, damping=1.0)):
         x, xd = rng.uniform(0.02, 0.5, (100, 1)), rng.uniform(-2.0, 2.0, (100, 1))
         # V non-increasing and Φ(s) ≤ V keep s > 0 when V₀ < Φ(0) (the clamped barrier).
         assert np.all(leaf.energy(x, xd) < leaf.energy(np.zeros((1, 1)), np.zeros((1, 1))))
@@ -155,12 +159,12 @@ def test_barrier_energy_never_increases_and_contact_is_avoided():
     # Alone, the metric s⁻⁴ has finite geodesic length to s = ∞: receding trajectories
     # escape in finite time, so they are stopped at s > 5.
     run = _assert_energy_descends(
-        BarrierCollisionRmp(eta=0.2), x, xd, done=lambda x, xd: x[:, 0] > 5.0
+        BarrierCollisionRmp(damping=0.2), x, xd, done=lambda x, xd: x[:, 0] > 5.0
     )
     assert np.all(run.x_min > 1e-3)
     # With the cut-off the metric vanishes at r_w; receding trajectories are stopped there.
     x = rng.uniform(0.1, 0.75, (100, 1))
-    leaf = BarrierCollisionRmp(alpha=1e-4, r_w=0.8)
+    leaf = BarrierCollisionRmp(gain=1e-4, influence_radius=0.8)
     run = _assert_energy_descends(leaf, x, xd, done=lambda x, xd: x[:, 0] > 0.76)
     assert np.all(run.x_min > 1e-3)
 
@@ -172,16 +176,16 @@ def test_vectorized_equals_single(seed, K):
     x, xd = rng.uniform(-0.1, 1.5, (K, 1)), rng.uniform(-3, 3, (K, 1))
     x[0] = 1e-7  # below s_min
     d3 = dict(
-        r_w=rng.uniform(0.3, 1.0, K),
-        sigma=rng.uniform(0.1, 1.0, K),
-        alpha=rng.uniform(0.0, 10.0, K),
-        eta=rng.uniform(0.0, 2.0, K),
+        influence_radius=rng.uniform(0.3, 1.0, K),
+        speed_scale=rng.uniform(0.1, 1.0, K),
+        repulsion=rng.uniform(0.0, 10.0, K),
+        damping=rng.uniform(0.0, 2.0, K),
     )
     barrier = dict(
-        epsilon=rng.uniform(0.1, 1.0, K),
-        alpha=rng.uniform(0.0, 1.0, K),
-        eta=rng.uniform(0.0, 2.0, K),
-        r_w=rng.uniform(1.0, 2.0, K),
+        rest_fraction=rng.uniform(0.1, 1.0, K),
+        gain=rng.uniform(0.0, 1.0, K),
+        damping=rng.uniform(0.0, 2.0, K),
+        influence_radius=rng.uniform(1.0, 2.0, K),
     )
     for cls, params in ((D3CollisionRmp, d3), (BarrierCollisionRmp, barrier)):
         batch = cls(**params)(x, xd)
@@ -214,7 +218,7 @@ def test_contact_inside_contact_and_far_away(config):
 
 
 def test_d3_moving_away_has_zero_metric_and_known_barrier_height():
-    leaf = D3CollisionRmp(r_w=0.5, alpha=2.0, s_min=1e-6)
+    leaf = D3CollisionRmp(influence_radius=0.5, repulsion=2.0, distance_floor=1e-6)
     s = np.array([[1e-3], [0.1], [0.4]])
     rmp = leaf(s, np.array([[0.0], [1e-9], [2.0]]))
     np.testing.assert_array_equal(rmp.M, 0.0)
@@ -228,24 +232,24 @@ def test_d3_moving_away_has_zero_metric_and_known_barrier_height():
 @pytest.mark.parametrize(
     ("make", "name"),
     [
-        (lambda: D3CollisionRmp(r_w=0.0), "r_w"),
-        (lambda: D3CollisionRmp(r_w=-1.0), "r_w"),
-        (lambda: D3CollisionRmp(sigma=0.0), "sigma"),
-        (lambda: D3CollisionRmp(alpha=-1.0), "alpha"),
-        (lambda: D3CollisionRmp(eta=-0.1), "eta"),
-        (lambda: D3CollisionRmp(s_min=0.0), "s_min"),
-        (lambda: D3CollisionRmp(r_w=0.1, s_min=0.2), "s_min"),
-        (lambda: D3CollisionRmp(r_w=np.ones((2, 2))), "r_w"),
-        (lambda: D3CollisionRmp(r_w=np.nan), "r_w"),
-        (lambda: D3CollisionRmp(r_w="far"), "r_w"),
-        (lambda: D3CollisionRmp(r_w=np.ones(2), sigma=np.ones(3)), "K"),
-        (lambda: BarrierCollisionRmp(epsilon=0.0), "epsilon"),
-        (lambda: BarrierCollisionRmp(alpha=-1e-5), "alpha"),
-        (lambda: BarrierCollisionRmp(eta=-1.0), "eta"),
-        (lambda: BarrierCollisionRmp(s_min=-1.0), "s_min"),
-        (lambda: BarrierCollisionRmp(r_w=0.0), "r_w"),
-        (lambda: BarrierCollisionRmp(r_w=1e-4), "s_min"),
-        (lambda: BarrierCollisionRmp(epsilon=np.inf), "epsilon"),
+        (lambda: D3CollisionRmp(influence_radius=0.0), "influence_radius"),
+        (lambda: D3CollisionRmp(influence_radius=-1.0), "influence_radius"),
+        (lambda: D3CollisionRmp(speed_scale=0.0), "speed_scale"),
+        (lambda: D3CollisionRmp(repulsion=-1.0), "repulsion"),
+        (lambda: D3CollisionRmp(damping=-0.1), "damping"),
+        (lambda: D3CollisionRmp(distance_floor=0.0), "distance_floor"),
+        (lambda: D3CollisionRmp(influence_radius=0.1, distance_floor=0.2), "distance_floor"),
+        (lambda: D3CollisionRmp(influence_radius=np.ones((2, 2))), "influence_radius"),
+        (lambda: D3CollisionRmp(influence_radius=np.nan), "influence_radius"),
+        (lambda: D3CollisionRmp(influence_radius="far"), "influence_radius"),
+        (lambda: D3CollisionRmp(influence_radius=np.ones(2), speed_scale=np.ones(3)), "K"),
+        (lambda: BarrierCollisionRmp(rest_fraction=0.0), "rest_fraction"),
+        (lambda: BarrierCollisionRmp(gain=-1e-5), "gain"),
+        (lambda: BarrierCollisionRmp(damping=-1.0), "damping"),
+        (lambda: BarrierCollisionRmp(distance_floor=-1.0), "distance_floor"),
+        (lambda: BarrierCollisionRmp(influence_radius=0.0), "influence_radius"),
+        (lambda: BarrierCollisionRmp(influence_radius=1e-4), "distance_floor"),
+        (lambda: BarrierCollisionRmp(rest_fraction=np.inf), "rest_fraction"),
     ],
 )
 def test_bad_parameters_raise(make, name):
@@ -263,6 +267,6 @@ def test_bad_input_raises(config):
     with pytest.raises(ValueError, match="shape"):
         leaf(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="K"):
-        D3CollisionRmp(r_w=np.ones(2))(np.ones((3, 1)), np.ones((3, 1)))
+        D3CollisionRmp(influence_radius=np.ones(2))(np.ones((3, 1)), np.ones((3, 1)))
     with pytest.raises(ValueError, match="out of range"):
-        D3CollisionRmp(r_w=np.ones(2)).gds(2)
+        D3CollisionRmp(influence_radius=np.ones(2)).gds(2)

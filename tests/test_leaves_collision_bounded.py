@@ -19,7 +19,13 @@ SETTINGS = settings(max_examples=60, deadline=None)
 CONFIGS = {
     "default": lambda: CollisionRmp(),
     "tuned": lambda: CollisionRmp(
-        r_w=0.12, ell=0.03, kappa=7.0, epsilon=0.5, sigma=0.4, alpha=3.0, damping=5.0
+        influence_radius=0.12,
+        contact_length=0.03,
+        weight=7.0,
+        rest_fraction=0.5,
+        speed_scale=0.4,
+        repulsion=3.0,
+        damping=5.0,
     ),
 }
 
@@ -138,7 +144,7 @@ def test_force_and_metric_bounded_near_and_inside_contact(config):
         rmp = leaf(s, np.full_like(s, v))
         assert np.all(np.abs(rmp.f) <= f_max) and np.all(rmp.M <= m_max)
     # The literal D.3 leaf on the same distances is not: its rest force grows like 1/s.
-    d3 = D3CollisionRmp(r_w=p["r_w"], alpha=p["alpha"], s_min=1e-12)
+    d3 = D3CollisionRmp(influence_radius=p["r_w"], repulsion=p["alpha"], distance_floor=1e-12)
     rest = d3(np.array([[1e-8], [1e-10]]), np.zeros((2, 1))).f[:, 0]
     assert rest[1] > 99.0 * rest[0] > 0.0
 
@@ -187,12 +193,12 @@ def test_energy_never_increases_and_contact_is_avoided(config):
 def test_vectorized_equals_single(seed, K):
     rng = np.random.default_rng(seed)
     params = dict(
-        r_w=rng.uniform(0.03, 0.3, K),
-        ell=rng.uniform(0.005, 0.05, K),
-        kappa=rng.uniform(1.0, 300.0, K),
-        epsilon=rng.uniform(0.01, 1.0, K),
-        sigma=rng.uniform(0.05, 1.0, K),
-        alpha=rng.uniform(0.0, 30.0, K),
+        influence_radius=rng.uniform(0.03, 0.3, K),
+        contact_length=rng.uniform(0.005, 0.05, K),
+        weight=rng.uniform(1.0, 300.0, K),
+        rest_fraction=rng.uniform(0.01, 1.0, K),
+        speed_scale=rng.uniform(0.05, 1.0, K),
+        repulsion=rng.uniform(0.0, 30.0, K),
         damping=rng.uniform(0.0, 100.0, K),
     )
     x, xd = rng.uniform(-0.05, 0.4, (K, 1)), rng.uniform(-3, 3, (K, 1))
@@ -206,16 +212,16 @@ def test_vectorized_equals_single(seed, K):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        (dict(r_w=0.0), "r_w"),
-        (dict(ell=-1.0), "ell"),
-        (dict(kappa=0.0), "kappa"),
-        (dict(epsilon=0.0), "epsilon"),
-        (dict(epsilon=1.5), "epsilon"),
-        (dict(sigma=0.0), "sigma"),
-        (dict(alpha=-1.0), "alpha"),
+        (dict(influence_radius=0.0), "influence_radius"),
+        (dict(contact_length=-1.0), "contact_length"),
+        (dict(weight=0.0), "weight"),
+        (dict(rest_fraction=0.0), "rest_fraction"),
+        (dict(rest_fraction=1.5), "rest_fraction"),
+        (dict(speed_scale=0.0), "speed_scale"),
+        (dict(repulsion=-1.0), "repulsion"),
         (dict(damping=-1.0), "damping"),
-        (dict(r_w=np.nan), "r_w"),
-        (dict(r_w=np.ones(2), ell=np.ones(3) * 0.01), "K"),
+        (dict(influence_radius=np.nan), "influence_radius"),
+        (dict(influence_radius=np.ones(2), contact_length=np.ones(3) * 0.01), "K"),
     ],
 )
 def test_bad_parameters_raise(kwargs, name):
@@ -230,4 +236,4 @@ def test_bad_input_raises():
     with pytest.raises(ValueError, match="shape"):
         leaf(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="out of range"):
-        CollisionRmp(r_w=np.ones(2) * 0.1).gds(2)
+        CollisionRmp(influence_radius=np.ones(2) * 0.1).gds(2)

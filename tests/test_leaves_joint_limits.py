@@ -36,16 +36,16 @@ states = st.lists(st.tuples(positions(), rates), min_size=1, max_size=6).map(
 LEAVES = {
     "default": lambda: JointLimitRmp(LOWER, UPPER),
     "tuned": lambda: JointLimitRmp(
-        LOWER, UPPER, q0=0.5, sigma=0.5, eta_p=3.0, eta_d=0.7, lam=2.5, a_max=1e4
+        LOWER, UPPER, q0=0.5, speed_scale=0.5, gain=3.0, damping=0.7, weight=2.5, metric_cap=1e4
     ),
     "barrier": lambda: JointLimitRmp(
         LOWER,
         UPPER,
-        sigma=0.3,
-        lam=0.1,
+        speed_scale=0.3,
+        weight=0.1,
         barrier_length=0.2,
         barrier_force=80.0,
-        barrier_metric=5.0,
+        barrier_weight=5.0,
         barrier_damping=40.0,
     ),
 }
@@ -92,7 +92,9 @@ def test_lemma8_and_theorem2(name, state):
 @given(state=states, sigma=st.floats(0.05, 2.0), a_max=st.floats(10.0, 1e8))
 def test_metric_is_eq33_softened(state, sigma, a_max):
     x, xd = state
-    leaf = JointLimitRmp(LOWER, UPPER, sigma=sigma, eta_p=0.0, eta_d=0.0, lam=1.0, a_max=a_max)
+    leaf = JointLimitRmp(
+        LOWER, UPPER, speed_scale=sigma, gain=0.0, damping=0.0, weight=1.0, metric_cap=a_max
+    )
     A = np.real([leaf.gds(k).G(x[k], xd[k])[0, 0] for k in range(x.shape[0])])
     b = _eq33(x[:, 0], xd[:, 0], LOWER, UPPER, sigma)
     eps = 1 / (np.sqrt(a_max) - 1)
@@ -104,7 +106,7 @@ def test_metric_is_eq33_softened(state, sigma, a_max):
 
 
 def test_metric_grows_only_near_a_limit_and_moving_toward_it():
-    leaf = JointLimitRmp(-1.0, 1.0, sigma=0.1, eta_p=0.0, eta_d=0.0)
+    leaf = JointLimitRmp(-1.0, 1.0, speed_scale=0.1, gain=0.0, damping=0.0)
 
     def A(q, qd):
         return leaf(np.array([[q]]), np.array([[qd]])).M[0, 0, 0]
@@ -122,7 +124,7 @@ def test_energy_never_increases():
     rng = np.random.default_rng(4)
     x = rng.uniform(LOWER + 0.05, UPPER - 0.05, (100, 1))
     xd = rng.uniform(-1.5, 1.5, (100, 1))
-    for leaf in (JointLimitRmp(LOWER, UPPER, eta_d=0.5), LEAVES["tuned"](), LEAVES["barrier"]()):
+    for leaf in (JointLimitRmp(LOWER, UPPER, damping=0.5), LEAVES["tuned"](), LEAVES["barrier"]()):
         # Alone, the leaf slows a joint but does not stop it at a limit (its metric is
         # finite for finite speed); past a limit ξ_A is 0 (s is clamped), so the force
         # jumps there: the integrator locates those crossings.
@@ -144,7 +146,9 @@ def _power(leaf, k, x, xd, f):
 def test_power_balance_and_literal_eq39(state):
     # GDS form: V̇ = −B q̇² = −η_d A q̇² ≤ 0. Eq. 39 adds λ η_p (q₀ − q)(a − 1) to f.
     x, xd = state
-    params = dict(lower=LOWER, upper=UPPER, q0=0.1, sigma=0.2, eta_p=2.0, eta_d=0.3, lam=1.5)
+    params = dict(
+        lower=LOWER, upper=UPPER, q0=0.1, speed_scale=0.2, gain=2.0, damping=0.3, weight=1.5
+    )
     gds_form, literal = JointLimitRmp(**params), JointLimitRmp(**params, literal_eq39=True)
     rmp, rmp39 = gds_form(x, xd), literal(x, xd)
     np.testing.assert_array_equal(rmp.M, rmp39.M)
@@ -160,7 +164,7 @@ def test_power_balance_and_literal_eq39(state):
 
 def test_literal_eq39_can_inject_energy_while_the_gds_form_cannot():
     # From the centre side toward the upper limit, eq. 39's extra force does positive work.
-    kw = dict(lower=-1.0, upper=1.0, q0=0.0, sigma=0.2, eta_p=1.0, eta_d=0.05)
+    kw = dict(lower=-1.0, upper=1.0, q0=0.0, speed_scale=0.2, gain=1.0, damping=0.05)
     gds_form, literal = JointLimitRmp(**kw), JointLimitRmp(**kw, literal_eq39=True)
     x, xd = np.array([[-0.5]]), np.array([[0.3]])
     power_gds = _power(gds_form, 0, x[0], xd[0], gds_form(x, xd).f[0, 0])
@@ -178,11 +182,11 @@ def test_vectorized_equals_single(seed, K):
         lower=lower,
         upper=upper,
         q0=rng.uniform(lower, upper),
-        sigma=rng.uniform(0.05, 1.0, K),
-        eta_p=rng.uniform(0.0, 3.0, K),
-        eta_d=rng.uniform(0.0, 3.0, K),
-        lam=rng.uniform(0.1, 3.0, K),
-        a_max=rng.uniform(2.0, 1e8, K),
+        speed_scale=rng.uniform(0.05, 1.0, K),
+        gain=rng.uniform(0.0, 3.0, K),
+        damping=rng.uniform(0.0, 3.0, K),
+        weight=rng.uniform(0.1, 3.0, K),
+        metric_cap=rng.uniform(2.0, 1e8, K),
     )
     x, xd = rng.uniform(-2.5, 2.5, (K, 1)), rng.uniform(-3.0, 3.0, (K, 1))
     for literal in (False, True):
@@ -194,7 +198,7 @@ def test_vectorized_equals_single(seed, K):
 
 
 def test_finite_at_and_beyond_limits_and_at_extreme_speeds():
-    leaf = JointLimitRmp(-1.0, 1.0, sigma=0.01)
+    leaf = JointLimitRmp(-1.0, 1.0, speed_scale=0.01)
     q = np.array([[-5.0], [-1.0], [-1.0 + 1e-12], [0.0], [1.0 - 1e-12], [1.0], [7.0]])
     for v in (-1e8, -1.0, 0.0, 1.0, 1e8):
         rmp = leaf(q, np.full_like(q, v))
@@ -213,11 +217,11 @@ def test_finite_at_and_beyond_limits_and_at_extreme_speeds():
         (dict(lower=np.nan, upper=1.0), "lower"),
         (dict(lower=0.0, upper=np.inf), "upper"),
         (dict(lower=0.0, upper=1.0, q0=2.0), "q0"),
-        (dict(lower=0.0, upper=1.0, sigma=0.0), "sigma"),
-        (dict(lower=0.0, upper=1.0, eta_p=-1.0), "eta_p"),
-        (dict(lower=0.0, upper=1.0, eta_d=-1.0), "eta_d"),
-        (dict(lower=0.0, upper=1.0, lam=0.0), "lam"),
-        (dict(lower=0.0, upper=1.0, a_max=1.0), "a_max"),
+        (dict(lower=0.0, upper=1.0, speed_scale=0.0), "speed_scale"),
+        (dict(lower=0.0, upper=1.0, gain=-1.0), "gain"),
+        (dict(lower=0.0, upper=1.0, damping=-1.0), "damping"),
+        (dict(lower=0.0, upper=1.0, weight=0.0), "weight"),
+        (dict(lower=0.0, upper=1.0, metric_cap=1.0), "metric_cap"),
         (dict(lower=np.zeros((2, 2)), upper=1.0), "lower"),
         (dict(lower=np.zeros(2), upper=np.ones(3)), "K"),
     ],

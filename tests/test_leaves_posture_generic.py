@@ -203,16 +203,16 @@ def _posture(rng, n, K=None):
     gains = () if K is None else (K,)
     return PostureRmp(
         q0=rng.normal(size=shape),
-        gamma_p=rng.uniform(0.0, 3.0, gains),
-        gamma_d=rng.uniform(0.0, 3.0, gains),
-        lam=rng.uniform(0.05, 2.0, gains),
+        gain=rng.uniform(0.0, 3.0, gains),
+        damping=rng.uniform(0.0, 3.0, gains),
+        weight=rng.uniform(0.05, 2.0, gains),
     )
 
 
 def _damping(rng, n, K=None):
     L = rng.normal(size=(n, n))
     L[:, 0] = 0.0  # a singular B ⪰ 0
-    return DampingRmp(L @ L.T, gamma=rng.uniform(0.0, 3.0, () if K is None else (K,)))
+    return DampingRmp(L @ L.T, damping=rng.uniform(0.0, 3.0, () if K is None else (K,)))
 
 
 @SETTINGS
@@ -234,7 +234,7 @@ def test_posture_and_damping_match_their_gds(seed, n, K, batched):
 def test_posture_is_the_papers_policy_and_damping_is_minus_gamma_b_xdot(seed, n):
     rng = np.random.default_rng(seed)
     q0, x, xd = rng.normal(size=(3, 1, n))
-    leaf = PostureRmp(q0[0], gamma_p=2.0, gamma_d=0.5, lam=0.1)
+    leaf = PostureRmp(q0[0], gain=2.0, damping=0.5, weight=0.1)
     rmp = leaf(x, xd)
     # Canonical form (f_C, λ_C I): the natural form is [λ_C f_C, λ_C I] ...
     f_C = 2.0 * (q0 - x) - 0.5 * xd
@@ -243,7 +243,7 @@ def test_posture_is_the_papers_policy_and_damping_is_minus_gamma_b_xdot(seed, n)
     # ... so alone the posture leaf resolves to f_C whatever its priority λ_C.
     np.testing.assert_allclose(resolve(rmp.f[0], rmp.M[0]), f_C[0], rtol=1e-12)
     B = np.diag(rng.uniform(0.1, 2.0, n))
-    damping = DampingRmp(np.diag(B), gamma=1.5)(x, xd)
+    damping = DampingRmp(np.diag(B), damping=1.5)(x, xd)
     np.testing.assert_allclose(damping.f, -1.5 * xd @ B, rtol=1e-14)
     np.testing.assert_array_equal(damping.M[0], B)
 
@@ -264,12 +264,15 @@ def test_posture_and_damping_theorem2(seed, n):
 def test_posture_and_damping_energy_never_increases():
     rng = np.random.default_rng(7)
     x, xd = rng.uniform(-2, 2, (100, 3)), rng.uniform(-2, 2, (100, 3))
-    for leaf in (PostureRmp(np.array([0.3, -0.2, 1.0]), 1.0, 0.3, 0.5), _damping(rng, 3)):
+    for leaf in (
+        PostureRmp(np.array([0.3, -0.2, 1.0]), gain=1.0, damping=0.3, weight=0.5),
+        _damping(rng, 3),
+    ):
         run = integrate_alone(leaf, x, xd, T=3.0)
         assert run.unfinished == 0
         assert run.excess <= 0.0, run.excess
     # The posture converges to q₀ (Corollary 2: G, B ≻ 0).
-    run = integrate_alone(PostureRmp(np.zeros(3), 4.0, 4.0, 1.0), x, xd, T=8.0)
+    run = integrate_alone(PostureRmp(np.zeros(3), gain=4.0, damping=4.0, weight=1.0), x, xd, T=8.0)
     assert np.max(np.abs(run.x)) < 1e-2
 
 
@@ -290,14 +293,16 @@ def test_posture_and_damping_vectorized_equals_single(seed, n, K):
     x, xd = rng.normal(size=(K, n)), rng.normal(size=(K, n))
     q0 = rng.normal(size=(K, n))
     gains = rng.uniform(0.0, 2.0, (3, K))
-    batch = PostureRmp(q0, gains[0], gains[1], gains[2] + 0.1)(x, xd)
+    batch = PostureRmp(q0, gain=gains[0], damping=gains[1], weight=gains[2] + 0.1)(x, xd)
     B = np.diag(rng.uniform(0.0, 2.0, n))
-    damping = DampingRmp(B, gains[0])(x, xd)
+    damping = DampingRmp(B, damping=gains[0])(x, xd)
     for k in range(K):
-        one = PostureRmp(q0[k], gains[0, k], gains[1, k], gains[2, k] + 0.1)(x[k], xd[k])
+        one = PostureRmp(q0[k], gain=gains[0, k], damping=gains[1, k], weight=gains[2, k] + 0.1)(
+            x[k], xd[k]
+        )
         np.testing.assert_array_equal(one.f[0], batch.f[k])
         np.testing.assert_array_equal(one.M[0], batch.M[k])
-        one = DampingRmp(B, gains[0, k])(x[k : k + 1], xd[k : k + 1])
+        one = DampingRmp(B, damping=gains[0, k])(x[k : k + 1], xd[k : k + 1])
         np.testing.assert_array_equal(one.f[0], damping.f[k])
         np.testing.assert_array_equal(one.M[0], damping.M[k])
 
@@ -305,17 +310,17 @@ def test_posture_and_damping_vectorized_equals_single(seed, n, K):
 @pytest.mark.parametrize(
     ("make", "name"),
     [
-        (lambda: PostureRmp(np.zeros(2), gamma_p=-1.0), "gamma_p"),
-        (lambda: PostureRmp(np.zeros(2), gamma_d=-0.1), "gamma_d"),
-        (lambda: PostureRmp(np.zeros(2), lam=0.0), "lam"),
+        (lambda: PostureRmp(np.zeros(2), gain=-1.0), "gain"),
+        (lambda: PostureRmp(np.zeros(2), damping=-0.1), "damping"),
+        (lambda: PostureRmp(np.zeros(2), weight=0.0), "weight"),
         (lambda: PostureRmp(np.zeros((2, 2, 2))), "q0"),
         (lambda: PostureRmp(np.array([0.0, np.nan])), "q0"),
-        (lambda: PostureRmp(np.zeros((3, 2)), gamma_p=np.ones(2)), "K"),
-        (lambda: DampingRmp(np.array([1.0, -1.0])), "B"),
-        (lambda: DampingRmp(np.array([[1.0, 2.0], [2.0, 1.0]])), "B"),
-        (lambda: DampingRmp(np.array([[1.0, 0.5], [0.0, 1.0]])), "B"),
-        (lambda: DampingRmp(np.ones((2, 3))), "B"),
-        (lambda: DampingRmp(np.eye(2), gamma=-1.0), "gamma"),
+        (lambda: PostureRmp(np.zeros((3, 2)), gain=np.ones(2)), "K"),
+        (lambda: DampingRmp(np.array([1.0, -1.0])), "weight"),
+        (lambda: DampingRmp(np.array([[1.0, 2.0], [2.0, 1.0]])), "weight"),
+        (lambda: DampingRmp(np.array([[1.0, 0.5], [0.0, 1.0]])), "weight"),
+        (lambda: DampingRmp(np.ones((2, 3))), "weight"),
+        (lambda: DampingRmp(np.eye(2), damping=-1.0), "damping"),
         (lambda: GdsLeafRmp(0, G=lambda x, xd: np.eye(1)), "dim"),
         (lambda: GdsLeafRmp(1, G="not a function"), "G"),
         (lambda: GdsLeafRmp(1, G=lambda x, xd: np.eye(1), B=3.0), "B"),
@@ -379,8 +384,8 @@ def test_generic_leaf_reproduces_closed_form_leaves():
     # A leaf written only as a GDS gives the closed-form leaf's RMP: the path users take.
     rng = np.random.default_rng(11)
     for leaf, lo, hi in (
-        (D3CollisionRmp(eta=0.5), 1e-3, 0.6),
-        (JointLimitRmp(-1.0, 1.0, q0=0.3, eta_d=0.5), -1.1, 1.1),
+        (D3CollisionRmp(damping=0.5), 1e-3, 0.6),
+        (JointLimitRmp(-1.0, 1.0, q0=0.3, damping=0.5), -1.1, 1.1),
     ):
         spec = leaf.gds()
         user = GdsLeafRmp(1, G=spec.G, Phi=spec.Phi, B=spec.B)

@@ -16,7 +16,7 @@ V_MAX = 3.0
 
 LEAVES = {
     "default": lambda: VelocityLimitRmp(V_MAX),
-    "tuned": lambda: VelocityLimitRmp(V_MAX, onset=0.5, lam=2.0, damping=7.0),
+    "tuned": lambda: VelocityLimitRmp(V_MAX, onset=0.5, weight=2.0, damping=7.0),
 }
 
 #: Speeds around the onset and the limit, both signs (tiny non-zero ones are left out:
@@ -106,7 +106,7 @@ def test_vectorized_equals_single(seed, K):
     params = dict(
         v_max=rng.uniform(0.5, 7.0, K),
         onset=rng.uniform(0.0, 0.95, K),
-        lam=rng.uniform(0.1, 50.0, K),
+        weight=rng.uniform(0.1, 50.0, K),
         damping=rng.uniform(0.0, 100.0, K),
     )
     x, xd = rng.uniform(-1, 1, (K, 1)), rng.uniform(-10, 10, (K, 1))
@@ -123,9 +123,9 @@ def test_vectorized_equals_single(seed, K):
         (dict(v_max=np.inf), "v_max"),
         (dict(v_max=1.0, onset=1.0), "onset"),
         (dict(v_max=1.0, onset=-0.1), "onset"),
-        (dict(v_max=1.0, lam=0.0), "lam"),
+        (dict(v_max=1.0, weight=0.0), "weight"),
         (dict(v_max=1.0, damping=-1.0), "damping"),
-        (dict(v_max=np.ones(2), lam=np.ones(3)), "K"),
+        (dict(v_max=np.ones(2), weight=np.ones(3)), "K"),
     ],
 )
 def test_bad_parameters_raise(kwargs, name):

@@ -127,7 +127,7 @@ def _d3_states():
 
 def test_curvature_free_collision_drops_exactly_xi_and_Xi():
     # Reference: the generic complex-step curvature terms of the leaf's own GDS.
-    kwargs = dict(r_w=0.5, sigma=0.5, alpha=10.0, eta=0.7)
+    kwargs = dict(influence_radius=0.5, speed_scale=0.5, repulsion=10.0, damping=0.7)
     full, free = D3CollisionRmp(**kwargs), CurvatureFreeCollisionRmp(**kwargs)
     s, sd = _d3_states()
     a, b = full(s, sd), free(s, sd)
@@ -140,7 +140,9 @@ def test_curvature_free_collision_drops_exactly_xi_and_Xi():
 
 
 def test_velocity_free_collision_is_the_gds_of_its_metric():
-    leaf = VelocityFreeCollisionRmp(r_w=0.5, sigma=0.5, alpha=10.0, eta=0.7)
+    leaf = VelocityFreeCollisionRmp(
+        influence_radius=0.5, speed_scale=0.5, repulsion=10.0, damping=0.7
+    )
     s, sd = _d3_states()
     rmp = leaf(s, sd)
     spec = leaf.gds()
@@ -153,7 +155,15 @@ def test_velocity_free_collision_is_the_gds_of_its_metric():
 
 
 def test_curvature_free_attractor_drops_exactly_xi_M():
-    kwargs = dict(gain=4.0, damping=2.0, eta=2.0, w_u=2.0, w_l=0.2, sigma=1.0, metric="uniform")
+    kwargs = dict(
+        gain=4.0,
+        damping=2.0,
+        sharpness=2.0,
+        weight_goal=2.0,
+        weight_far=0.2,
+        blend_length=1.0,
+        metric="uniform",
+    )
     full, free = AttractorRmp(2, **kwargs), CurvatureFreeAttractorRmp(2, **kwargs)
     rng = np.random.default_rng(1)
     x, xd = rng.normal(size=(6, 2)), rng.normal(size=(6, 2))

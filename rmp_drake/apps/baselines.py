@@ -32,6 +32,7 @@ from rmp_drake.apps.yumi_rmpflow import (
 )
 from rmp_drake.core.leaves.attractor import OriginalAttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.obstacle_distance import from_drake_shape
@@ -61,32 +62,35 @@ class PotentialFieldObstacleRmp(LeafRmp):
     clipped to ``w_max·r_w`` as ``s → 0`` (``nonlinear=True``; the D.3 weight, bounded so
     the metric stays finite in contact).
 
-    Args:
+    Args (symbols of the module docstring and docs/math.md §6, unit):
         obstacles: ``(shape, X_WO)`` pairs (``pydrake.geometry`` shapes).
         radii: Control-point radii, shape ``(K,)`` (m).
-        r_w: Activation distance (m), > 0.
-        alpha: Repulsion gain (m/s²), ≥ 0.
-        eta: Approach damping gain (1/s), ≥ 0.
-        w_max: Metric weight (see above), > 0.
+        influence_radius: ``r_w > 0``, the activation distance (m).
+        repulsion: ``α ≥ 0``, the repulsive acceleration at contact (m/s²).
+        damping: ``η ≥ 0``, the approach damping rate (1/s).
+        weight: ``w_max > 0``, the metric weight (see above); dimensionless.
         nonlinear: Distance-dependent weight (PF-nonlinear) instead of constant.
     """
 
     dim = 3
 
+    @renamed_parameters(r_w="influence_radius", alpha="repulsion", eta="damping", w_max="weight")
     def __init__(
         self,
         obstacles: list[tuple[object, RigidTransform]],
         radii: np.ndarray,
-        r_w: float = 0.12,
-        alpha: float = 10.0,
-        eta: float = 2.0,
-        w_max: float = 1.0,
+        *,
+        influence_radius: float = 0.12,
+        repulsion: float = 10.0,
+        damping: float = 2.0,
+        weight: float = 1.0,
         nonlinear: bool = False,
     ) -> None:
-        for name, value, low in (("r_w", r_w, 0.0), ("w_max", w_max, 0.0)):
+        r_w, alpha, eta, w_max = influence_radius, repulsion, damping, weight
+        for name, value, low in (("influence_radius", r_w, 0.0), ("weight", w_max, 0.0)):
             if not (np.isfinite(value) and value > low):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be > 0, got {value}")
-        for name, value in (("alpha", alpha), ("eta", eta)):
+        for name, value in (("repulsion", alpha), ("damping", eta)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be ≥ 0, got {value}")
         self.radii = np.asarray(radii, dtype=float).reshape(-1)
@@ -176,21 +180,21 @@ def build_baseline(
         3,
         gain=p.attractor_gain,
         damping=p.attractor_damping,
-        eta=p.attractor_eta,
+        sharpness=p.attractor_eta,
         metric=metric,
-        w_u=p.attractor_w_u,
-        w_l=p.attractor_w_l,
-        sigma=p.attractor_sigma,
+        weight_goal=p.attractor_w_u,
+        weight_far=p.attractor_w_l,
+        blend_length=p.attractor_sigma,
     )
     axis = OriginalAttractorRmp(
         3,
         gain=p.axis_gain,
         damping=p.axis_damping,
-        eta=2.0,
+        sharpness=2.0,
         metric=metric,
-        w_u=10.0,
-        w_l=1.0,
-        sigma=0.5,
+        weight_goal=10.0,
+        weight_far=1.0,
+        blend_length=0.5,
     )
     add_tcp_targets(rmp, targets, attractor, axis)
     points = yumi_control_points()
@@ -198,10 +202,10 @@ def build_baseline(
     obstacle_leaf = PotentialFieldObstacleRmp(
         _scene_obstacles(plant, scene_graph),
         np.array([c.radius for c in points]),
-        r_w=p.pf_r_w,
-        alpha=p.pf_alpha,
-        eta=p.pf_approach_damping,
-        w_max=obstacle_scale * PF_OBSTACLE_WEIGHT,
+        influence_radius=p.pf_r_w,
+        repulsion=p.pf_alpha,
+        damping=p.pf_approach_damping,
+        weight=obstacle_scale * PF_OBSTACLE_WEIGHT,
         nonlinear=kind == "pf_nonlinear",
     )
     rmp.add_leaf("pf_obstacles", "point", np.arange(len(points)), obstacle_leaf)

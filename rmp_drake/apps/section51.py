@@ -509,7 +509,10 @@ class Barrier1D:
     def __init__(self, config: Barrier1DConfig) -> None:
         self.config = config
         self.barrier = BarrierCollisionRmp(
-            epsilon=config.epsilon, alpha=config.alpha, eta=0.0, s_min=config.s_min
+            rest_fraction=config.epsilon,
+            gain=config.alpha,
+            damping=0.0,
+            distance_floor=config.s_min,
         )
         self.pull = ConstantPullRmp(config.pull, config.pull_metric)
         self.task_map = log_task_map()
@@ -848,7 +851,11 @@ class ParticleFan:
         self.config, self.variant, self.n = config, variant, n
         alpha = config.alpha if variant.barrier else 0.0
         kwargs = dict(
-            r_w=config.r_w, sigma=config.sigma, alpha=alpha, eta=config.eta, s_min=config.s_min
+            influence_radius=config.r_w,
+            speed_scale=config.sigma,
+            repulsion=alpha,
+            damping=config.eta,
+            distance_floor=config.s_min,
         )
         if variant.obstacle == "velocity_free":
             self.obstacle = VelocityFreeCollisionRmp(**kwargs)
@@ -864,10 +871,10 @@ class ParticleFan:
                 2,
                 gain=config.gain,
                 damping=config.damping,
-                eta=config.attractor_eta,
-                w_u=config.w_u,
-                w_l=config.w_l,
-                sigma=config.attractor_sigma,
+                sharpness=config.attractor_eta,
+                weight_goal=config.w_u,
+                weight_far=config.w_l,
+                blend_length=config.attractor_sigma,
                 metric=config.metric,
             )
         select = np.zeros((n, 2, 2 * n))

@@ -104,12 +104,12 @@ class YumiRmpParams:
     def collision_leaf(self) -> CollisionRmp:
         """The collision RMP these parameters describe (every control point, obstacle)."""
         return CollisionRmp(
-            r_w=self.collision_r_w,
-            ell=self.collision_ell,
-            kappa=self.collision_kappa,
-            epsilon=self.collision_epsilon,
-            sigma=self.collision_sigma,
-            alpha=self.collision_alpha,
+            influence_radius=self.collision_r_w,
+            contact_length=self.collision_ell,
+            weight=self.collision_kappa,
+            rest_fraction=self.collision_epsilon,
+            speed_scale=self.collision_sigma,
+            repulsion=self.collision_alpha,
             damping=self.collision_damping,
         )
 
@@ -148,23 +148,25 @@ def add_joint_space_leaves(
     """Adds joint limits, velocity limits, the C-space posture (metric
     ``posture_scale · λ_C``) and damping."""
     rmp.add_joint_limits(
-        sigma=p.joint_limit_sigma,
-        lam=p.joint_limit_lam,
+        speed_scale=p.joint_limit_sigma,
+        weight=p.joint_limit_lam,
         barrier_length=p.joint_limit_barrier_length,
         barrier_force=p.joint_limit_barrier_force,
-        barrier_metric=p.joint_limit_barrier_metric,
+        barrier_weight=p.joint_limit_barrier_metric,
         barrier_damping=p.joint_limit_barrier_damping,
     )
     rmp.add_velocity_limits(
-        onset=p.velocity_limit_onset, lam=p.velocity_limit_lam, damping=p.velocity_limit_damping
+        onset=p.velocity_limit_onset,
+        weight=p.velocity_limit_lam,
+        damping=p.velocity_limit_damping,
     )
     rmp.add_posture(
         np.asarray(q0, dtype=float),
-        gamma_p=p.posture_gain,
-        gamma_d=p.posture_damping,
-        lam=posture_scale * p.posture_lam,
+        gain=p.posture_gain,
+        damping=p.posture_damping,
+        weight=posture_scale * p.posture_lam,
     )
-    rmp.add_damping(p.damping_gamma, p.damping_weight)
+    rmp.add_damping(damping=p.damping_gamma, weight=p.damping_weight)
 
 
 def build_yumi_rmpflow(
@@ -199,11 +201,11 @@ def build_yumi_rmpflow(
         3,
         gain=p.attractor_gain,
         damping=p.attractor_damping,
-        eta=p.attractor_eta,
-        w_u=p.attractor_w_u,
-        w_l=p.attractor_w_l,
-        sigma=p.attractor_sigma,
-        sigma_alpha=p.attractor_sigma,
+        sharpness=p.attractor_eta,
+        weight_goal=p.attractor_w_u,
+        weight_far=p.attractor_w_l,
+        blend_length=p.attractor_sigma,
+        isotropy_length=p.attractor_sigma,
     )
     axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     add_tcp_targets(rmp, targets, attractor, axis)

@@ -29,6 +29,7 @@ from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
 from rmp_drake.drake.defaults import (
     DAMPING,
@@ -216,7 +217,7 @@ class RmpFlowBuilder:
 
         Args:
             joints: 1-DOF joint names (default: all).
-            **params: Passed to :class:`JointLimitRmp` (``sigma``, ``eta_p``, ...), over
+            **params: Passed to :class:`JointLimitRmp` (``speed_scale``, ``gain``, ...), over
                 :data:`~rmp_drake.drake.defaults.JOINT_LIMITS` (a position barrier that
                 holds each joint inside its limits).
 
@@ -243,7 +244,7 @@ class RmpFlowBuilder:
 
         Args:
             joints: 1-DOF joint names (default: all).
-            **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``lam``, ``damping``),
+            **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``weight``, ``damping``),
                 over :data:`~rmp_drake.drake.defaults.VELOCITY_LIMITS`.
 
         Raises:
@@ -280,22 +281,23 @@ class RmpFlowBuilder:
         leaf = leaf or PostureRmp(q0, **{**POSTURE, **params})
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
+    @renamed_parameters(gamma="damping", B="weight")
     def add_damping(
         self,
-        gamma: float = DAMPING["gamma"],
-        weight: float = DAMPING["weight"],
-        B: np.ndarray | None = None,
+        damping: float = DAMPING["damping"],
+        weight: float | np.ndarray = DAMPING["weight"],
     ) -> None:
-        """Adds the C-space damping RMP ``[−γBq̇, B]`` (spec §5.5).
+        """Adds the C-space damping RMP ``[−γBq̇, B]`` (docs/math.md §5.5).
 
         Args:
-            gamma: Damping rate (1/s).
-            weight: ``B = weight · I`` when ``B`` is not given. Keep it small: the damping
-                leaf's metric competes with every task's, and a large one slows them all.
-            B: An explicit metric (diagonal ``(nv,)`` or ``(nv, nv)``).
+            damping: The damping rate ``γ`` (1/s).
+            weight: The metric ``B``: a scalar (``B = weight · I``), a diagonal ``(nv,)``
+                or a matrix ``(nv, nv)``. Keep it small: the damping leaf's metric competes
+                with every task's, and a large one slows them all.
         """
-        B = weight * np.ones(self.plant.num_velocities()) if B is None else B
-        leaf = DampingRmp(B, gamma)
+        nv = self.plant.num_velocities()
+        B = weight * np.ones(nv) if np.ndim(weight) == 0 else weight
+        leaf = DampingRmp(B, damping=damping)
         self._add_group("damping", LeafGroup("damping", "configuration", np.array([0]), leaf), {})
 
     def add_leaf(self, kind: str, space: str, indices: np.ndarray, leaf: LeafRmp) -> None:

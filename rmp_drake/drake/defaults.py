@@ -21,26 +21,34 @@ from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 
 #: The origin attractor (docs/math.md §5.3): 15 m/s² saturated pull beyond ~2/η = 7 cm,
 #: weight rising from 1 to 10 within σ = 0.2 m of the goal.
-ATTRACTOR = dict(gain=15.0, damping=6.0, eta=30.0, w_u=10.0, w_l=1.0, sigma=0.2, sigma_alpha=0.2)
+ATTRACTOR = dict(
+    gain=15.0,
+    damping=6.0,
+    sharpness=30.0,
+    weight_goal=10.0,
+    weight_far=1.0,
+    blend_length=0.2,
+    isotropy_length=0.2,
+)
 #: The axis attractors of a pose target (in unit-axis units, ≈ rad/s²).
 AXIS_ATTRACTOR = dict(gain=20.0, damping=8.0)
 #: The collision RMP (docs/math.md §5.6) apart from its lengths; ``r_w`` is the control
 #: point's radius (at least :data:`MIN_RADIUS_OF_INFLUENCE`) and ``ℓ = r_w / 10``.
-COLLISION = dict(kappa=100.0, epsilon=0.1, sigma=0.1, alpha=30.0, damping=50.0)
+COLLISION = dict(weight=100.0, rest_fraction=0.1, speed_scale=0.1, repulsion=30.0, damping=50.0)
 #: Smallest radius of influence of a control point (m), for points of radius ~0.
 MIN_RADIUS_OF_INFLUENCE = 0.02
 #: Contact length as a fraction of the radius of influence.
 CONTACT_LENGTH_FRACTION = 0.1
 #: The joint-limit RMP with its position barrier (docs/math.md §5.4).
 JOINT_LIMITS = dict(
-    sigma=0.3, lam=0.1, barrier_length=0.2, barrier_force=100.0, barrier_metric=10.0
+    speed_scale=0.3, weight=0.1, barrier_length=0.2, barrier_force=100.0, barrier_weight=10.0
 )
 #: The joint-velocity-limit RMP (docs/math.md §5.7).
-VELOCITY_LIMITS = dict(onset=0.8, lam=10.0, damping=50.0)
+VELOCITY_LIMITS = dict(onset=0.8, weight=10.0, damping=50.0)
 #: The C-space posture (docs/math.md §5.5): an acceleration policy on the metric 0.1 I.
-POSTURE = dict(gamma_p=5.0, gamma_d=15.0, lam=0.1)
-#: The C-space damping ``[−γBq̇, B]`` with ``B = weight · I``.
-DAMPING = dict(gamma=1.0, weight=0.01)
+POSTURE = dict(gain=5.0, damping=15.0, weight=0.1)
+#: The C-space damping ``[−γBq̇, B]`` with ``γ = damping`` and ``B = weight · I``.
+DAMPING = dict(damping=1.0, weight=0.01)
 
 
 def default_attractor() -> AttractorRmp:
@@ -67,4 +75,6 @@ def default_collision(radii: np.ndarray, num_obstacles: int) -> CollisionRmp:
     r_w = np.repeat(
         np.maximum(np.asarray(radii, dtype=float), MIN_RADIUS_OF_INFLUENCE), num_obstacles
     )
-    return CollisionRmp(r_w=r_w, ell=CONTACT_LENGTH_FRACTION * r_w, **COLLISION)
+    return CollisionRmp(
+        influence_radius=r_w, contact_length=CONTACT_LENGTH_FRACTION * r_w, **COLLISION
+    )

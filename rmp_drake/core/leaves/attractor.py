@@ -52,14 +52,26 @@ from rmp_drake.core.leaves.radial import (
     _tanh_ratio_series,
     _weight,
 )
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`AttractorRmp`: eq. (26) and eq. (27).
 METRICS = ("stretch", "uniform")
+#: The attractors' old parameter names and the new ones. The old names are the paper's
+#: symbols, which the formulas keep as the internal keys of the parameters.
+RENAMED_PARAMETERS = dict(
+    eta="sharpness",
+    w_u="weight_goal",
+    w_l="weight_far",
+    sigma="blend_length",
+    sigma_alpha="isotropy_length",
+    epsilon="isotropic_floor",
+)
 
 __all__ = [
     "METRICS",
     "ORIGINAL_METRICS",
+    "RENAMED_PARAMETERS",
     "SCALAR_MAX_INSTANCES",
     "AttractorRmp",
     "OriginalAttractorRmp",
@@ -151,21 +163,28 @@ class AttractorRmp(_RadialLeaf):
     on the gain. Every parameter is a scalar or a ``(K,)`` array (one value per
     instance); with arrays, calls need exactly ``K`` instances.
 
-    Args:
-        dim: Task-space dimension ``m``.
-        gain: Potential gain ``γ_p ≥ 0`` (acceleration units, m/s² for positions).
-        damping: Damping gain ``γ_d ≥ 0`` (1/s); ``B̃ = γ_d I``. The linearization at
-            the goal is ``ẍ = −γ_p η x − γ_d ẋ``: ``γ_d = 2√(γ_p η)`` is critical.
-        eta: Softmax sharpness ``η > 0`` (1/length): ``‖∇Φ̃‖ = tanh(η‖x‖)`` saturates
-            beyond ``‖x‖ ≈ 2/η``.
-        w_u: Weight at the goal, ``w_u > 0``.
-        w_l: Weight far from the goal, ``0 ≤ w_l ≤ w_u``.
-        sigma: Length scale ``σ > 0`` of β (where ``w`` rises from ``w_l`` to ``w_u``).
-        sigma_alpha: Length scale ``σ_α > 0`` of α (where ``M_stretch`` becomes
-            isotropic); unused by ``metric="uniform"``.
-        epsilon: Isotropic floor ``ε > 0`` of ``M_stretch`` (its eigenvalue ratio far
-            away is ``(1 + ε)/ε``); unused by ``metric="uniform"`` (must be ``≥ 0``).
-        metric: ``"stretch"`` (eq. 26) or ``"uniform"`` (eq. 27).
+    Args (paper symbol, equation as docs/math.md §5.3 numbers it, unit; the authors'
+    public reference code's name in brackets where it has one):
+        dim: Task-space dimension ``m`` (required).
+        gain: ``γ_p ≥ 0``, eq. (21) [``gain``]; acceleration units (m/s² for a
+            position, 1/s² of the axis tip for an axis): the far-field pull.
+        damping: ``γ_d ≥ 0``, eq. (21), ``B̃ = γ_d I`` [``eta``]; 1/s. The linearization
+            at the goal is ``ẍ = −γ_p η x − γ_d ẋ``: ``γ_d = 2√(γ_p η)`` is critical.
+        sharpness: ``η > 0`` of the softmax potential, eqs. (24–25) [``alpha``];
+            1/length: ``‖∇Φ̃‖ = tanh(η‖x‖)`` saturates beyond ``‖x‖ ≈ 2/η``.
+        weight_goal: ``w_u > 0``, the metric weight at the goal, eqs. (26–27)
+            [``w_u``]; dimensionless.
+        weight_far: ``w_l``, the weight far from the goal, ``0 ≤ w_l ≤ w_u`` [``w_l``];
+            dimensionless.
+        blend_length: ``σ > 0`` of ``β`` (where ``w`` rises from ``w_l`` to ``w_u``),
+            eqs. (26–27) [``sigma``]; length.
+        isotropy_length: ``σ_α > 0`` of ``α`` (where ``M_stretch`` becomes isotropic),
+            eq. (26); length; unused by ``metric="uniform"``.
+        isotropic_floor: ``ε > 0`` of ``M_stretch`` (its eigenvalue ratio far away is
+            ``(1 + ε)/ε``), eq. (26); dimensionless; unused by ``metric="uniform"``
+            (must be ``≥ 0``).
+        metric: ``"stretch"`` (eq. 26) or ``"uniform"`` (eq. 27, the authors'
+            ``GoalAttractorUni``).
 
     Example::
 
@@ -174,18 +193,19 @@ class AttractorRmp(_RadialLeaf):
         root.add_child("goal", TargetOffsetMap(y_goal), leaf)
     """
 
+    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         dim: int = 3,
         *,
         gain: float | np.ndarray = 1.0,
         damping: float | np.ndarray = 2.0,
-        eta: float | np.ndarray = 1.0,
-        w_u: float | np.ndarray = 10.0,
-        w_l: float | np.ndarray = 1.0,
-        sigma: float | np.ndarray = 1.0,
-        sigma_alpha: float | np.ndarray = 1.0,
-        epsilon: float | np.ndarray = 0.1,
+        sharpness: float | np.ndarray = 1.0,
+        weight_goal: float | np.ndarray = 10.0,
+        weight_far: float | np.ndarray = 1.0,
+        blend_length: float | np.ndarray = 1.0,
+        isotropy_length: float | np.ndarray = 1.0,
+        isotropic_floor: float | np.ndarray = 0.1,
         metric: str = "stretch",
     ) -> None:
         name = type(self).__name__
@@ -194,13 +214,14 @@ class AttractorRmp(_RadialLeaf):
             dict(
                 gain=gain,
                 damping=damping,
-                eta=eta,
-                w_u=w_u,
-                w_l=w_l,
-                sigma=sigma,
-                sigma_alpha=sigma_alpha,
-                epsilon=epsilon,
+                eta=sharpness,
+                w_u=weight_goal,
+                w_l=weight_far,
+                sigma=blend_length,
+                sigma_alpha=isotropy_length,
+                epsilon=isotropic_floor,
             ),
+            RENAMED_PARAMETERS,
         )
         v = self._params.values
         self._params.require("gain", v["gain"] >= 0, "≥ 0")
@@ -208,7 +229,7 @@ class AttractorRmp(_RadialLeaf):
         self._params.require("eta", v["eta"] > 0, "> 0")
         self._params.require("w_u", v["w_u"] > 0, "> 0")
         self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
-        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ w_u")
+        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ weight_goal")
         self._params.require("sigma", v["sigma"] > 0, "> 0")
         self._params.require("sigma_alpha", v["sigma_alpha"] > 0, "> 0")
         self._params.require("epsilon", v["epsilon"] >= 0, "≥ 0")

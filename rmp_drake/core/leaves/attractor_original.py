@@ -20,10 +20,16 @@ from rmp_drake.core.leaves.radial import (
     _single_instance,
     _weight,
 )
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`OriginalAttractorRmp`: PF-basic ``w_u I`` and PF-nonlinear ``w(x) I``.
 ORIGINAL_METRICS = ("constant", "uniform")
+#: Old parameter names and the new ones (the old names, the paper's symbols, stay the
+#: internal keys of the formulas).
+RENAMED_PARAMETERS = dict(
+    eta="sharpness", w_u="weight_goal", w_l="weight_far", sigma="blend_length"
+)
 
 
 class OriginalAttractorRmp(_RadialLeaf):
@@ -40,33 +46,46 @@ class OriginalAttractorRmp(_RadialLeaf):
       attractor"): :meth:`gds` raises, :meth:`corrected_gds` gives the GDS it would be
       with the curvature term ``−M⁻¹ξ_M`` added back.
 
-    Args:
-        dim: Task-space dimension ``m``.
-        gain: ``γ_p ≥ 0`` (acceleration units).
-        damping: ``γ_d ≥ 0`` (1/s). Linearization at the goal:
+    Args (paper symbol, equation, unit; the authors' reference name in brackets):
+        dim: Task-space dimension ``m`` (required).
+        gain: ``γ_p ≥ 0``, eq. (23) [``gain``]; acceleration units.
+        damping: ``γ_d ≥ 0``, eq. (23) [``eta``]; 1/s. Linearization at the goal:
             ``ẍ = −(γ_p η/log 2) x − γ_d ẋ``.
-        eta: Soft-normalization sharpness ``η > 0`` (α of eq. 22), 1/length.
-        metric: ``"constant"`` or ``"uniform"``.
-        w_u: Weight at the goal (and the constant metric's weight), ``> 0``.
-        w_l: Weight far from the goal (uniform metric), ``0 ≤ w_l ≤ w_u``.
-        sigma: Length scale ``σ > 0`` of ``β`` (uniform metric).
+        sharpness: ``η > 0`` of the soft normalization, eq. (22) (written α there)
+            [``alpha``]; 1/length.
+        metric: ``"constant"`` (PF-basic, docs/math.md §6) or ``"uniform"`` (PF-nonlinear).
+        weight_goal: ``w_u > 0``, the weight at the goal and the constant metric's
+            weight [``w_u``]; dimensionless.
+        weight_far: ``w_l``, the weight far from the goal (uniform metric),
+            ``0 ≤ w_l ≤ w_u`` [``w_l``]; dimensionless.
+        blend_length: ``σ > 0`` of ``β`` (uniform metric) [``sigma``]; length.
     """
 
+    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         dim: int = 3,
         *,
         gain: float | np.ndarray = 1.0,
         damping: float | np.ndarray = 2.0,
-        eta: float | np.ndarray = 1.0,
+        sharpness: float | np.ndarray = 1.0,
         metric: str = "constant",
-        w_u: float | np.ndarray = 10.0,
-        w_l: float | np.ndarray = 1.0,
-        sigma: float | np.ndarray = 1.0,
+        weight_goal: float | np.ndarray = 10.0,
+        weight_far: float | np.ndarray = 1.0,
+        blend_length: float | np.ndarray = 1.0,
     ) -> None:
         name = type(self).__name__
         self._params = _BatchedParameters(
-            name, dict(gain=gain, damping=damping, eta=eta, w_u=w_u, w_l=w_l, sigma=sigma)
+            name,
+            dict(
+                gain=gain,
+                damping=damping,
+                eta=sharpness,
+                w_u=weight_goal,
+                w_l=weight_far,
+                sigma=blend_length,
+            ),
+            RENAMED_PARAMETERS,
         )
         v = self._params.values
         self._params.require("gain", v["gain"] >= 0, "≥ 0")
@@ -74,7 +93,7 @@ class OriginalAttractorRmp(_RadialLeaf):
         self._params.require("eta", v["eta"] > 0, "> 0")
         self._params.require("w_u", v["w_u"] > 0, "> 0")
         self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
-        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ w_u")
+        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ weight_goal")
         self._params.require("sigma", v["sigma"] > 0, "> 0")
         self._init_common(dim, metric, ORIGINAL_METRICS)
 

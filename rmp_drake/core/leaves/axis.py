@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.leaves.attractor import AttractorRmp
+from rmp_drake.core.leaves.attractor import RENAMED_PARAMETERS, AttractorRmp
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import check_finite
 
 #: Axis names and their column index in a rotation matrix.
@@ -30,21 +31,22 @@ class AxisTargetRmp(AttractorRmp):
     """:class:`AttractorRmp` on a 3-D axis space ``x = a − a_goal`` (``‖x‖ ≤ 2``).
 
     The policy is exactly the GDS attractor of docs/math.md §5.3 (eqs. 21, 24–27); only the
-    defaults differ, scaled to ``‖x‖ = 2 sin(θ/2)`` (θ the axis angle error):
-    ``η = 2`` so ``‖∇Φ̃‖ = tanh(2‖x‖)`` saturates beyond ~60°, ``σ = σ_α = 0.5`` so the
-    weight rises to ``w_u`` within ~30°, and ``γ_d = 3 ≈ 2√(γ_p η)`` (slightly
-    over-damped at the goal). ``x`` is in unit-vector units: ``gain`` is the
-    acceleration of the axis tip, i.e. ≈ angular acceleration in rad/s².
+    defaults differ, scaled to ``‖x‖ = 2 sin(θ/2)`` (θ the axis angle error): sharpness
+    ``η = 2`` so ``‖∇Φ̃‖ = tanh(2‖x‖)`` saturates beyond ~60°, blend and isotropy lengths
+    ``σ = σ_α = 0.5`` so the weight rises to ``w_u`` within ~30°, and damping
+    ``γ_d = 3 ≈ 2√(γ_p η)`` (slightly over-damped at the goal). ``x`` is in unit-vector
+    units: ``gain`` is the acceleration of the axis tip, i.e. ≈ angular acceleration in
+    rad/s².
 
-    Args:
-        gain: ``γ_p ≥ 0`` (1/s², acceleration of the unit axis tip).
-        damping: ``γ_d ≥ 0`` (1/s).
-        eta: Softmax sharpness ``η > 0`` (dimensionless here).
-        w_u: Weight at the target, ``> 0``.
-        w_l: Weight far from the target, ``0 ≤ w_l ≤ w_u``.
-        sigma: Length scale ``σ > 0`` of β, in ``‖x‖`` units.
-        sigma_alpha: Length scale ``σ_α > 0`` of α (stretch metric).
-        epsilon: Isotropic floor ``ε`` of the stretch metric (``> 0`` for it).
+    Args (as :class:`AttractorRmp`'s, with these defaults; units on unit axes):
+        gain: ``γ_p ≥ 0``, eq. (21) [``gain``]; 1/s², acceleration of the unit axis tip.
+        damping: ``γ_d ≥ 0``, eq. (21) [``eta``]; 1/s.
+        sharpness: ``η > 0``, eqs. (24–25) [``alpha``]; dimensionless here.
+        weight_goal: ``w_u > 0``, weight at the target [``w_u``].
+        weight_far: ``w_l``, weight far from the target, ``0 ≤ w_l ≤ w_u`` [``w_l``].
+        blend_length: ``σ > 0`` of ``β``, in ``‖x‖`` units [``sigma``].
+        isotropy_length: ``σ_α > 0`` of ``α`` (stretch metric), eq. (26).
+        isotropic_floor: ``ε`` of the stretch metric (``> 0`` for it), eq. (26).
         metric: ``"uniform"`` (default, eq. 27) or ``"stretch"`` (eq. 26).
 
     Example::
@@ -54,29 +56,30 @@ class AxisTargetRmp(AttractorRmp):
         frame.add_child("az_target", TargetOffsetMap(targets.goal[1]), leaf)
     """
 
+    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         *,
         gain: float | np.ndarray = 1.0,
         damping: float | np.ndarray = 3.0,
-        eta: float | np.ndarray = 2.0,
-        w_u: float | np.ndarray = 10.0,
-        w_l: float | np.ndarray = 1.0,
-        sigma: float | np.ndarray = 0.5,
-        sigma_alpha: float | np.ndarray = 0.5,
-        epsilon: float | np.ndarray = 0.1,
+        sharpness: float | np.ndarray = 2.0,
+        weight_goal: float | np.ndarray = 10.0,
+        weight_far: float | np.ndarray = 1.0,
+        blend_length: float | np.ndarray = 0.5,
+        isotropy_length: float | np.ndarray = 0.5,
+        isotropic_floor: float | np.ndarray = 0.1,
         metric: str = "uniform",
     ) -> None:
         super().__init__(
             3,
             gain=gain,
             damping=damping,
-            eta=eta,
-            w_u=w_u,
-            w_l=w_l,
-            sigma=sigma,
-            sigma_alpha=sigma_alpha,
-            epsilon=epsilon,
+            sharpness=sharpness,
+            weight_goal=weight_goal,
+            weight_far=weight_far,
+            blend_length=blend_length,
+            isotropy_length=isotropy_length,
+            isotropic_floor=isotropic_floor,
             metric=metric,
         )
 

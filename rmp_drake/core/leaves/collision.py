@@ -35,7 +35,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_module_attributes
+from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Old class names, rejected naming the new ones (rmp_drake.core.renames).
@@ -123,7 +123,8 @@ class _SeparableDistanceRmp(LeafRmp):
         self.batch_size = common_batch_size(name, {}, **params)
         if "r_w" in params and np.any(params["s_min"] >= params["r_w"]):
             raise ValueError(
-                f"{name}: s_min must be < r_w; got s_min={params['s_min']}, r_w={params['r_w']}"
+                f"{name}: distance_floor must be < influence_radius; got distance_floor="
+                f"{params['s_min']}, influence_radius={params['r_w']}"
             )
         self._params = params
 
@@ -237,12 +238,16 @@ class D3CollisionRmp(_SeparableDistanceRmp):
     ``½ (u/δ) |w′/w| ṡ² ≈ ṡ²/(2s)`` near contact; moving away (``ṡ ≥ 0``) its metric is
     0 but its force ``−w ∂ₛΦ̃ > 0`` still pushes in a tree.
 
-    Args:
-        r_w: Radius of action ``r_w > 0`` [distance units, e.g. m]; nothing happens beyond.
-        sigma: Velocity-gate width ``σ > 0`` [distance/s].
-        alpha: Repulsive gain ``α ≥ 0`` [distance/s²]: ``−∂ₛΦ̃`` at contact.
-        eta: Damping gain ``η ≥ 0`` [1/s] (``B = η g``; 0 is eq. 19 exactly).
-        s_min: Evaluation floor ``0 < s_min < r_w`` [distance] for ``s → 0`` and contact.
+    Args (paper symbol, equation as docs/math.md §5.2 numbers it, unit):
+        influence_radius: ``r_w > 0``, eq. (17); length (e.g. m): nothing happens at
+            ``s ≥ r_w``.
+        speed_scale: ``σ > 0`` of the velocity gate ``u``, eq. (18); length/s: full
+            weight for approach speeds ≳ 2σ.
+        repulsion: ``α ≥ 0`` of the designed field ``∂ₛΦ̃ = −α (1 − s/r_w)₊``, eq. (19);
+            length/s²: the repulsive acceleration at contact.
+        damping: ``η ≥ 0`` of the damping ``B = η g``; 1/s (0 is eq. 19 exactly).
+        distance_floor: ``s_min``, ``0 < s_min < r_w``; length: the leaf evaluates at
+            ``max(s, s_min)`` (module docstring), so ``w ≤ r_w²/s_min``.
 
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
@@ -250,21 +255,31 @@ class D3CollisionRmp(_SeparableDistanceRmp):
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
+    @renamed_parameters(
+        r_w="influence_radius",
+        sigma="speed_scale",
+        alpha="repulsion",
+        eta="damping",
+        s_min="distance_floor",
+    )
     def __init__(
         self,
-        r_w: float | np.ndarray = 0.5,
-        sigma: float | np.ndarray = 0.5,
-        alpha: float | np.ndarray = 10.0,
-        eta: float | np.ndarray = 0.0,
-        s_min: float | np.ndarray = 1e-6,
+        *,
+        influence_radius: float | np.ndarray = 0.5,
+        speed_scale: float | np.ndarray = 0.5,
+        repulsion: float | np.ndarray = 10.0,
+        damping: float | np.ndarray = 0.0,
+        distance_floor: float | np.ndarray = 1e-6,
     ) -> None:
         name = type(self).__name__
         self._set_params(
-            r_w=leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True),
-            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
-            eta=leaf_parameter(name, "eta", eta, minimum=0.0),
-            s_min=leaf_parameter(name, "s_min", s_min, minimum=0.0, strict=True),
+            r_w=leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            ),
+            sigma=leaf_parameter(name, "speed_scale", speed_scale, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "repulsion", repulsion, minimum=0.0),
+            eta=leaf_parameter(name, "damping", damping, minimum=0.0),
+            s_min=leaf_parameter(name, "distance_floor", distance_floor, minimum=0.0, strict=True),
         )
 
     def _weight(self, s, p):
@@ -331,39 +346,55 @@ class BarrierCollisionRmp(_SeparableDistanceRmp):
     ``w(s) = s⁻⁴ (1 − s/r_w)₊²`` (C¹, non-increasing), so the leaf is exactly zero
     beyond ``r_w``. Below ``s_min`` see the module docstring.
 
-    Args:
-        epsilon: Metric at rest ``ε > 0`` [dimensionless]; keeps ``g > 0`` for ``ṡ ≥ 0``.
-        alpha: Potential gain ``α ≥ 0`` (``Φ = ½ α w²``, in the units of ``V``·``w⁻²``).
-        eta: Damping gain ``η ≥ 0`` [1/s].
-        r_w: Optional cut-off radius ``r_w > s_min`` [distance]; ``None``: no cut-off.
-        s_min: Evaluation floor ``s_min > 0`` [distance]: ``w ≤ s_min⁻⁴`` (1e12 by default).
+    Args (paper symbol, unit; the authors' reference ``CollisionAvoidance`` name in
+    brackets):
+        rest_fraction: ``ε > 0``, the gate's value at rest, ``u(ṡ) = ε + min(0, ṡ) ṡ``
+            [``epsilon``]; dimensionless: the metric at rest is ``ε w(s)``.
+        gain: ``α ≥ 0`` of the potential ``Φ = ½ α w²`` [``alpha``]; in the units of
+            ``V`` times length⁸ (``w = s⁻⁴``).
+        damping: ``η ≥ 0`` of the damping ``B = η g`` [``eta``]; 1/s.
+        influence_radius: optional cut-off ``r_w > s_min``; length; ``None``: no cut-off.
+        distance_floor: ``s_min > 0``; length: ``w ≤ s_min⁻⁴`` (1e12 by default).
 
     Defaults ``ε = 0.2, α = 1e-5, η = 0`` are the authors' code's, whose distance is
-    normalized (``s = ‖x − c‖/R − 1``); rescale ``α`` when ``s`` is in metres.
+    normalized, ``s = ‖x − c‖/R − 1``: use ``SphereDistanceMap(..., normalized=True)``
+    for that, or, on the metric distance ``s_m = R s``, the converted parameters
+    ``rest_fraction = ε R²``, ``gain = α R⁸``, ``distance_floor = s_min R`` (and ``R r_w``
+    for a cut-off) with the same damping: the same leaf, in metres (docs/policies.md).
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
     Raises:
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
+    @renamed_parameters(
+        epsilon="rest_fraction",
+        alpha="gain",
+        eta="damping",
+        r_w="influence_radius",
+        s_min="distance_floor",
+    )
     def __init__(
         self,
-        epsilon: float | np.ndarray = 0.2,
-        alpha: float | np.ndarray = 1e-5,
-        eta: float | np.ndarray = 0.0,
-        r_w: float | np.ndarray | None = None,
-        s_min: float | np.ndarray = 1e-3,
+        *,
+        rest_fraction: float | np.ndarray = 0.2,
+        gain: float | np.ndarray = 1e-5,
+        damping: float | np.ndarray = 0.0,
+        influence_radius: float | np.ndarray | None = None,
+        distance_floor: float | np.ndarray = 1e-3,
     ) -> None:
         name = type(self).__name__
         params = dict(
-            epsilon=leaf_parameter(name, "epsilon", epsilon, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
-            eta=leaf_parameter(name, "eta", eta, minimum=0.0),
-            s_min=leaf_parameter(name, "s_min", s_min, minimum=0.0, strict=True),
+            epsilon=leaf_parameter(name, "rest_fraction", rest_fraction, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "gain", gain, minimum=0.0),
+            eta=leaf_parameter(name, "damping", damping, minimum=0.0),
+            s_min=leaf_parameter(name, "distance_floor", distance_floor, minimum=0.0, strict=True),
         )
-        self.has_cutoff = r_w is not None
+        self.has_cutoff = influence_radius is not None
         if self.has_cutoff:
-            params["r_w"] = leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True)
+            params["r_w"] = leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            )
         self._set_params(**params)
 
     def _cutoff(self, s, p):

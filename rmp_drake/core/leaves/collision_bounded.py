@@ -50,7 +50,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_module_attributes
+from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Old class names, rejected naming the new ones (rmp_drake.core.renames).
@@ -77,16 +77,18 @@ class CollisionRmp(LeafRmp):
     contact, with velocity-gated approach braking, so a fixed control period can
     integrate it (see docs/policies.md for the evidence).
 
-    Args:
-        r_w: Radius of influence ``r_w > 0`` [m]: beyond it the leaf is exactly zero.
-        ell: Contact length ``ℓ > 0`` [m] regularizing D.3's ``1/s``: the weight halves
-            (times ``(1 − s/r_w)²``) at ``s = ℓ``.
-        kappa: Metric at contact ``κ = w(0) > 0`` (priority against the other leaves).
-        epsilon: Rest fraction ``ε ∈ (0, 1]`` of the metric (its value for ``ṡ ≥ 0``).
-        sigma: Approach-speed scale ``σ > 0`` [m/s] of the velocity gate ``γ``.
-        alpha: Rest repulsion ``α ≥ 0`` [m/s²]: the leaf alone accelerates away with
+    Args (paper symbol as the module docstring and docs/math.md §5.6 write them, unit):
+        influence_radius: ``r_w > 0``; m: beyond it the leaf is exactly zero.
+        contact_length: ``ℓ > 0``; m: regularizes D.3's ``1/s`` (eq. 17); the weight
+            halves (times ``(1 − s/r_w)²``) at ``s = ℓ``.
+        weight: ``κ = w(0) > 0``, the metric at contact; dimensionless (priority against
+            the other leaves).
+        rest_fraction: ``ε ∈ (0, 1]``, the gate's value at rest (``u = ε`` for ``ṡ ≥ 0``);
+            dimensionless: the metric at rest is ``ε w(s)``.
+        speed_scale: ``σ > 0`` of the velocity gate ``γ`` (eq. 18's gate); m/s.
+        repulsion: ``α ≥ 0``; m/s²: the leaf alone accelerates away with
             ``α (1 − s/r_w)`` at rest.
-        damping: Approach braking rate ``k_d ≥ 0`` [1/s].
+        damping: ``k_d ≥ 0``, the approach braking rate (``B = k_d γ (g + Ξ)``); 1/s.
 
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
@@ -96,28 +98,39 @@ class CollisionRmp(LeafRmp):
 
     dim = 1
 
+    @renamed_parameters(
+        r_w="influence_radius",
+        ell="contact_length",
+        kappa="weight",
+        epsilon="rest_fraction",
+        sigma="speed_scale",
+        alpha="repulsion",
+    )
     def __init__(
         self,
-        r_w: float | np.ndarray = 0.05,
-        ell: float | np.ndarray = 0.01,
-        kappa: float | np.ndarray = 100.0,
-        epsilon: float | np.ndarray = 0.1,
-        sigma: float | np.ndarray = 0.1,
-        alpha: float | np.ndarray = 10.0,
+        *,
+        influence_radius: float | np.ndarray = 0.05,
+        contact_length: float | np.ndarray = 0.01,
+        weight: float | np.ndarray = 100.0,
+        rest_fraction: float | np.ndarray = 0.1,
+        speed_scale: float | np.ndarray = 0.1,
+        repulsion: float | np.ndarray = 10.0,
         damping: float | np.ndarray = 50.0,
     ) -> None:
         name = type(self).__name__
         p = dict(
-            r_w=leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True),
-            ell=leaf_parameter(name, "ell", ell, minimum=0.0, strict=True),
-            kappa=leaf_parameter(name, "kappa", kappa, minimum=0.0, strict=True),
-            epsilon=leaf_parameter(name, "epsilon", epsilon, minimum=0.0, strict=True),
-            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
+            r_w=leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            ),
+            ell=leaf_parameter(name, "contact_length", contact_length, minimum=0.0, strict=True),
+            kappa=leaf_parameter(name, "weight", weight, minimum=0.0, strict=True),
+            epsilon=leaf_parameter(name, "rest_fraction", rest_fraction, minimum=0.0, strict=True),
+            sigma=leaf_parameter(name, "speed_scale", speed_scale, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "repulsion", repulsion, minimum=0.0),
             damping=leaf_parameter(name, "damping", damping, minimum=0.0),
         )
         if np.any(p["epsilon"] > 1.0):
-            raise ValueError(f"{name}: epsilon must be in (0, 1]; got {p['epsilon']}")
+            raise ValueError(f"{name}: rest_fraction must be in (0, 1]; got {p['epsilon']}")
         self.batch_size = common_batch_size(name, {}, **p)
         self._params = p
         r_w, ell = p["r_w"], p["ell"]

@@ -69,6 +69,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 
@@ -103,26 +104,32 @@ class JointLimitRmp(LeafRmp):
     whose resolved acceleration is ``(η_p(q₀ − q) − η_d a q̇ − ξ_A/λ)/(a + Ξ_A/λ)``:
     eq. 39 with the potential gain taken at rest (module docstring).
 
-    Args:
-        lower: Lower limit ``l_l`` [rad or m].
-        upper: Upper limit ``l_u > l_l`` [rad or m].
-        q0: Rest/centre position in ``[l_l, l_u]``; default the mid-range.
-        sigma: Velocity-gate width ``σ > 0`` [rad/s]: the metric reacts to approach
-            speeds of a few ``σ`` (``a = exp(q̇²/σ²)`` at a limit before softening).
-        eta_p: Centring gain ``η_p ≥ 0`` [1/s²].
-        eta_d: Damping gain ``η_d ≥ 0`` [1/s].
-        lam: Metric scale ``λ > 0`` (priority relative to other leaves).
-        a_max: Cap of ``a`` (``> 1``), the metric's value at ``b = 0``.
+    Args (paper symbol, equation as docs/math.md §5.4 numbers it, unit):
+        lower: ``l_l``, eq. (33); rad (or m).
+        upper: ``l_u > l_l``, eq. (33); rad (or m).
+        q0: ``q₀`` in ``[l_l, l_u]``, the rest/centre position, eq. (39); default the
+            mid-range.
+        speed_scale: ``σ > 0`` of the velocity gates ``α_u``, ``α_l``, eq. (33); rad/s:
+            the metric reacts to approach speeds of a few ``σ`` (``a = exp(q̇²/σ²)`` at a
+            limit before softening).
+        gain: ``η_p ≥ 0``, the centring gain, eq. (39); 1/s².
+        damping: ``η_d ≥ 0``, eq. (39); 1/s.
+        weight: ``λ > 0``, the metric scale ``A = λ a``, eq. (39); dimensionless
+            (priority relative to other leaves; the metric at rest is ``λ``).
+        metric_cap: ``a_max > 1``, the cap of ``a`` (its value at ``b = 0``);
+            dimensionless.
         literal_eq39: Use eq. 39's force ``A(η_p(q₀ − q) − η_d q̇) − ξ_A`` instead of the
             GDS force (not a GDS: no :meth:`gds`, no Proposition 1).
-        barrier_length: Barrier width ``ℓ_b > 0`` [rad or m] next to each limit (module
-            docstring); default ``min(0.2, range/4)``.
-        barrier_force: Barrier force ``F_b ≥ 0`` at a limit (generalized-force units of
-            the tree: metric × acceleration); 0 disables the barrier.
-        barrier_metric: Barrier metric ``μ_b ≥ 0`` at a limit (makes the joint heavy there).
-        barrier_damping: Barrier damping ``d_b ≥ 0`` at a limit [force·s/rad]: the barrier
-            is a spring of stiffness ``2F_b c/ℓ_b``; ``d_b ≈ 2√(2F_b m/ℓ_b)`` damps it
-            critically near the limit for a joint of metric ``m``.
+        barrier_length: ``ℓ_b > 0``, the barrier width next to each limit (module
+            docstring); rad (or m); default ``min(0.2, range/4)``.
+        barrier_force: ``F_b ≥ 0``, the barrier force at a limit; generalized-force
+            units of the tree (metric × acceleration); 0 disables the barrier.
+        barrier_weight: ``μ_b ≥ 0``, the barrier metric at a limit (makes the joint
+            heavy there); dimensionless.
+        barrier_damping: ``d_b ≥ 0``, the barrier damping coefficient at a limit;
+            force·s/rad (not a rate): the barrier is a spring of stiffness
+            ``2F_b c/ℓ_b``, and ``d_b ≈ 2√(2F_b m/ℓ_b)`` damps it critically near the
+            limit for a joint of metric ``m``.
 
     Every numeric parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
 
@@ -133,20 +140,29 @@ class JointLimitRmp(LeafRmp):
 
     dim = 1
 
+    @renamed_parameters(
+        sigma="speed_scale",
+        eta_p="gain",
+        eta_d="damping",
+        lam="weight",
+        a_max="metric_cap",
+        barrier_metric="barrier_weight",
+    )
     def __init__(
         self,
         lower: float | np.ndarray,
         upper: float | np.ndarray,
         q0: float | np.ndarray | None = None,
-        sigma: float | np.ndarray = 0.1,
-        eta_p: float | np.ndarray = 1.0,
-        eta_d: float | np.ndarray = 2.0,
-        lam: float | np.ndarray = 1.0,
-        a_max: float | np.ndarray = 1e6,
+        *,
+        speed_scale: float | np.ndarray = 0.1,
+        gain: float | np.ndarray = 1.0,
+        damping: float | np.ndarray = 2.0,
+        weight: float | np.ndarray = 1.0,
+        metric_cap: float | np.ndarray = 1e6,
         literal_eq39: bool = False,
         barrier_length: float | np.ndarray | None = None,
         barrier_force: float | np.ndarray = 0.0,
-        barrier_metric: float | np.ndarray = 0.0,
+        barrier_weight: float | np.ndarray = 0.0,
         barrier_damping: float | np.ndarray = 0.0,
     ) -> None:
         name = type(self).__name__
@@ -154,15 +170,15 @@ class JointLimitRmp(LeafRmp):
         upper = leaf_parameter(name, "upper", upper)
         common_batch_size(name, {}, lower=lower, upper=upper)
         q0 = 0.5 * (lower + upper) if q0 is None else leaf_parameter(name, "q0", q0)
-        a_max = leaf_parameter(name, "a_max", a_max, minimum=1.0, strict=True)
+        a_max = leaf_parameter(name, "metric_cap", metric_cap, minimum=1.0, strict=True)
         self._params = dict(
             lower=lower,
             upper=upper,
             q0=q0,
-            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
-            eta_p=leaf_parameter(name, "eta_p", eta_p, minimum=0.0),
-            eta_d=leaf_parameter(name, "eta_d", eta_d, minimum=0.0),
-            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+            sigma=leaf_parameter(name, "speed_scale", speed_scale, minimum=0.0, strict=True),
+            eta_p=leaf_parameter(name, "gain", gain, minimum=0.0),
+            eta_d=leaf_parameter(name, "damping", damping, minimum=0.0),
+            lam=leaf_parameter(name, "weight", weight, minimum=0.0, strict=True),
             eps=1.0 / (np.sqrt(a_max) - 1.0),
             barrier_length=(
                 np.minimum(0.2, 0.25 * (upper - lower))
@@ -172,7 +188,7 @@ class JointLimitRmp(LeafRmp):
                 )
             ),
             barrier_force=leaf_parameter(name, "barrier_force", barrier_force, minimum=0.0),
-            barrier_metric=leaf_parameter(name, "barrier_metric", barrier_metric, minimum=0.0),
+            barrier_metric=leaf_parameter(name, "barrier_weight", barrier_weight, minimum=0.0),
             barrier_damping=leaf_parameter(name, "barrier_damping", barrier_damping, minimum=0.0),
         )
         self.batch_size = common_batch_size(name, {}, **self._params)

@@ -24,6 +24,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 
@@ -35,34 +36,38 @@ def _per_row(p: np.ndarray) -> np.ndarray:
 class PostureRmp(LeafRmp):
     """C-space posture: ``[λ_C (γ_p (q₀ − q) − γ_d q̇), λ_C I]`` on an ``n``-D space.
 
-    Args:
-        q0: Posture ``q₀``, shape ``(n,)`` (shared) or ``(K, n)`` (per instance).
-        gamma_p: Stiffness ``γ_p ≥ 0`` [1/s²], scalar or ``(K,)``.
-        gamma_d: Damping ``γ_d ≥ 0`` [1/s], scalar or ``(K,)``; critically damped alone
-            for ``γ_d = 2√γ_p``.
-        lam: Metric ``λ_C > 0`` (the posture's priority), scalar or ``(K,)``. Small values
-            (0.01–0.1) let the posture fill only the directions other leaves leave free:
-            its force ``λ_C f_C`` biases a task of stiffness ``k`` by about
-            ``λ_C γ_p ‖q − q₀‖ / k``.
+    Args (symbols of docs/math.md §5.5, unit):
+        q0: ``q₀``, the posture, shape ``(n,)`` (shared) or ``(K, n)`` (per instance);
+            rad (or m).
+        gain: ``γ_p ≥ 0``, the stiffness of the acceleration policy; 1/s², scalar or
+            ``(K,)``.
+        damping: ``γ_d ≥ 0``; 1/s, scalar or ``(K,)``; critically damped alone for
+            ``γ_d = 2√γ_p``.
+        weight: ``λ_C > 0``, the metric ``λ_C I`` (the posture's priority);
+            dimensionless, scalar or ``(K,)``. Small values (0.01–0.1) let the posture
+            fill only the directions other leaves leave free: its force ``λ_C f_C``
+            biases a task of stiffness ``k`` by about ``λ_C γ_p ‖q − q₀‖ / k``.
 
     Raises:
         ValueError: naming the parameter if it is non-finite, mis-shaped or negative.
     """
 
+    @renamed_parameters(gamma_p="gain", gamma_d="damping", lam="weight")
     def __init__(
         self,
         q0: np.ndarray,
-        gamma_p: float | np.ndarray = 1.0,
-        gamma_d: float | np.ndarray = 2.0,
-        lam: float | np.ndarray = 1.0,
+        *,
+        gain: float | np.ndarray = 1.0,
+        damping: float | np.ndarray = 2.0,
+        weight: float | np.ndarray = 1.0,
     ) -> None:
         name = type(self).__name__
         q0 = leaf_parameter(name, "q0", q0, item_ndim=1)
         self._params = dict(
             q0=q0,
-            gamma_p=leaf_parameter(name, "gamma_p", gamma_p, minimum=0.0),
-            gamma_d=leaf_parameter(name, "gamma_d", gamma_d, minimum=0.0),
-            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+            gamma_p=leaf_parameter(name, "gain", gain, minimum=0.0),
+            gamma_d=leaf_parameter(name, "damping", damping, minimum=0.0),
+            lam=leaf_parameter(name, "weight", weight, minimum=0.0, strict=True),
         )
         self.dim = q0.shape[-1]
         if self.dim < 1:
@@ -110,40 +115,46 @@ class PostureRmp(LeafRmp):
 
 
 class DampingRmp(LeafRmp):
-    """Damping: ``[−γ B ẋ, B]`` with a constant ``B ⪰ 0`` on an ``n``-D space.
+    """Damping: ``[−γ B ẋ, B]`` with a constant metric ``B ⪰ 0`` on an ``n``-D space.
 
-    Resolves alone to ``ẍ = −γ ẋ`` on the range of ``B``.
+    Resolves alone to ``ẍ = −γ ẋ`` on the range of ``B`` (the authors' ``Damper``).
 
-    Args:
-        B: The metric: shape ``(n,)`` (a diagonal, entries ``≥ 0``) or ``(n, n)``
-            (symmetric positive semi-definite), shared by all instances.
-        gamma: Damping rate ``γ ≥ 0`` [1/s], scalar or ``(K,)``.
+    Args (symbols of docs/math.md §5.5, unit; the authors' reference name in brackets):
+        weight: ``B``, the metric: shape ``(n,)`` (a diagonal, entries ``≥ 0``) or
+            ``(n, n)`` (symmetric positive semi-definite), shared by all instances
+            [``w``, there ``B = w I``]; dimensionless.
+        damping: ``γ ≥ 0``, the damping rate [``eta``]; 1/s, scalar or ``(K,)``.
+
+    Attributes:
+        B: The (symmetrized) metric, ``(n, n)``.
+        gamma: The damping rate(s), as validated.
 
     Raises:
-        ValueError: naming the parameter if ``B`` is not symmetric ``⪰ 0`` or mis-shaped,
-            or ``gamma`` is negative or non-finite.
+        ValueError: naming the parameter if ``weight`` is not symmetric ``⪰ 0`` or
+            mis-shaped, or ``damping`` is negative or non-finite.
     """
 
-    def __init__(self, B: np.ndarray, gamma: float | np.ndarray = 1.0) -> None:
+    @renamed_parameters(B="weight", gamma="damping")
+    def __init__(self, weight: np.ndarray, *, damping: float | np.ndarray = 1.0) -> None:
         name = type(self).__name__
-        if np.ndim(B) not in (1, 2):
-            raise ValueError(f"{name}: B must be (n,) or (n, n); got shape {np.shape(B)}")
-        B = leaf_parameter(name, "B", B, item_ndim=1)
+        if np.ndim(weight) not in (1, 2):
+            raise ValueError(f"{name}: weight must be (n,) or (n, n); got shape {np.shape(weight)}")
+        B = leaf_parameter(name, "weight", weight, item_ndim=1)
         if B.ndim == 1:
             if np.any(B < 0):
-                raise ValueError(f"{name}: B's diagonal must be ≥ 0; got {B}")
+                raise ValueError(f"{name}: weight's diagonal must be ≥ 0; got {B}")
             B = np.diag(B)
         if B.shape[0] != B.shape[1] or B.shape[0] < 1:
-            raise ValueError(f"{name}: B must be (n,) or (n, n); got shape {B.shape}")
+            raise ValueError(f"{name}: weight must be (n,) or (n, n); got shape {B.shape}")
         scale = max(float(np.max(np.abs(B))), np.finfo(float).tiny)
         if not np.allclose(B, B.T, rtol=0.0, atol=1e-12 * scale):
-            raise ValueError(f"{name}: B must be symmetric")
+            raise ValueError(f"{name}: weight must be symmetric")
         if np.min(np.linalg.eigvalsh(B)) < -1e-12 * scale:
-            raise ValueError(f"{name}: B must be positive semi-definite")
+            raise ValueError(f"{name}: weight must be positive semi-definite")
         self.B = 0.5 * (B + B.T)
         self.dim = self.B.shape[0]
-        self.gamma = leaf_parameter(name, "gamma", gamma, minimum=0.0)
-        self.batch_size = common_batch_size(name, {}, gamma=self.gamma)
+        self.gamma = leaf_parameter(name, "damping", damping, minimum=0.0)
+        self.batch_size = common_batch_size(name, {}, damping=self.gamma)
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−γ B ẋ, B]``.

@@ -126,14 +126,28 @@ def _radial_quadrature(
 
 
 class _BatchedParameters:
-    """Validates leaf parameters (scalars or ``(K,)`` arrays) and broadcasts them."""
+    """Validates leaf parameters (scalars or ``(K,)`` arrays) and broadcasts them.
 
-    def __init__(self, owner: str, values: dict[str, float | np.ndarray]) -> None:
+    Args:
+        owner: The leaf's class name, for the messages.
+        values: The parameters by internal symbol (``eta``, ``w_u``, ...).
+        names: The public (keyword) name of each symbol that has another one; messages
+            use it.
+    """
+
+    def __init__(
+        self,
+        owner: str,
+        values: dict[str, float | np.ndarray],
+        names: dict[str, str] | None = None,
+    ) -> None:
         self.owner = owner
+        self.names = dict(names or {})
         self.values: dict[str, np.ndarray] = {}
         batch: int | None = None
         batch_name = ""
-        for name, value in values.items():
+        for symbol, value in values.items():
+            name = self.names.get(symbol, symbol)
             array = np.asarray(value, dtype=float)
             if array.ndim > 1:
                 raise ValueError(
@@ -150,13 +164,14 @@ class _BatchedParameters:
                 if array.shape[0] == 0:
                     raise ValueError(f"{owner}: {name} must not be empty")
                 batch, batch_name = array.shape[0], name
-            self.values[name] = array
+            self.values[symbol] = array
         self.batch_size = batch
 
-    def require(self, name: str, ok: np.ndarray, condition: str) -> None:
-        """Raises ``ValueError`` naming ``name`` unless ``ok`` holds for every instance."""
+    def require(self, symbol: str, ok: np.ndarray, condition: str) -> None:
+        """Raises ``ValueError`` naming the parameter unless ``ok`` holds for every instance."""
         if not np.all(ok):
-            raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[name]}")
+            name = self.names.get(symbol, symbol)
+            raise ValueError(f"{self.owner}: {name} must be {condition}; got {self.values[symbol]}")
 
     def broadcast(self) -> dict[str, np.ndarray]:
         """The parameters shaped to broadcast against ``(K, m)`` states: ``(K, 1)`` or ``()``.
@@ -223,6 +238,6 @@ def _single_instance(leaf: _RadialLeaf, params: dict[str, np.ndarray]) -> _Radia
     """A copy of ``leaf`` restricted to one instance's (scalar) parameters."""
     clone = object.__new__(type(leaf))
     clone.__dict__.update(leaf.__dict__)
-    clone._params = _BatchedParameters(leaf._params.owner, params)
+    clone._params = _BatchedParameters(leaf._params.owner, params, leaf._params.names)
     clone.batch_size = None
     return clone

@@ -35,17 +35,20 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 
 class VelocityLimitRmp(LeafRmp):
     """Keeps each joint's speed within ``v_max`` (module docstring), one instance per joint.
 
-    Args:
-        v_max: Speed limit ``v_max > 0`` [rad/s or m/s].
-        onset: Fraction ``r₀ ∈ [0, 1)`` of ``v_max`` where the leaf starts acting.
-        lam: Metric scale ``λ > 0`` (the metric is ``λ ρ²``, ``ρ = 1`` at ``v_max``).
-        damping: Braking rate ``k_v ≥ 0`` [1/s] of the excess speed.
+    Args (symbols of the module docstring and docs/math.md §5.7, unit):
+        v_max: ``v_max > 0``, the speed limit; rad/s (or m/s).
+        onset: ``r₀ ∈ [0, 1)``, the fraction of ``v_max`` where the leaf starts acting;
+            dimensionless.
+        weight: ``λ > 0``, the metric scale (the metric is ``λ ρ²``, ``ρ = 1`` at
+            ``v_max``); dimensionless.
+        damping: ``k_v ≥ 0``, the braking rate of the excess speed; 1/s.
 
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per joint).
 
@@ -55,18 +58,20 @@ class VelocityLimitRmp(LeafRmp):
 
     dim = 1
 
+    @renamed_parameters(lam="weight")
     def __init__(
         self,
         v_max: float | np.ndarray,
+        *,
         onset: float | np.ndarray = 0.8,
-        lam: float | np.ndarray = 10.0,
+        weight: float | np.ndarray = 10.0,
         damping: float | np.ndarray = 50.0,
     ) -> None:
         name = type(self).__name__
         p = dict(
             v_max=leaf_parameter(name, "v_max", v_max, minimum=0.0, strict=True),
             onset=leaf_parameter(name, "onset", onset, minimum=0.0),
-            lam=leaf_parameter(name, "lam", lam, minimum=0.0, strict=True),
+            lam=leaf_parameter(name, "weight", weight, minimum=0.0, strict=True),
             damping=leaf_parameter(name, "damping", damping, minimum=0.0),
         )
         if np.any(p["onset"] >= 1.0):
