@@ -65,7 +65,7 @@ from rmp_drake.apps.yumi_rmpflow import (
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.kinematics import ControlPoint
+from rmp_drake.drake.control_point import ControlPoint
 from rmp_drake.scenario import load_scenario, targets_by_phase
 from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene
 

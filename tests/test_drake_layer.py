@@ -17,9 +17,10 @@ from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.control_point import ControlPoint
 from rmp_drake.drake.defaults import JOINT_LIMITS, POSTURE
 from rmp_drake.drake.drive import add_computed_torque_drive, add_kinematic_drive
-from rmp_drake.drake.kinematics import ControlPoint, PlantTaskMaps
+from rmp_drake.drake.kinematics import PlantTaskMaps
 
 RNG = np.random.default_rng(2024)
 

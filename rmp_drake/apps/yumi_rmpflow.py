@@ -22,7 +22,7 @@ from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.kinematics import ControlPoint
+from rmp_drake.drake.control_point import ControlPoint
 from rmp_drake.scenario import Target
 from rmp_drake.yumi import OBSTACLE_PREFIX, load_control_points, tcp_frame_name
 

@@ -1,6 +1,18 @@
-"""The pure-numpy core of rmp_drake: RMP algebra, GDS curvature terms, leaf policies.
+"""The pure-numpy core of rmp_drake: RMP algebra, task maps, the RMP-tree, GDS helpers.
 
-Nothing here imports Drake (a test checks it). Spec: ``rmpflow-math.md``.
+Nothing here imports Drake (a test checks it); the formulas are docs/math.md §1–§3.
+The leaf policies are :mod:`rmp_drake.core.leaves`.
+
+Example::
+
+    import numpy as np
+    from rmp_drake.core import RmpRoot, SphereDistanceMap, TargetOffsetMap
+    from rmp_drake.core.leaves import AttractorRmp, CollisionRmp
+
+    root = RmpRoot(dim=2)
+    root.add_child("obstacle", SphereDistanceMap([[0.0, 0.0]], [0.3]), CollisionRmp())
+    root.add_child("goal", TargetOffsetMap([1.0, 0.0]), AttractorRmp(2))
+    qdd = root.solve(np.array([-1.0, 0.1]), np.zeros(2)).qdd
 """
 
 from rmp_drake.core.gds import (

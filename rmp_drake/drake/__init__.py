@@ -1,6 +1,34 @@
 """The Drake layer: task maps from a MultibodyPlant, RMP LeafSystems, combiner, builder.
 
-Import from the submodules: :mod:`rmp_drake.drake.builder` (``RmpFlowBuilder``),
-:mod:`rmp_drake.drake.systems`, :mod:`rmp_drake.drake.kinematics`,
-:mod:`rmp_drake.drake.drive`, :mod:`rmp_drake.drake.obstacle_distance`.
+The names below are importable from here (and the main ones from :mod:`rmp_drake`);
+each is defined in one submodule: :mod:`~rmp_drake.drake.builder` (``RmpFlowBuilder``),
+:mod:`~rmp_drake.drake.control_point`, :mod:`~rmp_drake.drake.systems`,
+:mod:`~rmp_drake.drake.kinematics`, :mod:`~rmp_drake.drake.drive`,
+:mod:`~rmp_drake.drake.defaults`,
+:mod:`~rmp_drake.drake.obstacle_distance`. They are imported on first use.
 """
+
+from rmp_drake._exports import lazy_exports
+
+#: Exported name -> the module defining it.
+EXPORTS = {
+    "RmpFlowBuilder": "rmp_drake.drake.builder",
+    "ControlPoint": "rmp_drake.drake.control_point",
+    "Obstacle": "rmp_drake.drake.kinematics",
+    "PlantTaskMaps": "rmp_drake.drake.kinematics",
+    "TaskSpaceBatch": "rmp_drake.drake.kinematics",
+    "RmpKinematics": "rmp_drake.drake.systems",
+    "RmpLeafSystem": "rmp_drake.drake.systems",
+    "PullbackCombiner": "rmp_drake.drake.systems",
+    "LeafGroup": "rmp_drake.drake.systems",
+    "RootRmp": "rmp_drake.drake.systems",
+    "TaskSpaceRmp": "rmp_drake.drake.systems",
+    "KinematicIntegrator": "rmp_drake.drake.drive",
+    "add_kinematic_drive": "rmp_drake.drake.drive",
+    "add_computed_torque_drive": "rmp_drake.drake.drive",
+    "default_attractor": "rmp_drake.drake.defaults",
+    "default_axis_attractor": "rmp_drake.drake.defaults",
+    "default_collision": "rmp_drake.drake.defaults",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS, globals())
