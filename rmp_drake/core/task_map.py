@@ -78,6 +78,9 @@ class TaskMap(ABC):
     output_dim: int
     #: Number ``K`` of child instances, or ``None`` when it equals the parent's.
     batch_size: int | None
+    #: Dimension ``n`` of the parent space it takes, or ``None`` when any (checked by
+    #: :meth:`~rmp_drake.core.tree.RmpNode.add_child`).
+    input_dim: int | None = None
 
     @abstractmethod
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
@@ -107,6 +110,7 @@ class AffineMap(TaskMap):
         self.A, self.b = A, b
         self.output_dim = A.shape[1]
         self.batch_size = A.shape[0]
+        self.input_dim = A.shape[2]
         K, m, n = A.shape
         # The stacked rows (one product for K instances of one parent point) and the
         # shared zero J̇ẋ; read-only, as the A and b every evaluation returns.
@@ -141,23 +145,42 @@ class TargetOffsetMap(AffineMap):
 
 
 class SphereDistanceMap(TaskMap):
-    """Signed distances ``s_k = ‖x − c_k‖ − r_k`` from one point to ``K`` spheres (circles in 2-D).
+    """Distances from one point to ``K`` spheres (circles in 2-D), metric or normalized.
 
-    ``J_k = n̂_kᵀ`` and ``J̇ẋ_k = (‖ẋ‖² − (n̂_k·ẋ)²)/‖x − c_k‖`` (the curvature of the
-    distance function). Undefined at a sphere's centre: raises there.
+    - ``normalized=False`` (default): the signed distance to the surface,
+      ``s_k = ‖x − c_k‖ − r_k`` (length units), ``J_k = n̂_kᵀ`` and
+      ``J̇ẋ_k = (‖ẋ‖² − (n̂_k·ẋ)²)/‖x − c_k‖`` (the curvature of the distance function).
+    - ``normalized=True``: the authors' reference convention, ``s_k = ‖x − c_k‖/r_k − 1``
+      (dimensionless: 0 on the surface, 1 one radius out), i.e. the metric distance
+      divided by ``r_k``; ``J`` and ``J̇ẋ`` are divided by ``r_k`` too. Radii must be
+      ``> 0``. A leaf tuned for this distance works on the metric one after the
+      conversion docs/policies.md gives (e.g. :class:`BarrierCollisionRmp`: ``ε R²``,
+      ``α R⁸``, ``s_min R``).
+
+    Undefined at a sphere's centre: raises there.
 
     Args:
         centers: Shape ``(K, d)``.
-        radii: Shape ``(K,)``.
+        radii: Shape ``(K,)`` (or one radius for all).
+        normalized: Divide the distance by the radius (see above).
     """
 
-    def __init__(self, centers: np.ndarray, radii: np.ndarray) -> None:
+    def __init__(self, centers: np.ndarray, radii: np.ndarray, normalized: bool = False) -> None:
         self.centers = np.atleast_2d(np.asarray(centers, dtype=float))
         self.radii = np.broadcast_to(np.asarray(radii, dtype=float), self.centers.shape[:1]).copy()
+        if not np.all(np.isfinite(self.centers)) or not np.all(np.isfinite(self.radii)):
+            raise ValueError("SphereDistanceMap: centers and radii must be finite")
         if np.any(self.radii < 0):
             raise ValueError(f"SphereDistanceMap: radii must be ≥ 0; got {self.radii}")
+        self.normalized = bool(normalized)
+        if self.normalized and np.any(self.radii <= 0):
+            raise ValueError(
+                f"SphereDistanceMap: normalized=True divides by the radii, which must be > 0; "
+                f"got {self.radii}"
+            )
         self.output_dim = 1
         self.batch_size = self.centers.shape[0]
+        self.input_dim = self.centers.shape[1]
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
         """Evaluates the distances (see :class:`TaskMap`); ``x`` is one point or ``K``."""
@@ -169,6 +192,11 @@ class SphereDistanceMap(TaskMap):
         v = np.broadcast_to(xd, delta.shape)
         n_dot_v = np.sum(n * v, axis=1)
         jdot = (np.sum(v * v, axis=1) - n_dot_v**2) / norm
+        if self.normalized:  # s = ‖x − c‖/R − 1: every derivative divided by R
+            R = self.radii
+            return TaskMapValue(
+                (norm / R - 1.0)[:, None], (n / R[:, None])[:, None, :], (jdot / R)[:, None]
+            )
         return TaskMapValue((norm - self.radii)[:, None], n[:, None, :], jdot[:, None])
 
 
@@ -254,6 +282,7 @@ class PrecomputedMap(TaskMap):
         self.value = value
         self.output_dim = value.y.shape[1]
         self.batch_size = value.y.shape[0]
+        self.input_dim = value.J.shape[2]
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> TaskMapValue:
         """Returns the stored value (see :class:`TaskMap`)."""

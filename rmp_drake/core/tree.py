@@ -170,17 +170,54 @@ class RmpNode:
         dim: int,
         task_map: TaskMap | None = None,
         policy: LeafPolicy | None = None,
+        batch_size: int | None = 1,
     ) -> None:
         self.name = name
         self.dim = int(dim)
+        self.batch_size = batch_size
         self.task_map = task_map
-        self.policy = policy
         self.children: list[RmpNode] = []
         self.x: np.ndarray | None = None
         self.xd: np.ndarray | None = None
         self.map_value: TaskMapValue | None = None
         self._plan: tuple | None = None  # (key, groups, other children)
         self._fused: tuple | None = None  # (groups, others) if the last pushforward fused
+        self.policy = policy
+
+    @property
+    def policy(self) -> LeafPolicy | None:
+        """The leaf policy evaluated on this node's state (``None``: none).
+
+        Setting it checks a :class:`~rmp_drake.core.leaves.base.LeafRmp`'s ``dim`` and
+        ``batch_size`` against the node's (``ValueError`` naming both).
+        """
+        return self._policy
+
+    @policy.setter
+    def policy(self, policy: LeafPolicy | None) -> None:
+        if policy is not None:
+            if not callable(policy):
+                raise ValueError(
+                    f"node {self.name!r}: the policy must be callable (x, ẋ) -> Rmp; got {policy!r}"
+                )
+            kind = type(policy).__name__
+            dim = getattr(policy, "dim", None)
+            if isinstance(dim, int | np.integer) and dim != self.dim:
+                raise ValueError(
+                    f"node {self.name!r}: the leaf {kind} is {dim}-D but the node's space is "
+                    f"{self.dim}-D (its task map gives {self.dim} coordinates per instance)"
+                )
+            K = getattr(policy, "batch_size", None)
+            if (
+                isinstance(K, int | np.integer)
+                and self.batch_size is not None
+                and K != self.batch_size
+            ):
+                raise ValueError(
+                    f"node {self.name!r}: the leaf {kind} has parameters for {K} instances but "
+                    f"the node has {self.batch_size}"
+                )
+        self._policy = policy
 
     def add_child(self, name: str, task_map: TaskMap, policy: LeafPolicy | None = None) -> RmpNode:
         """Adds and returns a child node reached through ``task_map``.
@@ -189,10 +226,44 @@ class RmpNode:
             name: Child name, unique among this node's children.
             task_map: The map from this node's space to the child's.
             policy: Optional leaf policy on the child space.
+
+        Raises:
+            ValueError: if the name is taken, or, before anything is added, if the map's
+                input dimension is not this node's, its number of instances cannot pair
+                with this node's (it must be 1, this node's, or the map's own with this
+                node having 1), or the policy's ``dim`` or ``batch_size`` does not match
+                the child's space.
         """
         if any(c.name == name for c in self.children):
             raise ValueError(f"node {self.name!r} already has a child named {name!r}")
-        child = RmpNode(name, task_map.output_dim, task_map, policy)
+        output_dim = getattr(task_map, "output_dim", None)
+        if not callable(task_map) or not isinstance(output_dim, int | np.integer):
+            raise ValueError(
+                f"add_child({name!r}): task_map must be a TaskMap (e.g. AffineMap, "
+                f"TargetOffsetMap, SphereDistanceMap, CallableMap); got {task_map!r}"
+            )
+        kind = type(task_map).__name__
+        n = getattr(task_map, "input_dim", None)
+        if n is not None and n != self.dim:
+            raise ValueError(
+                f"add_child({name!r}): the map {kind} takes {n}-D input but node "
+                f"{self.name!r} is {self.dim}-D"
+            )
+        K_map, K_parent = getattr(task_map, "batch_size", None), self.batch_size
+        # Instances pair up as numpy broadcasts them (module task_map): one parent instance
+        # to K children, K to K, or a map of one instance applied to each of K parents.
+        if K_map is None or K_map == 1:
+            K = K_parent if K_parent is not None else K_map
+        elif K_parent is None or K_parent in (1, K_map):
+            K = K_map
+        else:
+            raise ValueError(
+                f"add_child({name!r}): the map {kind} has {K_map} instances but node "
+                f"{self.name!r} has {K_parent}; a map pairs one parent instance with its K "
+                f"instances, or K with K"
+            )
+        child = RmpNode(name, int(output_dim), task_map, None, K)
+        child.policy = policy  # (checked before the child is attached)
         self.children.append(child)
         return child
 

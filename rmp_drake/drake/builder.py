@@ -31,6 +31,7 @@ from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
+from rmp_drake.drake.control_point import ControlPoint as ValidatedControlPoint
 from rmp_drake.drake.defaults import (
     DAMPING,
     JOINT_LIMITS,
@@ -41,16 +42,37 @@ from rmp_drake.drake.defaults import (
     default_collision,
 )
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
+from rmp_drake.drake.obstacle_distance import from_drake_shape
 from rmp_drake.drake.systems import LeafGroup, PullbackCombiner, RmpKinematics, RmpLeafSystem
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+#: The task spaces a leaf can be put on (:meth:`PlantTaskMaps.compute`) and their
+#: dimension (``None``: the plant's ``nv``).
+SPACES = {
+    "origin": 3,
+    "axis": 3,
+    "point": 3,
+    "distance": 1,
+    "joint": 1,
+    "configuration": None,
+}
+
+
+def _leaf_name(leaf: object) -> str:
+    return type(leaf).__name__
 
 
 class RmpFlowBuilder:
     """Declares an RMP-tree over a MultibodyPlant and builds it as a Drake Diagram.
 
     Leaves of one kind become one :class:`RmpLeafSystem` (kinds: ``attractors``,
-    ``collision``, ``joint_limits``, ``posture``, ``damping``, plus ``custom_<name>``).
+    ``collision``, ``joint_limits``, ``velocity_limits``, ``posture``, ``damping``, plus
+    ``custom_<name>``).
+
+    Every ``add_*`` method validates everything it is given before it registers
+    anything: a call that raises leaves the builder as it was (the target name stays
+    free, no frame, joint or obstacle is registered), so the corrected call can follow.
+    :meth:`build` may be called once.
 
     Args:
         plant: A finalized MultibodyPlant with ``q̇ = v``.
@@ -67,12 +89,53 @@ class RmpFlowBuilder:
         self._target_names: set[str] = set()
         self._built = False
 
-    # ---- targets ------------------------------------------------------------------------
-    def _new_target(self, name: str) -> None:
-        if name in self._target_names:
-            raise ValueError(f"a target named {name!r} exists already")
-        self._target_names.add(name)
+    # ---- checks (before anything is registered) -----------------------------------------
+    def _check_open(self, method: str) -> None:
+        if self._built:
+            raise RuntimeError(
+                f"RmpFlowBuilder.{method}: build() was called already; the tree is in a "
+                f"diagram now (make a new RmpFlowBuilder for another controller)"
+            )
 
+    def _check_target_name(self, name: str) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a target name must be a non-empty str; got {name!r}")
+        if name in self._target_names:
+            raise ValueError(
+                f"a target named {name!r} exists already; targets: {sorted(self._target_names)}"
+            )
+
+    def _space_dim(self, space: str) -> int:
+        dim = SPACES[space]
+        return self.plant.num_velocities() if dim is None else dim
+
+    def _check_leaf(
+        self, what: str, leaf: object, space: str, instances: int | None = None
+    ) -> None:
+        """``leaf`` must be a callable leaf on ``space`` (its ``dim``) for ``instances``."""
+        if not callable(leaf):
+            raise ValueError(f"{what}: the leaf must be a LeafRmp (callable); got {leaf!r}")
+        dim = getattr(leaf, "dim", None)
+        need = self._space_dim(space)
+        if dim is not None and dim != need:
+            raise ValueError(
+                f"{what}: the leaf {_leaf_name(leaf)} is {dim}-D but the {space!r} space is "
+                f"{need}-D"
+            )
+        K = getattr(leaf, "batch_size", None)
+        if K is not None and instances is not None and K != instances:
+            raise ValueError(
+                f"{what}: the leaf {_leaf_name(leaf)} has parameters for {K} instances but "
+                f"there are {instances} (give scalar parameters to share them)"
+            )
+
+    def _check_frame(self, what: str, frame: str) -> None:
+        try:
+            self.task_maps.frame(frame)
+        except ValueError as error:
+            raise ValueError(f"{what}: {error}") from None
+
+    # ---- targets ------------------------------------------------------------------------
     def add_position_target(self, name: str, frame: str, leaf: LeafRmp | None = None) -> str:
         """Adds an attractor of ``frame``'s origin to a goal position.
 
@@ -83,23 +146,34 @@ class RmpFlowBuilder:
                 :func:`~rmp_drake.drake.defaults.default_attractor`).
 
         Returns:
-            The goal input port's name.
+            The goal input port's name. The port must be fixed or connected before the
+            controller is evaluated.
+
+        Raises:
+            ValueError: naming the bad argument (a taken name, an unknown frame listing
+                the plant's frames, a leaf of the wrong dimension); nothing is registered.
         """
-        self._new_target(name)
+        self._check_open("add_position_target")
+        self._check_target_name(name)
+        what = f"target {name!r}"
+        self._check_frame(what, frame)
+        leaf = leaf or default_attractor()
+        self._check_leaf(what, leaf, "origin", 1)
         index = self.task_maps.add_frame_origin(frame)
         port = f"p_WT_{name}"
         self._add_group(
             "attractors",
-            LeafGroup(name, "origin", np.array([index]), leaf or default_attractor(), port),
+            LeafGroup(name, "origin", np.array([index]), leaf, port),
             {port: "position"},
         )
+        self._target_names.add(name)
         return port
 
     def add_pose_target(
         self,
         name: str,
         frame: str,
-        axes: tuple[str, ...] = ("x", "z"),
+        axes: tuple[str, ...] | str = ("x", "z"),
         leaf: LeafRmp | None = None,
         axis_leaf: LeafRmp | None = None,
     ) -> str:
@@ -108,25 +182,41 @@ class RmpFlowBuilder:
         Args:
             name: Target name; the goal input is ``X_WT_<name>`` (RigidTransform).
             frame: The plant frame driven to the goal pose.
-            axes: Which of the frame's axes to align (two fix the orientation).
+            axes: Which of the frame's axes to align: distinct names from ``x``, ``y``,
+                ``z`` (two fix the orientation), e.g. ``("x", "z")`` or ``"xz"``.
             leaf: The origin attractor (default
                 :func:`~rmp_drake.drake.defaults.default_attractor`).
             axis_leaf: The attractor on each axis space (default
                 :func:`~rmp_drake.drake.defaults.default_axis_attractor`).
 
         Returns:
-            The goal input port's name.
+            The goal input port's name. The port must be fixed or connected before the
+            controller is evaluated.
+
+        Raises:
+            ValueError: naming the bad argument (a taken name, an unknown frame listing
+                the plant's frames, unknown or repeated axes, a leaf of the wrong
+                dimension); nothing is registered.
         """
-        self._new_target(name)
-        for axis in axes:
-            if axis not in _AXIS_INDEX:
-                raise ValueError(f"target {name!r}: unknown axis {axis!r}; valid: x, y, z")
+        self._check_open("add_pose_target")
+        self._check_target_name(name)
+        what = f"target {name!r}"
+        names = tuple(axes) if isinstance(axes, str | tuple | list) else None
+        if not names or any(a not in _AXIS_INDEX for a in names) or len(set(names)) != len(names):
+            raise ValueError(
+                f"{what}: axes must be distinct names from x, y, z (e.g. ('x', 'z')); got {axes!r}"
+            )
+        self._check_frame(what, frame)
+        leaf = leaf or default_attractor()
+        axis_leaf = axis_leaf or default_axis_attractor()
+        self._check_leaf(what, leaf, "origin", 1)
+        self._check_leaf(f"{what} (axis_leaf)", axis_leaf, "axis", len(names))
         port = f"X_WT_{name}"
         origin = self.task_maps.add_frame_origin(frame)
-        axis_indices = [self.task_maps.add_frame_axis(frame, a) for a in axes]
+        axis_indices = [self.task_maps.add_frame_axis(frame, a) for a in names]
         self._add_group(
             "attractors",
-            LeafGroup(name, "origin", np.array([origin]), leaf or default_attractor(), port, (-1,)),
+            LeafGroup(name, "origin", np.array([origin]), leaf, port, (-1,)),
             {port: "pose"},
         )
         self._add_group(
@@ -135,12 +225,13 @@ class RmpFlowBuilder:
                 f"{name}_axes",
                 "axis",
                 np.array(axis_indices),
-                axis_leaf or default_axis_attractor(),
+                axis_leaf,
                 port,
-                tuple(_AXIS_INDEX[a] for a in axes),
+                tuple(_AXIS_INDEX[a] for a in names),
             ),
             {},
         )
+        self._target_names.add(name)
         return port
 
     # ---- obstacles ----------------------------------------------------------------------
@@ -148,22 +239,48 @@ class RmpFlowBuilder:
         """Adds collision control points; ``leaf`` sets the collision RMP for all pairs.
 
         Args:
-            points: Spheres fixed on bodies.
+            points: Spheres fixed on bodies (:class:`~rmp_drake.drake.control_point.ControlPoint`;
+                points of the base class are checked the same way).
             leaf: 1-D collision RMP on every (control point, obstacle) distance (default
                 :func:`~rmp_drake.drake.defaults.default_collision`: a
-                :class:`CollisionRmp` whose radius of influence is each point's
-                radius).
+                :class:`CollisionRmp` whose radius of influence is each point's radius).
+                With per-instance parameters it needs one per pair, point-major
+                (checked by :meth:`build`).
+
+        Raises:
+            ValueError: naming the point (its index and field, or its unknown body,
+                listing the plant's bodies) or a leaf that is not 1-D; nothing is added.
         """
-        self.task_maps.add_control_points(list(points))
+        self._check_open("add_control_points")
+        checked = []
+        for i, point in enumerate(points):
+            try:
+                checked.append(ValidatedControlPoint.validated(point))
+            except (ValueError, AttributeError) as error:
+                raise ValueError(f"add_control_points: points[{i}]: {error}") from None
+        if leaf is not None:
+            self._check_leaf("add_control_points", leaf, "distance")
+        self.task_maps.add_control_points(checked)
         if leaf is not None:
             self._collision_leaf = leaf
 
     def add_obstacle(self, name: str, shape: object, X_WO: RigidTransform | None = None) -> int:
         """Adds an obstacle shape (its pose may be changed through ``obstacle_poses``).
 
+        Args:
+            name: A name unique among the obstacles.
+            shape: A ``pydrake.geometry`` Sphere, Capsule, Cylinder, Box or HalfSpace.
+            X_WO: Its default pose in world (identity when omitted).
+
         Returns:
             Its index in the ``obstacle_poses`` input.
+
+        Raises:
+            ValueError: for a taken name or an unsupported shape; nothing is added.
         """
+        self._check_open("add_obstacle")
+        if X_WO is not None and not isinstance(X_WO, RigidTransform):
+            raise ValueError(f"obstacle {name!r}: X_WO must be a RigidTransform; got {X_WO!r}")
         return self.task_maps.add_obstacle(Obstacle(name, shape, X_WO or RigidTransform()))
 
     def add_obstacles_from_scene_graph(
@@ -173,7 +290,7 @@ class RmpFlowBuilder:
 
         Args:
             scene_graph: The plant's SceneGraph (geometry already registered).
-            prefix: Only geometries whose name contains this string are added.
+            prefix: Only geometries whose name starts with this string are added.
             anchored_only: Only geometries fixed to the world (welded to the world body
                 or anchored).
 
@@ -181,18 +298,20 @@ class RmpFlowBuilder:
             The names of the obstacles added.
 
         Raises:
-            ValueError: when nothing matches, listing the proximity geometries' names.
+            ValueError: when nothing matches (listing the proximity geometries' names),
+                or for a name already taken or an unsupported shape; nothing is added.
         """
+        self._check_open("add_obstacles_from_scene_graph")
         inspector = scene_graph.model_inspector()
         plant = self.plant
         context = plant.CreateDefaultContext()
         welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
-        added, seen = [], []
+        found, seen, moving = [], [], []
         all_ids = GeometrySet(inspector.GetAllGeometryIds())
         for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
             name = inspector.GetName(gid)
             seen.append(name)
-            if prefix not in name:
+            if not name.startswith(prefix):
                 continue
             frame_id = inspector.GetFrameId(gid)
             if frame_id == inspector.world_frame_id():
@@ -200,18 +319,43 @@ class RmpFlowBuilder:
             else:
                 body = plant.GetBodyFromFrameId(frame_id)
                 if body is None or (anchored_only and int(body.index()) not in welded):
+                    moving.append(name)
                     continue
                 X_WF = body.EvalPoseInWorld(context)
-            self.add_obstacle(name, inspector.GetShape(gid), X_WF @ inspector.GetPoseInFrame(gid))
-            added.append(name)
-        if not added:
+            found.append((name, inspector.GetShape(gid), X_WF @ inspector.GetPoseInFrame(gid)))
+        if not found:
+            detail = f" (not anchored: {sorted(moving)})" if moving else ""
             raise ValueError(
-                f"no {'anchored ' if anchored_only else ''}proximity geometry matches "
-                f"{prefix!r}; proximity geometries: {sorted(seen)}"
+                f"no {'anchored ' if anchored_only else ''}proximity geometry name starts "
+                f"with {prefix!r}{detail}; proximity geometries: {sorted(seen)}"
             )
-        return added
+        taken = {o.name for o in self.task_maps.obstacles}
+        for name, shape, _ in found:
+            if name in taken:
+                raise ValueError(f"an obstacle named {name!r} exists already")
+            try:
+                from_drake_shape(shape)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"obstacle {name!r}: {error}") from None
+        for name, shape, X_WO in found:
+            self.add_obstacle(name, shape, X_WO)
+        return [name for name, _, _ in found]
 
     # ---- joint space --------------------------------------------------------------------
+    def _add_joint_group(self, method: str, kind: str, joints, make_leaf) -> None:
+        """Registers joints and a joint-space group; on any error nothing stays registered."""
+        self._check_open(method)
+        start = len(self.task_maps.joints)
+        try:
+            names = self.task_maps.add_joints(joints)
+            leaf = make_leaf(names, start)
+            indices = np.arange(start, start + len(names))
+            self._check_leaf(method, leaf, "joint", len(names))
+            self._add_group(kind, LeafGroup(kind, "joint", indices, leaf), {})
+        except BaseException:
+            del self.task_maps.joints[start:]
+            raise
+
     def add_joint_limits(self, joints: list[str] | None = None, **params) -> None:
         """Adds the joint-limit RMP (eqs. 33, 39) on joints, limits read from the plant.
 
@@ -222,22 +366,23 @@ class RmpFlowBuilder:
                 holds each joint inside its limits).
 
         Raises:
-            ValueError: for unknown joints or joints without finite limits.
+            ValueError: for unknown joints (listing the valid ones), joints without
+                finite limits, or bad parameters; nothing is registered.
         """
-        start = len(self.task_maps.joints)
-        names = self.task_maps.add_joints(joints)
-        lower, upper = self.task_maps.joint_limits()
-        lower, upper = lower[start:], upper[start:]
-        bad = [
-            n
-            for n, lo, up in zip(names, lower, upper, strict=True)
-            if not (np.isfinite(lo) and np.isfinite(up))
-        ]
-        if bad:
-            raise ValueError(f"joints without finite position limits: {bad}")
-        indices = np.arange(start, start + len(names))
-        leaf = JointLimitRmp(lower, upper, **{**JOINT_LIMITS, **params})
-        self._add_group("joint_limits", LeafGroup("joint_limits", "joint", indices, leaf), {})
+
+        def make_leaf(names, start):
+            lower, upper = self.task_maps.joint_limits()
+            lower, upper = lower[start:], upper[start:]
+            bad = [
+                n
+                for n, lo, up in zip(names, lower, upper, strict=True)
+                if not (np.isfinite(lo) and np.isfinite(up))
+            ]
+            if bad:
+                raise ValueError(f"joints without finite position limits: {bad}")
+            return JointLimitRmp(lower, upper, **{**JOINT_LIMITS, **params})
+
+        self._add_joint_group("add_joint_limits", "joint_limits", joints, make_leaf)
 
     def add_velocity_limits(self, joints: list[str] | None = None, **params) -> None:
         """Adds the joint-velocity-limit RMP (docs/math.md §5.7), limits read from the plant.
@@ -248,37 +393,48 @@ class RmpFlowBuilder:
                 over :data:`~rmp_drake.drake.defaults.VELOCITY_LIMITS`.
 
         Raises:
-            ValueError: for unknown joints or joints without a finite, positive speed limit.
+            ValueError: for unknown joints (listing the valid ones), joints without a
+                finite, positive speed limit, or bad parameters; nothing is registered.
         """
-        start = len(self.task_maps.joints)
-        names = self.task_maps.add_joints(joints)
-        velocity_indices = [i for _, i in self.task_maps.joints[start:]]
-        limits = np.minimum(
-            self.plant.GetVelocityUpperLimits()[velocity_indices],
-            -self.plant.GetVelocityLowerLimits()[velocity_indices],
-        )
-        bad = [n for n, v in zip(names, limits, strict=True) if not (np.isfinite(v) and v > 0)]
-        if bad:
-            del self.task_maps.joints[start:]
-            raise ValueError(f"joints without a finite, positive velocity limit: {bad}")
-        indices = np.arange(start, start + len(names))
-        leaf = VelocityLimitRmp(limits, **{**VELOCITY_LIMITS, **params})
-        self._add_group("velocity_limits", LeafGroup("velocity_limits", "joint", indices, leaf), {})
+
+        def make_leaf(names, start):
+            velocity_indices = [i for _, i in self.task_maps.joints[start:]]
+            limits = np.minimum(
+                self.plant.GetVelocityUpperLimits()[velocity_indices],
+                -self.plant.GetVelocityLowerLimits()[velocity_indices],
+            )
+            bad = [n for n, v in zip(names, limits, strict=True) if not (np.isfinite(v) and v > 0)]
+            if bad:
+                raise ValueError(f"joints without a finite, positive velocity limit: {bad}")
+            return VelocityLimitRmp(limits, **{**VELOCITY_LIMITS, **params})
+
+        self._add_joint_group("add_velocity_limits", "velocity_limits", joints, make_leaf)
 
     def add_posture(self, q0: np.ndarray, leaf: LeafRmp | None = None, **params) -> None:
-        """Adds the C-space posture RMP pulling toward ``q0`` (spec §5.5).
+        """Adds the C-space posture RMP pulling toward ``q0`` (docs/math.md §5.5).
 
         Args:
-            q0: Posture, shape ``(nq,)``.
+            q0: Posture, shape ``(nq,)``, finite.
             leaf: A configuration-space leaf (default ``PostureRmp(q0, **params)``).
             **params: Passed to :class:`PostureRmp`, over
                 :data:`~rmp_drake.drake.defaults.POSTURE` (an acceleration policy on the
                 small metric 0.1 I: the posture fills the directions the tasks leave free).
+
+        Raises:
+            ValueError: for a mis-shaped or non-finite ``q0``, ``params`` given with a
+                ``leaf``, or a leaf of the wrong dimension.
         """
+        self._check_open("add_posture")
+        nq = self.plant.num_positions()
         q0 = np.asarray(q0, dtype=float)
-        if q0.shape != (self.plant.num_positions(),):
-            raise ValueError(f"add_posture: q0 must have shape ({self.plant.num_positions()},)")
+        if q0.shape != (nq,):
+            raise ValueError(f"add_posture: q0 must have shape ({nq},); got {q0.shape}")
+        if leaf is not None and params:
+            raise ValueError(
+                f"add_posture: give a leaf or PostureRmp parameters, not both; got {sorted(params)}"
+            )
         leaf = leaf or PostureRmp(q0, **{**POSTURE, **params})
+        self._check_leaf("add_posture", leaf, "configuration", 1)
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
     @renamed_parameters(gamma="damping", B="weight")
@@ -296,44 +452,104 @@ class RmpFlowBuilder:
                 with every task's, and a large one slows them all.
         """
         nv = self.plant.num_velocities()
+        self._check_open("add_damping")
         B = weight * np.ones(nv) if np.ndim(weight) == 0 else weight
         leaf = DampingRmp(B, damping=damping)
+        self._check_leaf("add_damping", leaf, "configuration", 1)
         self._add_group("damping", LeafGroup("damping", "configuration", np.array([0]), leaf), {})
 
     def add_leaf(self, kind: str, space: str, indices: np.ndarray, leaf: LeafRmp) -> None:
         """Adds a user leaf on registered spaces as kind ``custom_<kind>``.
 
         Args:
-            kind: Name of the new kind.
+            kind: Name of the new kind (a non-empty str).
             space: ``"origin"``, ``"axis"``, ``"point"``, ``"distance"``, ``"joint"`` or
                 ``"configuration"`` (see :meth:`PlantTaskMaps.compute`).
-            indices: Instances of that space.
-            leaf: The leaf, vectorized over ``len(indices)`` instances.
+            indices: Instances of that space, a 1-D array of indices ``≥ 0`` (checked
+                against the registered instances by :meth:`build`).
+            leaf: The leaf, vectorized over ``len(indices)`` instances, of the space's
+                dimension.
+
+        Raises:
+            ValueError: naming the bad argument and the valid choices.
         """
-        self._add_group(f"custom_{kind}", LeafGroup(kind, space, np.asarray(indices), leaf), {})
+        self._check_open("add_leaf")
+        if not isinstance(kind, str) or not kind:
+            raise ValueError(f"add_leaf: kind must be a non-empty str; got {kind!r}")
+        if space not in SPACES:
+            raise ValueError(f"add_leaf({kind!r}): unknown space {space!r}; valid: {list(SPACES)}")
+        indices = np.asarray(indices)
+        if (
+            indices.ndim != 1
+            or indices.size == 0
+            or not np.issubdtype(indices.dtype, np.integer)
+            or np.any(indices < 0)
+        ):
+            raise ValueError(
+                f"add_leaf({kind!r}): indices must be a non-empty 1-D array of integers ≥ 0; "
+                f"got {indices!r}"
+            )
+        self._check_leaf(f"add_leaf({kind!r})", leaf, space, indices.size)
+        self._add_group(f"custom_{kind}", LeafGroup(kind, space, indices.astype(int), leaf), {})
 
     def _add_group(self, kind: str, group: LeafGroup, goal_ports: dict[str, str]) -> None:
-        if self._built:
-            raise RuntimeError("RmpFlowBuilder.build() was called already")
+        self._check_open("_add_group")
         self._groups.setdefault(kind, []).append(group)
         self._goal_ports.setdefault(kind, {}).update(goal_ports)
 
+    def _space_sizes(self) -> dict[str, int]:
+        tm = self.task_maps
+        C, O = len(tm.control_points), len(tm.obstacles)
+        return {
+            "origin": len(tm.origin_frames),
+            "axis": len(tm.axis_frames),
+            "point": C,
+            "distance": C * O,
+            "joint": len(tm.joints),
+            "configuration": 1,
+        }
+
     # ---- build --------------------------------------------------------------------------
     def build(self, builder: DiagramBuilder | None = None, name: str = "rmpflow") -> Diagram:
-        """Builds the controller Diagram, adding it to ``builder`` when given.
+        """Builds the controller Diagram, adding it to ``builder`` when given. Once only.
+
+        Every goal input (``p_WT_<name>``, ``X_WT_<name>``) must be fixed or connected
+        before the controller is evaluated; ``obstacle_poses`` may stay unconnected (the
+        obstacles then stay at their registered poses).
 
         Raises:
-            ValueError: if the tree has no leaves.
+            RuntimeError: if called a second time.
+            ValueError: if the tree has no leaves, a collision leaf's per-instance
+                parameters do not match the (control point, obstacle) pairs, or a custom
+                leaf's indices exceed its space's instances.
         """
+        self._check_open("build")
         tm = self.task_maps
         groups = dict(self._groups)
         goal_ports = dict(self._goal_ports)
+        sizes = self._space_sizes()
         if tm.control_points and tm.obstacles:
             C, O = len(tm.control_points), len(tm.obstacles)
             radii = np.array([p.radius for p in tm.control_points])
             leaf = self._collision_leaf or default_collision(radii, O)
+            K = getattr(leaf, "batch_size", None)
+            if K is not None and K != C * O:
+                raise ValueError(
+                    f"the collision leaf {_leaf_name(leaf)} has parameters for {K} instances "
+                    f"but the tree has {C} control points × {O} obstacles = {C * O} distances "
+                    f"(point-major); give scalar parameters or one per pair"
+                )
             groups["collision"] = [LeafGroup("collision", "distance", np.arange(C * O), leaf)]
             goal_ports["collision"] = {}
+        for kind, kind_groups in groups.items():
+            for group in kind_groups:
+                size = sizes[group.space]
+                if group.indices.size and int(group.indices.max()) >= size:
+                    raise ValueError(
+                        f"{kind}: group {group.name!r} uses {group.space!r} instance "
+                        f"{int(group.indices.max())} but the tree has {size} "
+                        f"(indices 0..{size - 1})"
+                    )
         if not groups:
             raise ValueError("the RMP-tree has no leaves: add targets, obstacles or joint RMPs")
         self._built = True

@@ -89,6 +89,30 @@ def _raise_if_non_finite(system: str, port: str, **arrays: np.ndarray) -> None:
             )
 
 
+def _describe(value: float) -> str:
+    return "NaN" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+
+
+def _raise_if_non_finite_goal(kind: str, port: str, is_pose: bool, rows: np.ndarray) -> None:
+    """Raises naming the first non-finite goal entry in the port's terms.
+
+    ``rows`` is the port's block of the goal matrix: for a pose ``[R_WT | p_WT]ᵀ`` (row
+    ``r < 3`` is column ``r`` of ``R_WT``, row 3 is ``p_WT``), for a position ``p_WTᵀ``.
+    """
+    bad = np.argwhere(~np.isfinite(rows))
+    if bad.size == 0:
+        return
+    r, c = (int(i) for i in bad[0])
+    value = _describe(float(rows[r, c]))
+    if not is_pose:
+        entry = f"{port}[{c}] is {value}"
+    elif r < 3:
+        entry = f"{port}: rotation entry ({c}, {r}) is {value}"
+    else:
+        entry = f"{port}: translation entry [{c}] is {value}"
+    raise RuntimeError(f"{entry} (goal input port '{port}' of {kind})")
+
+
 class RmpKinematics(LeafSystem):
     """Computes every task space of an RMP-tree from the plant state, once per step.
 
@@ -314,17 +338,30 @@ class RmpLeafSystem(LeafSystem):
         return ports
 
     def _goal_matrix(self, context) -> np.ndarray:
-        """The goal matrix (see :meth:`_plan_goals`); a non-finite goal names its port."""
+        """The goal matrix (see :meth:`_plan_goals`).
+
+        Raises:
+            RuntimeError: naming the goal port when it is neither connected nor fixed, or
+                when an entry is non-finite (which entry, in the port's own terms:
+                ``X_WT_right: rotation entry (1, 0) is NaN``, ``p_WT_left[2] is inf``).
+        """
         values = []
         for name, is_pose in self._goal_ports:
-            raw = self._goals[name].Eval(context)
+            port = self._goals[name]
+            if not port.HasValue(context):
+                what = "a RigidTransform X_WT" if is_pose else "a 3-vector p_WT, world frame"
+                raise RuntimeError(
+                    f"{self.kind}: goal input port '{name}' is neither connected nor fixed: "
+                    f"connect it or FixValue it ({what})"
+                )
+            raw = port.Eval(context)
             if is_pose:
                 values.append(raw.GetAsMatrix34().T)
             else:
                 values.append(np.asarray(raw, dtype=float).reshape(1, 3))
         if not _all_finite(*values):
-            for (name, _), value in zip(self._goal_ports, values, strict=True):
-                _raise_if_non_finite(self.kind, name, goal=value)
+            for (name, is_pose), value in zip(self._goal_ports, values, strict=True):
+                _raise_if_non_finite_goal(self.kind, name, is_pose, value)
         return np.concatenate([self._zero_goal, *values])
 
     def _calc_batch_goals(self, context, cache_value) -> None:

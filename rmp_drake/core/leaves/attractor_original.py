@@ -64,7 +64,7 @@ class OriginalAttractorRmp(_RadialLeaf):
     @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
-        dim: int = 3,
+        dim: int,
         *,
         gain: float | np.ndarray = 1.0,
         damping: float | np.ndarray = 2.0,
