@@ -32,6 +32,7 @@ _EXPORTS = {
     "KinematicIntegrator": "rmp_drake.drake.drive",
     "add_kinematic_drive": "rmp_drake.drake.drive",
     "add_computed_torque_drive": "rmp_drake.drake.drive",
+    "check_rigid_body_dynamics": "rmp_drake.drake.dynamics",
 }
 __all__ = ["__version__", *sorted(_EXPORTS)]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -30,6 +30,7 @@ MAIN_NAMES = [
     "RmpLeafSystem",
     "PullbackCombiner",
     "RootRmp",
+    "check_rigid_body_dynamics",
 ]
 
 

@@ -7,10 +7,9 @@ import numpy as np
 import pytest
 from drake_models import ARM_DOF, arm_control_points, make_arm_plant
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 
-from rmp_drake.core import PrecomputedMap, Rmp, RmpRoot, TargetOffsetMap, TaskMapValue
+from rmp_drake.core import PrecomputedMap, RmpRoot, TargetOffsetMap, TaskMapValue
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.collision import D3CollisionRmp
@@ -20,6 +19,7 @@ from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.control_point import ControlPoint
 from rmp_drake.drake.defaults import JOINT_LIMITS, POSTURE
 from rmp_drake.drake.drive import add_computed_torque_drive, add_kinematic_drive
+from rmp_drake.drake.dynamics import check_rigid_body_dynamics
 from rmp_drake.drake.kinematics import PlantTaskMaps
 
 RNG = np.random.default_rng(2024)
@@ -265,66 +265,21 @@ def test_kinematic_and_dynamic_drives_reach_the_goal():
     np.testing.assert_allclose(x_cont, x_dyn, atol=5e-3)
 
 
-def _newton_euler_bias(M_B: np.ndarray, V_B: np.ndarray) -> np.ndarray:
-    """Body-frame Newton–Euler bias force ``V ×* (M V)`` for V = (ω, v), M about Bo."""
-    w, v = V_B[:3], V_B[3:]
-    h = M_B @ V_B
-    return np.concatenate([np.cross(w, h[:3]) + np.cross(v, h[3:]), np.cross(w, h[3:])])
-
-
 def test_appendix_c_rmpflow_computes_forward_dynamics(arm):
     """Leaf GDSs = each link's constant spatial inertia in its body frame, plus a gravity
     potential per link, reproduce CalcMassMatrix, CalcBiasTerm and
-    CalcGravityGeneralizedForces at random states, to 1e-8 relative (spec §4)."""
+    CalcGravityGeneralizedForces at random states (docs/math.md §4), through the public
+    check rmp_drake.drake.dynamics.check_rigid_body_dynamics. 1e-10 relative: both sides
+    are the same sums of products of O(1) terms, rounded differently (seen ≤ 2e-14, the
+    acceleration through the solve with H; the others ≤ 2e-15)."""
     _, plant, _ = arm
     context = plant.CreateDefaultContext()
-    world = plant.world_frame()
-    kV = JacobianWrtVariable.kV
-    g_W = plant.gravity_field().gravity_vector()
-    bodies = [plant.GetBodyByName(f"arm_link{i}") for i in range(ARM_DOF)]
     for _ in range(5):
         q, v = random_state(1.5)
         plant.SetPositions(context, q)
         plant.SetVelocities(context, v)
-        inertia_root, gravity_root = RmpRoot(ARM_DOF), RmpRoot(ARM_DOF)
-        for body in bodies:
-            frame = body.body_frame()
-            R_BW = body.EvalPoseInWorld(context).rotation().inverse().matrix()
-            # Body twist V_B = [ω; v_Bo] expressed in B: J_B = blockdiag(R_BW) J_W, and
-            # d/dt(R_BW V_W) = R_BW A_W − [ω_B]× R_BW V_W (J̇v in body coordinates).
-            J_W = plant.CalcJacobianSpatialVelocity(context, kV, frame, np.zeros(3), world, world)
-            A_W = plant.CalcBiasSpatialAcceleration(context, kV, frame, np.zeros(3), world, world)
-            blk = np.kron(np.eye(2), R_BW)
-            J_B = blk @ J_W
-            V_B = J_B @ v
-            bias_B = blk @ np.concatenate([A_W.rotational(), A_W.translational()])
-            bias_B[:3] -= np.cross(V_B[:3], V_B[:3])
-            bias_B[3:] -= np.cross(V_B[:3], V_B[3:])
-            M_B = body.default_spatial_inertia().CopyToFullMatrix6()
-            value = TaskMapValue(V_B[None], J_B[None], bias_B[None])
-
-            def inertia_leaf(x, xd, M_B=M_B, V_B=V_B):
-                return Rmp(-_newton_euler_bias(M_B, V_B)[None], M_B[None])
-
-            inertia_root.add_child(body.name(), PrecomputedMap(value), inertia_leaf)
-            # Gravity: Φ = −m g·p_WBcm on the COM position space; f = −∇Φ = m g, M = 0.
-            p_BcmB = body.default_com()
-            p_W = body.EvalPoseInWorld(context) @ p_BcmB
-            J_cm = plant.CalcJacobianTranslationalVelocity(context, kV, frame, p_BcmB, world, world)
-            b_cm = plant.CalcBiasTranslationalAcceleration(context, kV, frame, p_BcmB, world, world)
-            m = body.default_mass()
-
-            def gravity_leaf(x, xd, m=m):
-                return Rmp((m * g_W)[None], np.zeros((1, 3, 3)))
-
-            cm = TaskMapValue(p_W[None], J_cm[None], b_cm.reshape(1, 3))
-            gravity_root.add_child(body.name(), PrecomputedMap(cm), gravity_leaf)
-        inertia = inertia_root.solve(q, v)
-        gravity = gravity_root.solve(q, v)
-        M = plant.CalcMassMatrix(context)
-        Cv = plant.CalcBiasTerm(context)
-        tau_g = plant.CalcGravityGeneralizedForces(context)
-        np.testing.assert_allclose(inertia.M, M, rtol=0, atol=1e-8 * np.abs(M).max())
-        # The pulled-back force is −C(q, v)v: f = Σ J_Bᵀ(−V×*MV − M J̇v).
-        np.testing.assert_allclose(inertia.f, -Cv, rtol=0, atol=1e-8 * max(1, np.abs(Cv).max()))
-        np.testing.assert_allclose(gravity.f, tau_g, rtol=0, atol=1e-8 * np.abs(tau_g).max())
+        check = check_rigid_body_dynamics(plant, context)
+        assert check.max_error < 1e-10, check.errors
+        # The check compares what it says it compares (a wrong tree would show here).
+        np.testing.assert_array_equal(check.mass_matrix[1], plant.CalcMassMatrix(context))
+        np.testing.assert_array_equal(check.bias[1], plant.CalcBiasTerm(context))

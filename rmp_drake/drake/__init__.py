@@ -4,7 +4,7 @@ The names below are importable from here (and the main ones from :mod:`rmp_drake
 each is defined in one submodule: :mod:`~rmp_drake.drake.builder` (``RmpFlowBuilder``),
 :mod:`~rmp_drake.drake.control_point`, :mod:`~rmp_drake.drake.systems`,
 :mod:`~rmp_drake.drake.kinematics`, :mod:`~rmp_drake.drake.drive`,
-:mod:`~rmp_drake.drake.defaults`,
+:mod:`~rmp_drake.drake.dynamics` (Appendix C), :mod:`~rmp_drake.drake.defaults`,
 :mod:`~rmp_drake.drake.obstacle_distance`. They are imported on first use.
 """
 
@@ -26,6 +26,8 @@ EXPORTS = {
     "KinematicIntegrator": "rmp_drake.drake.drive",
     "add_kinematic_drive": "rmp_drake.drake.drive",
     "add_computed_torque_drive": "rmp_drake.drake.drive",
+    "RigidBodyDynamicsCheck": "rmp_drake.drake.dynamics",
+    "check_rigid_body_dynamics": "rmp_drake.drake.dynamics",
     "default_attractor": "rmp_drake.drake.defaults",
     "default_axis_attractor": "rmp_drake.drake.defaults",
     "default_collision": "rmp_drake.drake.defaults",
