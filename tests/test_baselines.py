@@ -1,4 +1,4 @@
-"""The operational-space baselines (spec §6): PF-basic and PF-nonlinear as RMP trees."""
+"""The operational-space baselines (docs/math.md §6): PF-basic and PF-nonlinear as RMP trees."""
 
 from __future__ import annotations
 

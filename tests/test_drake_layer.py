@@ -1,5 +1,5 @@
 """The Drake layer: task maps from a MultibodyPlant, LeafSystems, combiner, builder, drives,
-and the Appendix C forward-dynamics check (spec §4)."""
+and the Appendix C forward-dynamics check (docs/math.md §4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Numerical tests of the GDS theory the core relies on (spec §2–3).
+"""Numerical tests of the GDS theory the core relies on (docs/math.md §2–3).
 
 Lemma 1, Lemmas 2–5, Proposition 1, Corollary 3, Theorem 1 and Theorem 2, on random
 smooth nonlinear maps, metrics and potentials (see ``random_systems.py``). Derivatives

@@ -1,4 +1,4 @@
-"""Tests of the attractor leaves (spec §5.3, eqs. 21–27; the original attractor, eq. 23).
+"""Tests of the attractor leaves (docs/math.md §5.3, eqs. 21–27; the original attractor, eq. 23).
 
 The closed forms are checked against the generic complex-step helpers of
 :mod:`rmp_drake.core.gds` applied to each leaf's own ``gds(k)``, over random
@@ -97,7 +97,7 @@ def check_against_helper(leaf, x, xd):
     st.sampled_from(XD_SCALES),
 )
 def test_natural_form_matches_gds_helper(params, metric, m, seed, x_scale, xd_scale):
-    """f = −∇Φ − Bẋ − ξ_G, M = G + Ξ_G from the leaf's own gds(k) (spec §2)."""
+    """f = −∇Φ − Bẋ − ξ_G, M = G + Ξ_G from the leaf's own gds(k) (docs/math.md §2)."""
     leaf = AttractorRmp(m, metric=metric, **params)
     x, xd = random_state(seed, m, x_scale, xd_scale)
     check_against_helper(leaf, x, xd)

@@ -1,4 +1,4 @@
-"""Tests of the axis targets (Fig. 6 frame elements; spec §5.3 attractors on ax, ay, az).
+"""Tests of the axis targets (Fig. 6 frame elements; docs/math.md §5.3 attractors on ax, ay, az).
 
 The axis space is R³ with ``x = a − a_goal`` for unit vectors ``a``, so ``‖x‖ ≤ 2``.
 Besides the leaf-level checks (generic helper, Ξ = 0, M ≻ 0, Lyapunov, vectorization,

@@ -1,4 +1,4 @@
-"""Tests of the collision-avoidance leaves on distance spaces (spec §5.1–5.2)."""
+"""Tests of the collision-avoidance leaves on distance spaces (docs/math.md §5.1–5.2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of the joint-limit leaf (spec §5.4: eqs. 33, 39, Lemma 8)."""
+"""Tests of the joint-limit leaf (docs/math.md §5.4: eqs. 33, 39, Lemma 8)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """RMP algebra and the RMP-tree: forms, pullback with J̇ẋ, resolve, batching, Lemma 7,
-and coordinate invariance (spec §1, §5.4)."""
+and coordinate invariance (docs/math.md §1, §5.4)."""
 
 from __future__ import annotations
 

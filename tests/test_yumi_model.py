@@ -1,6 +1,6 @@
 """Tests of the YuMi model (models/yumi/yumi.urdf), its loader and its control points.
 
-Reference numbers are typed in from shared/spec/yumi.md, independently of the
+Reference numbers are typed in from the ABB IRB 14000 kinematic data, independently of the
 generator (models/yumi/generate_model.py), so that a generator bug shows here.
 """
 
@@ -140,7 +140,7 @@ def test_fk_at_zero_matches_spec_table(scene):
             p = plant.GetBodyByName(_fk_body(name, side)).EvalPoseInWorld(context).translation()
             err = float(np.max(np.abs(p - ref)))
             worst = max(worst, err)
-            # The spec table is rounded to 0.1 mm; 1 mm is the acceptance tolerance.
+            # The kinematic data are rounded to 0.1 mm; 1 mm is the acceptance tolerance.
             assert err < 1e-3, (name, side, p, ref)
     assert worst < 2e-4  # measured 5e-5: only the table's rounding
 

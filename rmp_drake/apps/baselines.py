@@ -1,4 +1,4 @@
-"""The operational-space baselines of Appendix E (spec §6) as RMP trees with other leaves.
+"""The operational-space baselines of Appendix E (docs/math.md §6) as RMP trees with other leaves.
 
 - **PF-basic**: the same control points and TCP attractor as RMPflow, but a collision
   controller on each control point's own 3-D position space with a constant isotropic
@@ -39,7 +39,7 @@ from rmp_drake.drake.obstacle_distance import from_drake_shape
 from rmp_drake.scenario import Target
 from rmp_drake.yumi import OBSTACLE_PREFIX
 
-#: (obstacle metric scale, C-space posture metric scale) per scaling name (spec §6).
+#: (obstacle metric scale, C-space posture metric scale) per scaling name (docs/math.md §6).
 SCALINGS: dict[str, tuple[float, float]] = {
     "none": (1.0, 1.0),
     "low": (3.0, 10.0),

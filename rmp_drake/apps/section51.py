@@ -1,7 +1,7 @@
 """Section 5.1 demonstrations: why the ``J̇ẋ`` term and the curvature terms matter.
 
-Two numerical experiments on the pure-numpy core (spec ``rmpflow-math.md`` §1, §2,
-§5.1–5.3; ``experiment.md`` "Section 5.1"), each a library function returning numbers,
+Two numerical experiments on the pure-numpy core (docs/math.md §1, §2, §5.1–5.3; the
+paper's Section 5.1), each a library function returning numbers,
 a plotting function writing a PNG, and :func:`run_section51` running both at figure
 settings (the ``rmp-drake demo2d`` subcommand and ``python sims/section51.py``).
 
@@ -39,8 +39,8 @@ Theorem 1 conclusions still hold. The variants are the :data:`FAN_VARIANTS`.
 tree is the structured GDS ``(G + Ξ_G) ẍ + η_{G;S} = −∇Φ − Bẋ`` with
 ``η_{G;S} = Jᵀ(ξ_g + (g + Ξ_g) J̇ẋ)``. Ignoring curvature drops every curvature term,
 ``Ξ``, ``ξ`` *and* the map's ``J̇ẋ``, leaving ``G ẍ = −∇Φ − Bẋ`` (operational-space
-practice, spec §6 PF-nonlinear): the obstacle leaf becomes :class:`CurvatureFreeCollisionRmp`
-behind a :class:`DroppedJdotMap`, the attractor drops ``ξ_M``
+practice, docs/math.md §6 PF-nonlinear): the obstacle leaf becomes
+:class:`CurvatureFreeCollisionRmp` behind a :class:`DroppedJdotMap`, the attractor drops ``ξ_M``
 (:class:`CurvatureFreeAttractorRmp`; its map ``x − x_goal`` is affine, ``J̇ẋ = 0``). With
 neither curvature nor barrier the root force is 0, so the particle moves in straight lines.
 
@@ -226,7 +226,7 @@ def integrate(
 class DroppedJdotMap(TaskMap):
     """Wraps a task map and reports ``J̇ẋ = 0``: the pullback then drops ``−M J̇ẋ``.
 
-    This is the "inconsistent" pullback ``f = Jᵀf_c``, ``M = JᵀM_cJ`` of spec §1 built
+    This is the "inconsistent" pullback ``f = Jᵀf_c``, ``M = JᵀM_cJ`` of docs/math.md §1 built
     from the core's own :func:`~rmp_drake.core.tree.pullback`.
 
     Args:

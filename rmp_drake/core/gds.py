@@ -37,7 +37,7 @@ def _columns_along(fn: Callable, x: np.ndarray, method: str) -> np.ndarray:
 
 
 def curvature_Xi(G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "complex_step"):
-    """``Ξ_G = ½ Σ_i ẋ_i ∂_ẋ g_i(x, ẋ)`` (spec §2), shape ``(m, m)``.
+    """``Ξ_G = ½ Σ_i ẋ_i ∂_ẋ g_i(x, ẋ)`` (docs/math.md §2), shape ``(m, m)``.
 
     Column ``j`` is ``½ ∂/∂ẋ_j (G(x, v) ẋ)`` with ``ẋ`` held fixed, so ``Ξ_G`` is half
     the Jacobian of ``v ↦ G(x, v) ẋ`` at ``v = ẋ``. Zero for a velocity-free ``G``.
@@ -53,13 +53,13 @@ def curvature_Xi(G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "comp
 
 
 def curvature_G_ring(G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "complex_step"):
-    """``G̊ₓ = [∂ₓ g_i(x, ẋ) ẋ]_i`` (spec §2): the derivative of ``G(·, ẋ)`` along ``ẋ``."""
+    """``G̊ₓ = [∂ₓ g_i(x, ẋ) ẋ]_i`` (docs/math.md §2): the derivative of ``G(·, ẋ)`` along ``ẋ``."""
     x, xd = np.asarray(x, float), np.asarray(xd, float)
     return directional_derivative(lambda p: G(p, xd), x, xd, method)
 
 
 def curvature_xi(G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "complex_step"):
-    """``ξ_G = G̊ₓ ẋ − ½ ∇ₓ(ẋᵀ G(x, ẋ) ẋ)`` (spec §2), shape ``(m,)``. ``ẋ`` is held fixed."""
+    """``ξ_G = G̊ₓ ẋ − ½ ∇ₓ(ẋᵀ G(x, ẋ) ẋ)`` (docs/math.md §2), shape ``(m,)``; ``ẋ`` held fixed."""
     x, xd = np.asarray(x, float), np.asarray(xd, float)
     ring = curvature_G_ring(G, x, xd, method)
     grad_energy = gradient(lambda p: xd @ G(p, xd) @ xd, x, method)
@@ -69,7 +69,7 @@ def curvature_xi(G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "comp
 def curvature_terms(
     G: MatrixFn, x: np.ndarray, xd: np.ndarray, method: str = "complex_step"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Returns ``(Ξ_G, ξ_G)`` (spec §2) at ``(x, ẋ)``."""
+    """Returns ``(Ξ_G, ξ_G)`` (docs/math.md §2) at ``(x, ẋ)``."""
     return curvature_Xi(G, x, xd, method), curvature_xi(G, x, xd, method)
 
 
@@ -80,7 +80,7 @@ def structured_curvature(
     xd: np.ndarray,
     method: str = "complex_step",
 ) -> np.ndarray:
-    """``η_{G;S} = Lᵀ(ξ_H + (H + Ξ_H) L̇ẋ)`` for the structure ``G = Lᵀ H L`` (spec §3).
+    """``η_{G;S} = Lᵀ(ξ_H + (H + Ξ_H) L̇ẋ)`` for the structure ``G = Lᵀ H L`` (docs/math.md §3).
 
     Args:
         H: The metric on ``z``, ``(z, ż) -> (k, k)``.
@@ -122,7 +122,7 @@ def gds_rmp(
     grad_Phi: Callable[[np.ndarray], np.ndarray] | None = None,
     method: str = "complex_step",
 ) -> Rmp:
-    """The natural-form RMP of a leaf GDS: ``[−∇Φ − Bẋ − ξ_G, G + Ξ_G]`` (spec §2).
+    """The natural-form RMP of a leaf GDS: ``[−∇Φ − Bẋ − ξ_G, G + Ξ_G]`` (docs/math.md §2).
 
     Args:
         G: Metric ``(x, ẋ) -> (m, m)``.

@@ -5,7 +5,7 @@ A leaf kind is one object evaluating ``K`` instances of one task space at once
 instances), with closed-form curvature terms. For verification and for users who
 want the underlying system, :meth:`LeafRmp.gds` describes instance ``k`` as a GDS
 ``(G, B, Φ)`` whose functions are complex-safe, so the generic helpers of
-:mod:`rmp_drake.core.gds` reproduce the closed form (spec §2:
+:mod:`rmp_drake.core.gds` reproduce the closed form (docs/math.md §2:
 ``f = −∇Φ − Bẋ − ξ_G``, ``M = G + Ξ_G``).
 """
 
@@ -22,7 +22,7 @@ from rmp_drake.core.rmp import Rmp
 
 @dataclass(frozen=True)
 class GdsSpec:
-    """One leaf instance as a GDS (spec §2).
+    """One leaf instance as a GDS (docs/math.md §2).
 
     Attributes:
         G: Metric ``(x, ẋ) -> (m, m)``, complex-safe.

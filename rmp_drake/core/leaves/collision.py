@@ -1,4 +1,4 @@
-"""Collision avoidance RMPs on 1-D distance spaces ``s = d(x)`` (spec §5.1–5.2).
+"""Collision avoidance RMPs on 1-D distance spaces ``s = d(x)`` (docs/math.md §5.1–5.2).
 
 Both leaves are GDSs with a separable velocity-dependent metric ``g(s, ṡ) = w(s) u(ṡ)``
 (Appendix D.2), for which the curvature terms have the closed forms (eqs. 12–16)

@@ -4,7 +4,7 @@
 hand: give the metric ``G(x, ẋ)``, the potential ``Φ`` (or its gradient) and the damping
 ``B`` as plain (complex-safe) functions, and the leaf evaluates the natural form
 
-    f = −∇Φ − B ẋ − ξ_G,      M = G + Ξ_G                                  (spec §2, eq. 5)
+    f = −∇Φ − B ẋ − ξ_G,      M = G + Ξ_G                                  (docs/math.md §2, eq. 5)
 
 through :func:`rmp_drake.core.gds.gds_rmp`, one instance at a time. That is the slow,
 general path (``2m + 1`` evaluations of ``G`` per instance, a Python loop over the ``K``
@@ -146,7 +146,7 @@ def check_state(
 class GdsLeafRmp(LeafRmp):
     """A leaf from a user-supplied GDS ``(G, B, Φ)``: curvature terms found numerically.
 
-    The natural form is ``[−∇Φ − Bẋ − ξ_G, G + Ξ_G]`` (spec §2) with ``ξ_G`` and ``Ξ_G``
+    The natural form is ``[−∇Φ − Bẋ − ξ_G, G + Ξ_G]`` (docs/math.md §2) with ``ξ_G`` and ``Ξ_G``
     from :func:`rmp_drake.core.gds.curvature_terms`. Every instance uses the same
     functions; the ``K`` instances are evaluated in a Python loop (the slow, general
     path: ``2·dim + 1`` evaluations of ``G`` each). With the default complex-step

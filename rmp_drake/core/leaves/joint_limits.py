@@ -1,4 +1,4 @@
-"""Joint-limit RMPs: a velocity-dependent metric per joint (spec §5.4, eqs. 33, 39, Lemma 8).
+"""Joint-limit RMPs: a velocity-dependent metric per joint (docs/math.md §5.4; eqs. 33, 39).
 
 Each instance is one joint; its task space is the joint coordinate ``q ∈ [l_l, l_u]``
 itself (task map: the joint's row of the identity). With ``s = (q − l_l)/(l_u − l_l)``,

@@ -1,4 +1,4 @@
-"""C-space posture and damping RMPs (spec §5.5).
+"""C-space posture and damping RMPs (docs/math.md §5.5).
 
 Both are GDSs with constant metrics, so their curvature terms vanish (``ξ = 0``,
 ``Ξ = 0``) and the natural form is ``[−∇Φ − Bẋ, G]``.
