@@ -4,7 +4,8 @@ The tree is :func:`~rmp_drake.apps.yumi_rmpflow.build_yumi_rmpflow`'s on the dem
 scenario's scene (``sims/scenarios/demo.yaml``: the table box and three cylinders): 14
 DOF, every control point of ``models/yumi/control_points.yaml`` against the 4 obstacles,
 a pose target per arm (origin + x and z axes; the left target, which has no orientation
-in the scenario, gets ``rpy = (π, 0, π/2)``), joint limits, posture and damping.
+in the scenario, gets ``rpy = (π, 0, π/2)``), joint and velocity limits, posture and
+damping.
 
 Method. Every evaluation follows a new value fixed on the controller's ``state`` input
 (the scenario's ``q0`` and a random velocity, plus a fresh 1e-6 perturbation), which
@@ -18,11 +19,12 @@ see the same machine load):
   ``task_spaces`` (nothing cached yet), then each leaf kind's ``rmp`` (kinematics
   cached), then the combiner's ``desired_acceleration`` (everything else cached:
   pullback + resolve). Each row is then exactly one system's Calc plus its port
-  evaluation overhead, and the rows add up to about the step time. The indented
-  "of which" rows time, inside those systems, the calls into code this benchmark's
-  optimizations leave alone: the obstacle distances
-  (``ObstacleSet.distance_and_curvature``) and each kind's leaf policies (``leaf(x, ẋ)``);
-  they are measured by wrapping those calls during the breakdown only.
+  evaluation overhead, and the rows add up to about the step time (the joint-space
+  kinds, joint limits, velocity limits, posture and damping, are one system,
+  ``joint_space``). The indented "of which" rows time, inside those systems, the
+  obstacle distances (``ObstacleSet.distance_and_curvature``) and each system's leaf
+  evaluations (the leaves' ``_evaluate``, what the system calls); they are measured by
+  wrapping those calls during the breakdown only (the wrapper adds ~1 µs per call).
 
 Medians over ``--repeats`` (default 2000) repetitions after ``--warmup`` untimed ones,
 of the wall-clock time (``time.perf_counter``) and of the thread's CPU time
@@ -236,7 +238,7 @@ def breakdown(args) -> None:
     obstacle_set = tm._current_plan().obstacle_set
     hooks = [(obstacle_set, "distance_and_curvature", 0)]  # (owner, attribute, row)
     for r, (_, _, system) in enumerate(rows[1:-1], start=1):
-        hooks += [(batch, "leaf", r) for batch in system._batches]
+        hooks += [(batch, "evaluate", r) for batch in system._batches]
     originals = [getattr(owner, name) for owner, name, _ in hooks]
     timers = [_CallTimer(fn) for fn in originals]
 

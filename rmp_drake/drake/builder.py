@@ -58,6 +58,12 @@ SPACES = {
 }
 
 
+#: The kinds on joint coordinates and the configuration (maps: rows of the identity), and
+#: the one system that evaluates and sums them (``RmpLeafSystem(sum_to_configuration=True)``).
+JOINT_SPACE_KINDS = ("joint_limits", "velocity_limits", "posture", "damping")
+JOINT_SPACE = "joint_space"
+
+
 def _leaf_name(leaf: object) -> str:
     return type(leaf).__name__
 
@@ -66,8 +72,10 @@ class RmpFlowBuilder:
     """Declares an RMP-tree over a MultibodyPlant and builds it as a Drake Diagram.
 
     Leaves of one kind become one :class:`RmpLeafSystem` (kinds: ``attractors``,
-    ``collision``, ``joint_limits``, ``velocity_limits``, ``posture``, ``damping``, plus
-    ``custom_<name>``).
+    ``collision``, ``custom_<name>``), except the joint-space kinds (``joint_limits``,
+    ``velocity_limits``, ``posture``, ``damping``), which share the system
+    ``joint_space``: their maps are rows of the identity, so it pulls them back itself
+    and outputs one configuration-space RMP (one system evaluation instead of four).
 
     Every ``add_*`` method validates everything it is given before it registers
     anything: a call that raises leaves the builder as it was (the target name stays
@@ -552,6 +560,11 @@ class RmpFlowBuilder:
                     )
         if not groups:
             raise ValueError("the RMP-tree has no leaves: add targets, obstacles or joint RMPs")
+        # The joint-space kinds share one system, which sums them on the configuration space.
+        joint_space = [g for kind in JOINT_SPACE_KINDS for g in groups.pop(kind, [])]
+        if joint_space:
+            groups[JOINT_SPACE] = joint_space
+            goal_ports[JOINT_SPACE] = {}
         self._built = True
         inner = DiagramBuilder()
         kinematics = inner.AddNamedSystem("kinematics", RmpKinematics(tm))
@@ -565,7 +578,12 @@ class RmpFlowBuilder:
         if tm.obstacles:
             inner.ExportInput(kinematics.GetInputPort("obstacle_poses"), "obstacle_poses")
         for kind, kind_groups in groups.items():
-            system = inner.AddNamedSystem(kind, RmpLeafSystem(kind, kind_groups, goal_ports[kind]))
+            system = inner.AddNamedSystem(
+                kind,
+                RmpLeafSystem(
+                    kind, kind_groups, goal_ports[kind], sum_to_configuration=kind == JOINT_SPACE
+                ),
+            )
             inner.Connect(
                 kinematics.GetOutputPort("task_spaces"), system.GetInputPort("task_spaces")
             )

@@ -29,7 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from rmp_drake.core.leaves.base import LeafRmp
+from rmp_drake.core.leaves.base import LeafRmp, evaluator
 from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, _resolve_valid, resolve
 from rmp_drake.core.tree import pullback_terms
 from rmp_drake.drake.kinematics import PlantTaskMaps, TaskSpaceBatch
@@ -216,6 +216,8 @@ class _Batch:
         groups: The groups, in their order.
         rows: The instances of ``space`` of all the groups (a slice when contiguous).
         goal_rows: Per instance, its goal's row in the goal matrix (``None``: no goals).
+        evaluate: ``leaf._evaluate`` when ``leaf`` only validates before it (the inputs here
+            are valid by construction and every output is checked), else ``leaf``.
     """
 
     space: str
@@ -223,6 +225,7 @@ class _Batch:
     groups: list[LeafGroup]
     rows: slice | np.ndarray
     goal_rows: np.ndarray | None = None
+    evaluate: object = None  # the leaf's unchecked evaluation (rmp_drake.core.leaves.base)
 
 
 class RmpLeafSystem(LeafSystem):
@@ -237,29 +240,48 @@ class RmpLeafSystem(LeafSystem):
         output_ports:
         - rmp
 
-    The output is a :class:`TaskSpaceRmp` with every group's instances stacked in group
-    order. A group's coordinate is ``y − goal``: position goals are 3-vector inputs
-    ``p_WT_*``, pose goals abstract ``RigidTransform`` inputs ``X_WT_*`` (origin
-    ``p_WT``, axis ``R_WT e_i``).
+    The output is one :class:`TaskSpaceRmp` per leaf call (a list when there are several:
+    the combiner stacks them with the other kinds' rows, so nothing is copied twice). A
+    group's coordinate is ``y − goal``: position goals are 3-vector inputs ``p_WT_*``,
+    pose goals abstract ``RigidTransform`` inputs ``X_WT_*`` (origin ``p_WT``, axis
+    ``R_WT e_i``).
 
     Groups on the same space whose leaf is the same object with shared parameters
     (``batch_size is None``, e.g. one attractor for both arms' targets) are evaluated
     in one call of the leaf on their stacked instances; a leaf evaluates each instance
     independently, so this gives the same RMPs with fewer calls.
 
+    ``sum_to_configuration=True`` (the joint-space kinds: joint limits, velocity limits,
+    posture, damping, whose maps are rows of the identity, ``J̇v = 0``) pulls the groups
+    back here, where it is an addition (docs/math.md §1.3: ``f[i] += f_k``,
+    ``M[i, i] += M_k`` for the joint coordinate ``q_i``; ``f += f_k``, ``M += M_k`` on the
+    configuration), and outputs one configuration-space RMP: one system and one
+    combiner input for all of them.
+
     Args:
         kind: The kind's name (used in errors and the system name).
         groups: The groups of instances.
         goal_ports: ``{port name: "position" | "pose"}`` for the goal inputs to declare.
+        sum_to_configuration: Sum joint and configuration groups into one RMP (above).
     """
 
     def __init__(
-        self, kind: str, groups: list[LeafGroup], goal_ports: dict[str, str] | None = None
+        self,
+        kind: str,
+        groups: list[LeafGroup],
+        goal_ports: dict[str, str] | None = None,
+        sum_to_configuration: bool = False,
     ) -> None:
         super().__init__()
         self.set_name(kind)
         self.kind = kind
         self.groups = groups
+        self._sum = bool(sum_to_configuration)
+        if self._sum and any(g.space not in ("joint", "configuration") for g in groups):
+            spaces = sorted({g.space for g in groups})
+            raise ValueError(
+                f"{kind}: sum_to_configuration needs joint or configuration groups; got {spaces}"
+            )
         self._spaces = self.DeclareAbstractInputPort("task_spaces", AbstractValue.Make({}))
         self._goals = {}
         self._goal_is_pose = {}
@@ -274,20 +296,9 @@ class RmpLeafSystem(LeafSystem):
             else:
                 raise ValueError(f"goal port {name!r}: kind must be 'position' or 'pose'")
         self._batches = self._make_batches(groups)
-        # Rows of the stacked batch outputs in group order (None: already in order).
-        position = {id(g): i for i, g in enumerate(groups)}
-        order = np.argsort(
-            np.concatenate(
-                [[position[id(g)]] * len(g.indices) for b in self._batches for g in b.groups]
-            )
-            if groups
-            else np.zeros(0),
-            kind="stable",
-        )
-        self._order = None if np.array_equal(order, np.arange(order.size)) else order
-        self._same_dim = len({g.leaf.dim for g in groups}) <= 1
         # The configuration space's map is the identity: the combiner adds f and M as they are.
         self._identity = bool(groups) and all(g.space == "configuration" for g in groups)
+        self._joint_columns: tuple | None = None  # (the joint Jacobians, summation plan)
         self._goal_ports, self._zero_goal = self._plan_goals(), np.zeros((1, 3))
         # The goals of every batch's instances, recomputed only when a goal input changes.
         self._batch_goals = None
@@ -384,12 +395,16 @@ class RmpLeafSystem(LeafSystem):
             batch.groups.append(group)
         for batch in batches:
             batch.rows = _as_slice(np.concatenate([g.indices for g in batch.groups]))
+            batch.evaluate = evaluator(batch.leaf)
         return batches
 
     def _calc_rmp(self, context, output) -> None:
         spaces: dict[str, TaskSpaceBatch] = self._spaces.Eval(context)
         goals = self._batch_goals.Eval(context) if self._batch_goals is not None else None
-        parts = []  # (f, M, J, Jdot_v) per batch
+        if self._sum:
+            output.set_value(self._summed(spaces))
+            return
+        parts = []
         for b, batch in enumerate(self._batches):
             space = spaces[batch.space]
             rows = batch.rows
@@ -399,32 +414,61 @@ class RmpLeafSystem(LeafSystem):
                 y, yd, J, Jdot_v = space.y[rows], space.yd[rows], space.J[rows], space.Jdot_v[rows]
             if goals is not None and goals[b] is not None:
                 y = y - goals[b]
-            rmp: Rmp = batch.leaf(y, yd)
-            parts.append((rmp.f, rmp.M, J, Jdot_v))
-        if not self._same_dim:  # groups of different dimensions: keep them apart
-            output.set_value(self._split(parts))
-            return
-        if len(parts) == 1:
-            f, M, J, b = parts[0]
-        else:
-            f, M, J, b = (np.concatenate([p[i] for p in parts]) for i in range(4))
-        if self._order is not None:
-            f, M, J, b = f[self._order], M[self._order], J[self._order], b[self._order]
-        if not _all_finite(f, M):
-            _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
-        output.set_value(TaskSpaceRmp(f, M, J, b, self._identity))
+            rmp: Rmp = batch.evaluate(y, yd)
+            if not _all_finite(rmp.f, rmp.M):
+                _raise_if_non_finite(self.kind, "task_spaces", f=rmp.f, M=rmp.M)
+            parts.append(TaskSpaceRmp(rmp.f, rmp.M, J, Jdot_v, self._identity))
+        output.set_value(parts[0] if len(parts) == 1 else parts)
 
-    def _split(self, parts) -> list[TaskSpaceRmp]:
-        """One :class:`TaskSpaceRmp` per group, in group order (mixed dimensions)."""
-        by_group = {}
-        for batch, (f, M, J, b) in zip(self._batches, parts, strict=True):
-            _raise_if_non_finite(self.kind, "task_spaces", f=f, M=M)
-            start = 0
-            for group in batch.groups:
-                k = slice(start, start + len(group.indices))
-                by_group[id(group)] = TaskSpaceRmp(f[k], M[k], J[k], b[k], self._identity)
-                start = k.stop
-        return [by_group[id(g)] for g in self.groups]
+    def _summed(self, spaces: dict[str, TaskSpaceBatch]) -> TaskSpaceRmp:
+        """Every group pulled back to the configuration space (``sum_to_configuration``)."""
+        configuration = spaces["configuration"]
+        nv = configuration.J.shape[2]
+        f, M = np.zeros(nv), np.zeros((nv, nv))
+        diagonal = M.reshape(-1)[:: nv + 1]  # a view: M[i, i]
+        rmps = []
+        for batch, how in zip(self._batches, self._summation_plan(spaces), strict=True):
+            space = spaces[batch.space]
+            rows = batch.rows
+            rmp: Rmp = batch.evaluate(space.y[rows], space.yd[rows])
+            rmps.append(rmp)
+            if how is None:  # the configuration space, J = I: the RMPs as they are
+                f += rmp.f[0] if rmp.f.shape[0] == 1 else rmp.f.sum(axis=0)
+                M += rmp.M[0] if rmp.M.shape[0] == 1 else rmp.M.sum(axis=0)
+            elif how is Ellipsis:  # joint coordinate k is q_k, for every k
+                f += rmp.f[:, 0]
+                diagonal += rmp.M[:, 0, 0]
+            else:  # joint coordinate k is q_how[k] (np.add.at: a joint may repeat)
+                np.add.at(f, how, rmp.f[:, 0])
+                np.add.at(diagonal, how, rmp.M[:, 0, 0])
+        # One check of the sums: a non-finite entry of any RMP makes them non-finite.
+        if not _all_finite(f, M):
+            for rmp in rmps:
+                _raise_if_non_finite(self.kind, "task_spaces", f=rmp.f, M=rmp.M)
+            raise RuntimeError(f"{self.kind}: the summed RMP overflowed (its leaves' are finite)")
+        return TaskSpaceRmp(f[None], M[None], configuration.J, configuration.Jdot_v, True)
+
+    def _summation_plan(self, spaces: dict[str, TaskSpaceBatch]) -> list:
+        """Per batch, where its RMPs add: ``None`` (configuration), ``...`` (joint ``k`` is
+        velocity ``k``) or the velocity index of each joint instance.
+
+        Found from the joint Jacobians (each row's 1), a constant array shared between
+        steps (:meth:`PlantTaskMaps.compute`), so once.
+        """
+        joint = spaces.get("joint")
+        key = None if joint is None else joint.J
+        cached = self._joint_columns
+        if cached is None or cached[0] is not key:
+            plan = []
+            for batch in self._batches:
+                if batch.space == "configuration":
+                    plan.append(None)
+                    continue
+                columns = np.argmax(joint.J[batch.rows, 0, :], axis=1)
+                full = np.array_equal(columns, np.arange(joint.J.shape[2]))
+                plan.append(Ellipsis if full else columns)
+            cached = self._joint_columns = (key, plan)
+        return cached[1]
 
 
 class PullbackCombiner(LeafSystem):

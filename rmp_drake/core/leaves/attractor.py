@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 from rmp_drake.core.leaves.attractor_original import ORIGINAL_METRICS, OriginalAttractorRmp
-from rmp_drake.core.leaves.base import GdsSpec
+from rmp_drake.core.leaves.base import GdsSpec, checks_then_evaluates
 from rmp_drake.core.leaves.radial import (
     _GAUSS_CUT,
     _SERIES_BELOW,
@@ -318,6 +318,7 @@ class AttractorRmp(_RadialLeaf):
 
     # -- public evaluation ---------------------------------------------------------------
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−γ_p M∇Φ̃ − γ_d Mẋ − ξ_M, M]`` (eq. 21 times M).
 
@@ -335,11 +336,15 @@ class AttractorRmp(_RadialLeaf):
         Raises:
             ValueError: on non-finite input or wrong shapes.
         """
-        x, xd, p = self._check_state(x, xd)
+        x, xd, _ = self._check_state(x, xd)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, dim)`` float inputs (no checks)."""
         if x.shape[0] <= SCALAR_MAX_INSTANCES:
             a, b, cx, cv = self._scalars_per_instance(x, xd)
         else:
-            a, b, cx, cv = self._scalars_vectorized(x, xd, p)
+            a, b, cx, cv = self._scalars_vectorized(x, xd, self._params.broadcast())
         eye = _eye(x.shape[1])
         if self.metric_name == "uniform":  # eq. (27): b = 0
             M = a[:, :, None] * eye

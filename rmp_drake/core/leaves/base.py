@@ -37,6 +37,28 @@ class GdsSpec:
     grad_Phi: Callable[[np.ndarray], np.ndarray] | None = None
 
 
+def checks_then_evaluates(call: Callable) -> Callable:
+    """Marks a leaf's ``__call__`` as: validate ``(x, ẋ)``, then ``return self._evaluate(x, ẋ)``.
+
+    A caller whose inputs are valid by construction (float ``(K, dim)`` arrays for the
+    leaf's ``K``, e.g. :class:`~rmp_drake.drake.systems.RmpLeafSystem`, which also checks
+    every output) may then call ``_evaluate`` directly: :func:`evaluator`. A subclass
+    that overrides ``__call__`` without the mark is always called through it.
+    """
+    call.checks_then_evaluates = True  # type: ignore[attr-defined]
+    return call
+
+
+def evaluator(leaf: Callable) -> Callable:
+    """``leaf._evaluate`` when ``leaf``'s ``__call__`` only validates before it, else ``leaf``.
+
+    For validated inputs both give the same RMP; ``_evaluate`` skips the checks.
+    """
+    if getattr(type(leaf).__call__, "checks_then_evaluates", False):
+        return leaf._evaluate  # type: ignore[attr-defined]
+    return leaf
+
+
 class LeafRmp(ABC):
     """A leaf RMP kind, vectorized over ``batch_size`` instances of a ``dim``-D space."""
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -137,6 +137,7 @@ class _SeparableDistanceRmp(LeafRmp):
         s_c = _clamp_below(s, p["s_min"])
         return self._potential(s_c, p) + self._potential_slope(p["s_min"], p) * (s - s_c)
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−∂ₛΦ − η g ṡ − ξ, g + Ξ]`` of the instances.
 
@@ -151,6 +152,10 @@ class _SeparableDistanceRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks)."""
         p = self._params
         s, sd = x[:, 0], xd[:, 0]
         inside = s < p["s_min"]

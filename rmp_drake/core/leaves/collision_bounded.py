@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.collision import log_series_tail
 from rmp_drake.core.leaves.generic import (
     check_instance,
@@ -137,6 +137,7 @@ class CollisionRmp(LeafRmp):
         # Parameter expressions, computed once (the parameters are fixed).
         self._k = dict(
             w1=-(2.0 / r_w + 1.0 / ell),
+            two_over_r_w=2.0 / r_w,
             two_sigma2=2.0 * p["sigma"] ** 2,
             sigma2=p["sigma"] ** 2,
             one_eps=1.0 - p["epsilon"],
@@ -181,6 +182,7 @@ class CollisionRmp(LeafRmp):
         return outer + below
 
     # ---- evaluation --------------------------------------------------------------------
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−∂ₛΦ − Bṡ − ξ, g + Ξ]`` of the instances.
 
@@ -195,16 +197,40 @@ class CollisionRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
+
+        The real-valued :meth:`_weight` and :meth:`_gate` with their branches written as
+        clamps (the same values): ``s`` clamped to ``[0, r_w]`` gives the weight outside
+        contact and ``1 − s/r_w`` for the repulsion, ``min(ṡ, 0)`` the gate and its slope
+        (both 0 when not approaching); contact (``s < 0``) is patched in only when some
+        instance is in it.
+        """
         p, k = self._params, self._k
         s, sd = x[:, 0], xd[:, 0]
-        w, dw = self._weight(s, p, k)
-        gamma, dgamma = self._gate(sd, p, k)
+        r_w, kappa = p["r_w"], p["kappa"]
+        s_pos = np.minimum(np.maximum(s, 0.0), r_w)  # _weight's s_pos
+        c = 1.0 - s_pos / r_w  # = (1 − s/r_w)₊ outside contact: the repulsion's ramp too
+        den = 1.0 + s_pos / p["ell"]
+        w = kappa * c**2 / den
+        dw = -kappa * c * (k["two_over_r_w"] + c / (p["ell"] * den)) / den
+        reach = c
+        contact = s < 0.0
+        if contact.any():  # the tangent continuation below contact (module docstring)
+            w = np.where(contact, kappa * (1.0 + k["w1"] * s), w)
+            dw = np.where(contact, kappa * k["w1"], dw)
+            reach = np.where(contact, 1.0 - s / r_w, c)
+        approach = np.minimum(sd, 0.0)  # the gate acts only while approaching (ṡ < 0)
+        e = np.exp(-(approach**2) / k["two_sigma2"])
+        gamma = 1.0 - e
+        dgamma = approach / k["sigma2"] * e
         u = p["epsilon"] + k["one_eps"] * gamma
         g = w * u
         Xi = 0.5 * w * sd * k["one_eps"] * dgamma  # eq. 12: ½ w ṡ u′ ≥ 0
         xi = 0.5 * u * dw * sd**2  # eq. 16: ½ u w′ ṡ²
         m = g + Xi
-        reach = np.where(s < p["r_w"], 1.0 - s / p["r_w"], 0.0)
         dPhi = -k["ea"] * w * reach
         f = -dPhi - p["damping"] * gamma * m * sd - xi
         return Rmp._trusted(f[:, None], m[:, None, None])

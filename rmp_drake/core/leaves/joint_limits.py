@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -71,6 +71,11 @@ from rmp_drake.core.leaves.generic import (
 )
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
+
+#: :class:`JointLimitRmp` evaluates up to this many joints one at a time in float arithmetic,
+#: more in numpy: numpy's per-call cost dominates below ~24 joints (measured with the
+#: barrier on: 28 against 40 µs at 14 joints, 53 against 40 at 28).
+SCALAR_MAX_INSTANCES = 20
 
 
 def _unit_interval(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -201,6 +206,7 @@ class JointLimitRmp(LeafRmp):
             bool(np.any(self._params[n] > 0))
             for n in ("barrier_force", "barrier_metric", "barrier_damping")
         )
+        self._has_barrier_damping = bool(np.any(self._params["barrier_damping"] > 0))
 
     @staticmethod
     def _metric(q, qd, p):
@@ -216,6 +222,7 @@ class JointLimitRmp(LeafRmp):
         c_u = 1.0 - (p["upper"] - q) / ell
         return np.where(np.real(c_l) > 0, c_l, 0.0), np.where(np.real(c_u) > 0, c_u, 0.0)
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs of the joints.
 
@@ -230,46 +237,130 @@ class JointLimitRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
+
+        :func:`_unit_interval`, :func:`_gates`, :func:`_b` and the barrier ramps inlined
+        for real inputs, every shared term formed once: the same values. Up to
+        :data:`SCALAR_MAX_INSTANCES` joints the arithmetic runs per joint on floats
+        (:meth:`_evaluate_per_joint`), beyond in numpy over all joints; the expressions
+        are the same, evaluated in the same order, so both give the same bits.
+        """
+        if x.shape[0] <= SCALAR_MAX_INSTANCES:
+            return self._evaluate_per_joint(x[:, 0], xd[:, 0])
+        return self._evaluate_vectorized(x, xd)
+
+    def _evaluate_per_joint(self, q: np.ndarray, qd: np.ndarray) -> Rmp:
+        """:meth:`_evaluate_vectorized`'s expressions on floats, one joint at a time.
+
+        numpy's per-call cost dominates for a few joints; the one transcendental function
+        (the gates' ``exp``) is numpy's, for all joints at once, as in the vectorized path.
+        """
+        rows = self._scalar_rows()
+        shared = len(rows) == 1
+        es = np.exp(-(qd**2) / self._constants()["two_sigma2"]).tolist()
+        barrier, barrier_damping = self._has_barrier, self._has_barrier_damping
+        fs, ms = [], []
+        for j, (qj, qdj, e) in enumerate(zip(q.tolist(), qd.tolist(), es, strict=True)):
+            r = rows[0] if shared else rows[j]
+            lower = r["lower"]
+            s = min(max((qj - lower) / r["span"], 0.0), 1.0)
+            ds_dq = r["inv_span"] if lower <= qj <= r["upper"] else 0.0
+            up, down = qdj > 0, qdj < 0
+            e_u, e_l = (e if up else 1.0), (e if down else 1.0)
+            one_s = 1.0 - s
+            c = 1.0 - 2.0 * s
+            c2 = c * c
+            s_eu, s_el = s * e_u, one_s * e_l
+            b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
+            b_eps = b + r["eps"]
+            ratio = r["one_eps"] / b_eps
+            a = ratio * ratio
+            da_db = -2.0 * a / b_eps
+            de = -qdj / r["sigma2"] * e
+            db_dqd = c2 * (s * (de if up else 0.0) + one_s * (de if down else 0.0))
+            db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
+            qd2 = qdj * qdj
+            Xi = r["half_lam"] * qdj * da_db * db_dqd
+            xi = r["half_lam"] * qd2 * da_db * db_ds * ds_dq
+            A = r["lam"] * a
+            if self.literal_eq39:
+                f = A * (r["eta_p"] * (r["q0"] - qj) - r["eta_d"] * qdj) - xi
+            else:
+                f = r["lam_eta_p"] * (r["q0"] - qj) - r["eta_d"] * A * qdj - xi
+            if barrier:
+                ell = r["barrier_length"]
+                c_l = max(1.0 - (qj - lower) / ell, 0.0)
+                c_u = max(1.0 - (r["upper"] - qj) / ell, 0.0)
+                c_l2, c_u2 = c_l * c_l, c_u * c_u
+                f = f + r["barrier_force"] * (c_l2 - c_u2)
+                if barrier_damping:
+                    f = f - r["barrier_damping"] * (c_l + c_u) * qdj
+                f = f - 0.5 * (r["two_mu_over_ell"] * (c_u - c_l)) * qd2
+                A = A + r["barrier_metric"] * (c_l2 + c_u2)
+            fs.append(f)
+            ms.append(A + Xi)
+        return Rmp._trusted(np.array(fs)[:, None], np.array(ms)[:, None, None])
+
+    def _scalar_rows(self) -> list[dict[str, float]]:
+        """Per joint, the parameters and :meth:`_constants` as floats (one row when shared)."""
+        cached = self.__dict__.get("_scalar_cache")
+        if cached is None:
+            values = {**self._params, **self._constants()}
+            K = self.batch_size or 1
+            cached = self._scalar_cache = [
+                {n: float(v if np.ndim(v) == 0 else v[k]) for n, v in values.items()}
+                for k in range(K)
+            ]
+        return cached
+
+    def _evaluate_vectorized(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`_evaluate` in numpy over all joints."""
         p = self._params
         k = self._constants()  # parameter expressions, computed once (same values)
         q, qd = x[:, 0], xd[:, 0]
-        lam, eps = p["lam"], p["eps"]
-        # _unit_interval, _gates and _b inlined (the same operations, shared terms once).
-        s = (q - p["lower"]) / k["span"]
-        s = np.where(s < 0, 0.0, np.where(s > 1, 1.0, s))
-        ds_dq = np.where((q < p["lower"]) | (q > p["upper"]), 0.0, k["inv_span"])
-        up, down = np.where(qd > 0, qd, 0.0), np.where(qd < 0, qd, 0.0)
-        e_u = np.exp(-(up**2) / k["two_sigma2"])
-        e_l = np.exp(-(down**2) / k["two_sigma2"])
+        lower = p["lower"]
+        s = np.minimum(np.maximum((q - lower) / k["span"], 0.0), 1.0)  # clamped to [0, 1]
+        # ds/dq: 1/span between the limits, 0 past them (where s is clamped).
+        ds_dq = k["inv_span"] * ((q >= lower) & (q <= p["upper"]))
+        # The gates of eq. 33: e_u = exp(−q̇₊²/2σ²), e_l = exp(−min(q̇, 0)²/2σ²); only the
+        # side q̇ moves toward differs from 1, and there both are exp(−q̇²/2σ²).
+        up, down = qd > 0, qd < 0
+        qd2 = qd**2
+        e = np.exp(-qd2 / k["two_sigma2"])
+        e_u, e_l = np.where(up, e, 1.0), np.where(down, e, 1.0)
         one_s = 1.0 - s
         c = 1.0 - 2.0 * s
         c2 = c**2
-        b = 4.0 * s * one_s + c2 * (s * e_u + one_s * e_l)  # eq. 33
-        b_eps = b + eps
+        s_eu, s_el = s * e_u, one_s * e_l
+        b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
+        b_eps = b + p["eps"]
         a = (k["one_eps"] / b_eps) ** 2
         da_db = -2.0 * a / b_eps
         # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
-        neg_qd_s2 = -qd / k["sigma2"]
-        de_u = np.where(qd > 0, neg_qd_s2 * e_u, 0.0)
-        de_l = np.where(qd < 0, neg_qd_s2 * e_l, 0.0)
-        db_dqd = c2 * (s * de_u + one_s * de_l)  # q̇ ∂b/∂q̇ ≤ 0
-        db_ds = 4.0 * c * (1.0 - s * e_u - one_s * e_l) + c2 * (e_u - e_l)
+        de = -qd / k["sigma2"] * e
+        db_dqd = c2 * (s * np.where(up, de, 0.0) + one_s * np.where(down, de, 0.0))  # q̇ ∂b/∂q̇ ≤ 0
+        db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
         Xi = k["half_lam"] * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
-        xi = k["half_lam"] * qd**2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
-        A = lam * a
+        xi = k["half_lam"] * qd2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
+        A = p["lam"] * a
         if self.literal_eq39:
             f = A * (p["eta_p"] * (p["q0"] - q) - p["eta_d"] * qd) - xi  # eq. 39 · A
         else:
             f = k["lam_eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
         if self._has_barrier:
-            c_l, c_u = self._ramps(q, p)
-            G_b = p["barrier_metric"] * (c_l**2 + c_u**2)
-            dG_b = k["two_mu_over_ell"] * (c_u - c_l)
+            ell = p["barrier_length"]
+            c_l = np.maximum(1.0 - (q - lower) / ell, 0.0)  # the ramps of the module docstring
+            c_u = np.maximum(1.0 - (p["upper"] - q) / ell, 0.0)
+            c_l2, c_u2 = c_l**2, c_u**2
             # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
-            B_b = p["barrier_damping"] * (c_l + c_u)
-            f = f + p["barrier_force"] * (c_l**2 - c_u**2) - B_b * qd
-            f = f - 0.5 * dG_b * qd**2
-            A = A + G_b
+            f = f + p["barrier_force"] * (c_l2 - c_u2)
+            if self._has_barrier_damping:
+                f = f - p["barrier_damping"] * (c_l + c_u) * qd
+            f = f - 0.5 * (k["two_mu_over_ell"] * (c_u - c_l)) * qd2
+            A = A + p["barrier_metric"] * (c_l2 + c_u2)
         return Rmp._trusted(f[:, None], (A + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
 
     def _constants(self) -> dict[str, np.ndarray]:

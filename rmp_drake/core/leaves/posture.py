@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -74,6 +74,7 @@ class PostureRmp(LeafRmp):
             raise ValueError(f"{name}: q0 must have at least one coordinate")
         self.batch_size = common_batch_size(name, {"q0": 1}, **self._params)
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[λ_C (γ_p (q₀ − q) − γ_d q̇), λ_C I]``.
 
@@ -85,10 +86,28 @@ class PostureRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
-        p = self._params
-        lam = np.broadcast_to(p["lam"], x.shape[:1])
-        f = lam[:, None] * (_per_row(p["gamma_p"]) * (p["q0"] - x) - _per_row(p["gamma_d"]) * xd)
-        return Rmp(f, lam[:, None, None] * np.eye(self.dim))
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, n)`` float inputs (no checks)."""
+        lam, gamma_p, gamma_d, M = self._per_batch(x.shape[0])
+        f = lam * (gamma_p * (self._params["q0"] - x) - gamma_d * xd)
+        return Rmp._trusted(f, M)
+
+    def _per_batch(self, K: int) -> tuple[np.ndarray, ...]:
+        """``λ_C``, ``γ_p``, ``γ_d`` shaped against ``(K, n)`` and the metrics ``λ_C I``
+        ``(K, n, n)`` (read-only): constant, so formed once per ``K``."""
+        cached = self.__dict__.get("_batch_cache")
+        if cached is None or cached[0] != K:
+            p = self._params
+            lam = np.broadcast_to(p["lam"], (K,))
+            M = lam[:, None, None] * np.eye(self.dim)
+            M.flags.writeable = False
+            cached = self._batch_cache = (
+                K,
+                (lam[:, None], _per_row(p["gamma_p"]), _per_row(p["gamma_d"]), M),
+            )
+        return cached[1]
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``V = ½ λ_C ‖q̇‖² + ½ λ_C γ_p ‖q − q₀‖²`` (Proposition 1), shape ``(K,)``."""
@@ -156,6 +175,7 @@ class DampingRmp(LeafRmp):
         self.gamma = leaf_parameter(name, "damping", damping, minimum=0.0)
         self.batch_size = common_batch_size(name, {}, damping=self.gamma)
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−γ B ẋ, B]``.
 
@@ -167,9 +187,23 @@ class DampingRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, self.dim, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, n)`` float inputs (no checks)."""
+        neg_gamma, M = self._per_batch(x.shape[0])
         # Row-wise B ẋ by an elementwise product and sum: no shape-dependent BLAS kernels.
-        f = -_per_row(self.gamma) * np.sum(self.B[None] * xd[:, None, :], axis=2)
-        return Rmp(f, np.repeat(self.B[None], x.shape[0], axis=0))
+        return Rmp._trusted(neg_gamma * np.sum(self.B[None] * xd[:, None, :], axis=2), M)
+
+    def _per_batch(self, K: int) -> tuple[np.ndarray, np.ndarray]:
+        """``−γ`` shaped against ``(K, n)`` and the metrics ``B`` repeated ``(K, n, n)``
+        (read-only): constant, so formed once per ``K``."""
+        cached = self.__dict__.get("_batch_cache")
+        if cached is None or cached[0] != K:
+            M = np.repeat(self.B[None], K, axis=0)
+            M.flags.writeable = False
+            cached = self._batch_cache = (K, (-_per_row(self.gamma), M))
+        return cached[1]
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``V = ½ ẋᵀ B ẋ`` (Proposition 1 with ``Φ = 0``), shape ``(K,)``."""

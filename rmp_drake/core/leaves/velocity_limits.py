@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -90,6 +90,7 @@ class VelocityLimitRmp(LeafRmp):
         excess = np.abs(qd) - k["v_on"]
         return np.where(excess > 0, excess * k["inv_span"], 0.0), excess
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs of the joints.
 
@@ -104,14 +105,36 @@ class VelocityLimitRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
+
+        Below the onset speed on every joint (the usual case) the RMPs are exactly zero
+        and shared zero arrays are returned.
+        """
         p, k = self._params, self._k
         qd = xd[:, 0]
-        rho, excess = self._rho(qd, k)
+        speed = np.abs(qd)
+        excess = speed - k["v_on"]
+        if not (excess > 0).any():
+            return self._zeros(qd.shape[0])
+        excess_pos = np.maximum(excess, 0.0)
+        rho = excess_pos * k["inv_span"]  # ρ(q̇) of the module docstring
         G = p["lam"] * rho**2
-        Xi = p["lam"] * rho * np.abs(qd) * k["inv_span"]  # ½ q̇ ∂G/∂q̇ ≥ 0
+        Xi = p["lam"] * rho * speed * k["inv_span"]  # ½ q̇ ∂G/∂q̇ ≥ 0
         m = G + Xi
-        f = -p["damping"] * m * np.where(excess > 0, excess, 0.0) * np.sign(qd)
+        f = -p["damping"] * m * excess_pos * np.sign(qd)
         return Rmp._trusted(f[:, None], m[:, None, None])
+
+    def _zeros(self, K: int) -> Rmp:
+        """The zero RMPs of ``K`` joints, read-only and shared between calls."""
+        cached = self.__dict__.get("_zero_rmp")
+        if cached is None or cached.f.shape[0] != K:
+            f, M = np.zeros((K, 1)), np.zeros((K, 1, 1))
+            f.flags.writeable = M.flags.writeable = False
+            cached = self._zero_rmp = Rmp._trusted(f, M)
+        return cached
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``V = ½ G(q̇) q̇²`` (Proposition 1 with ``Φ = 0``), shape ``(K,)``."""
