@@ -124,8 +124,8 @@ class _AffineGroup:
         for child, _, _, _, (K, m) in self.entries:
             if child.children:
                 rmp, child_rank = child._pullback()
-            elif child.policy is not None:  # a leaf: its policy's RMP
-                rmp, child_rank = child.policy(child.x, child.xd), K * m
+            elif child._policy is not None:  # a leaf: its policy's RMP
+                rmp, child_rank = child._policy(child.x, child.xd), K * m
             else:
                 rmp = None
             if rmp is None:  # no policy below: zero rows
@@ -304,13 +304,14 @@ class RmpNode:
         K = self.x.shape[0]
         children = self.children
         if not children:  # a leaf: its policy's RMP as it is
-            if self.policy is None:
+            policy = self._policy  # (the attribute: this runs per node per solve)
+            if policy is None:
                 return None, 0
-            return self.policy(self.x, self.xd), K * self.dim
+            return policy(self.x, self.xd), K * self.dim
         f = M = None
         rank = 0
-        if self.policy is not None:
-            rmp = self.policy(self.x, self.xd)
+        if self._policy is not None:
+            rmp = self._policy(self.x, self.xd)
             f, M, rank = rmp.f, rmp.M, K * self.dim
         if self._fused is not None:
             groups, children = self._fused
