@@ -43,34 +43,46 @@ MAX_SPEED = 10.0
 #: How far past a joint limit ``beyond_limits`` goes (rad).
 BEYOND = 0.5
 
-# The bound on |q̈| and its factors (YumiRmpParams defaults; the collision leaf of
-# core/leaves/collision.py, which issue 10 redesigns: revisit COLLISION_FORCE_MAX then).
+# The bound on |q̈| and its factors (YumiRmpParams defaults; the collision leaf is
+# BoundedCollisionRmp, docs/math.md §5.6, whose force is bounded for bounded s and ṡ).
 _PARAMS = YumiRmpParams()
 #: Smallest eigenvalue of the root metric: joint limits ``λ_JL a`` (``a >= 1``,
 #: ``Ξ_A >= 0``), posture ``λ_C I`` and damping ``w_d I`` are on every joint, and every
 #: other pullback ``JᵀMJ`` is PSD: 0.1 + 0.1 + 0.01 = 0.21.
 ROOT_METRIC_MIN = _PARAMS.joint_limit_lam + _PARAMS.posture_lam + _PARAMS.damping_weight
-#: Largest collision-leaf force: at contact, evaluated at its floor ``s_min = 1e-6 m``,
-#: ``α r_w²/s_min = 10 · 0.12² / 1e-6 = 1.44e5`` per (control point, obstacle) pair. A
-#: pair that is not approaching (``ṡ >= 0``) has metric 0, so nothing balances it.
-COLLISION_FORCE_MAX = _PARAMS.collision_alpha * _PARAMS.collision_r_w**2 / 1e-6
 #: Largest ``|∂s/∂q|``: ``|∇φ| = 1`` and each of an arm's 7 joints moves a point at most
 #: its distance from the joint axis, under 1 m (the reach bound of
-#: ``scenario_check.arm_reach`` is 0.81 m, the fingertips 2 cm beyond): ``sqrt(7) · 1 m``.
+#: ``preflight.arm_reach`` is 0.81 m, the fingertips 2 cm beyond): ``sqrt(7) · 1 m``.
 DISTANCE_GRADIENT_MAX = np.sqrt(7.0)
+#: Largest ``|ṡ|`` of the fuzzed states: ``|∂s/∂q| · |q̇|`` with ``|q̇_i| ≤ 10``.
+RATE_MAX = DISTANCE_GRADIENT_MAX * np.sqrt(7.0) * MAX_SPEED
+#: Deepest fuzzed penetration (m): a cylinder wall up to its radius plus the sphere's
+#: radius inside the sphere (≤ 0.05 + 0.0625), or the table top up to its thickness
+#: plus the radius above the sphere's bottom (≤ 0.05 + 0.0625).
+DEPTH_MAX = 0.1125
+#: Largest collision-leaf force per (control point, obstacle) pair for ``s ≥ −DEPTH_MAX``
+#: and ``|ṡ| ≤ RATE_MAX`` (docs/math.md §5.6): ``εα w (1 − s/r_w) + k_d m |ṡ| + ½ u |w′| ṡ²``
+#: with ``w ≤ κ (1 + |w₁| DEPTH_MAX)``, ``m ≤ w (1 + 1/e)``, ``|w′| ≤ κ |w₁|``.
+_W1 = 2.0 / _PARAMS.collision_r_w + 1.0 / _PARAMS.collision_ell
+_W_MAX = _PARAMS.collision_kappa * (1.0 + _W1 * DEPTH_MAX)
+COLLISION_FORCE_MAX = (
+    _PARAMS.collision_epsilon
+    * _PARAMS.collision_alpha
+    * _W_MAX
+    * (1.0 + DEPTH_MAX / _PARAMS.collision_r_w)
+    + _PARAMS.collision_damping * _W_MAX * (1.0 + 1.0 / np.e) * RATE_MAX
+    + 0.5 * _PARAMS.collision_kappa * _W1 * RATE_MAX**2
+)
 #: (control point, obstacle) pairs of the demo tree: 44 control points x 4 obstacles.
 NUM_PAIRS = 44 * 4
-#: Bound asserted on every ``|q̈_i|`` (rad/s²): every pair at contact pushing with
+#: Bound asserted on every ``|q̈_i|`` (rad/s²): every pair pushing with
 #: ``COLLISION_FORCE_MAX`` through the largest gradient, resolved through the smallest
-#: root metric, ``|q̈| <= |f|/λ_min <= NUM_PAIRS · F · |∂s/∂q| / λ_min ≈ 3.2e8``. The
-#: other terms are small next to it (at ±10 rad/s, ``|J̇q̇| <= (Σ|q̇|)² · 1 m ≈ 5e3``,
-#: weighted by bounded metrics; measured ≤ 3e4 without contact), so it is a bound of the
-#: fuzzed families, not a proof for every state: a point just above ``s_min`` approaching
-#: fast is braked by the leaf's curvature term, ``ṡ²/(2s)``, without bound (measured
-#: 3.7e8 rad/s² at s = 2 µm; issue 10's bounded leaf is meant to remove that). Measured
-#: on the seeded states: max 1.4e7 (seeds 1-3: 3.8e6, 1.6e7, 2.9e7), all in the
-#: obstacle families; a defect (a singular resolve, an unclamped barrier, overflow)
-#: gives 1e10 and more, or non-finite values.
+#: root metric, ``|q̈| <= |f|/λ_min <= NUM_PAIRS · F · |∂s/∂q| / λ_min ≈ 1.6e11``. The
+#: other leaves are small next to it (at ±10 rad/s, ``|J̇q̇| <= (Σ|q̇|)² · 1 m ≈ 5e3``,
+#: weighted by bounded metrics). It is a bound for every state of the fuzzed families
+#: (the leaf's force no longer grows like 1/s near contact, so no family can exceed it);
+#: measured on the seeded states: max 4.4e5, in the inside-obstacle family; a defect (a
+#: singular resolve, an unbounded force, overflow) gives far more, or non-finite values.
 QDD_BOUND = NUM_PAIRS * COLLISION_FORCE_MAX * DISTANCE_GRADIENT_MAX / ROOT_METRIC_MIN
 
 
