@@ -3,7 +3,7 @@
 :func:`run_scenario` simulates a scenario phase by phase (targets of one phase are
 pursued at the same time, one per arm), with the kinematic drive of the paper's
 experiments (``q̈`` integrated exactly). Afterwards it checks every logged state with
-SceneGraph (signed distance between every robot collision geometry and every obstacle),
+the exact clearance checker (link collision geometry vs obstacles and vs itself),
 prints a report, writes plots, and replays the motion into Meshcat to save one
 self-contained HTML file.
 """
@@ -24,9 +24,17 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from rmp_drake.apps.browser import frame_camera
+from rmp_drake.apps.clearance_report import (
+    ClearanceSummary,
+    clearance_lines,
+    summarize_clearance,
+    yumi_clearance_checker,
+)
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
 from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.drake.clearance import CLEARANCE_MARGIN
 from rmp_drake.drake.drive import add_kinematic_drive
+from rmp_drake.drake.pose_batch import BodyPoseBatch
 from rmp_drake.scenario import Scenario, Target, load_scenario, targets_by_phase
 from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene, tcp_frame_name
 
@@ -90,13 +98,16 @@ class DemoResult:
         q: Logged positions, ``(N, 14)``.
         v: Logged velocities, ``(N, 14)``.
         min_distance: Smallest signed distance between any robot collision geometry and
-            any obstacle per logged step (SceneGraph), ``(N,)``.
+            any obstacle per logged step (exact, see :attr:`clearance`), ``(N,)``.
         targets: One report per target.
         tcp: TCP positions per arm, ``{arm: (N, 3)}``.
         errors: Per logged step, each phase's target errors ``{target: (position, angle)}``.
         wall_time: Wall-clock seconds of the simulation.
         html: Path of the saved Meshcat recording (or ``None``).
         plots: Paths of the PNG plots.
+        clearance: The exact clearance of every logged step: robot–obstacle and
+            robot–robot minima, the approaches below the margin, the SceneGraph
+            cross-check (see :class:`~rmp_drake.apps.clearance_report.ClearanceSummary`).
     """
 
     times: np.ndarray
@@ -109,10 +120,14 @@ class DemoResult:
     wall_time: float = 0.0
     html: Path | None = None
     plots: list[Path] = field(default_factory=list)
+    clearance: ClearanceSummary | None = None
 
     @property
     def collision_free(self) -> bool:
-        """Whether the signed distance stayed > 0 at every logged step."""
+        """Whether every exact signed distance (robot–obstacle and robot–robot) stayed > 0
+        at every logged step."""
+        if self.clearance is not None:
+            return self.clearance.collision_free
         return bool(np.all(self.min_distance > 0.0))
 
 
@@ -193,31 +208,37 @@ def _errors(frame, plant_context, X_WT: RigidTransform, target: Target) -> tuple
 
 
 class _Checker:
-    """SceneGraph checks and kinematics of logged states, in one plant + scene diagram."""
+    """Exact clearance and batched TCP kinematics of logged states, in one plant + scene.
+
+    The plant and SceneGraph are the source of truth for shapes, poses and collision
+    filters; the distances are exact (:func:`yumi_clearance_checker`).
+    """
 
     def __init__(self, scenario: Scenario) -> None:
         builder = DiagramBuilder()
         self.plant, self.scene_graph = add_yumi_with_scene(builder, scenario)
         self.diagram = builder.Build()
-        self.context = self.diagram.CreateDefaultContext()
-        self.plant_context = self.plant.GetMyContextFromRoot(self.context)
-        self.sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
-        inspector = self.scene_graph.model_inspector()
-        self._names = {}
-        for gid in inspector.GetAllGeometryIds():
-            self._names[gid] = inspector.GetName(gid)
+        self.clearance = yumi_clearance_checker(self.plant, self.scene_graph, self.diagram)
+        self.tcp = BodyPoseBatch(self.plant, [tcp_frame_name(arm) for arm in ("right", "left")])
 
-    def min_distance(self, q: np.ndarray, max_distance: float = 0.5) -> float:
-        """Smallest robot–obstacle signed distance at ``q`` (SceneGraph), ≤ ``max_distance``."""
-        self.plant.SetPositions(self.plant_context, q)
-        query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
-        best = max_distance
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance):
-            a = self._names[pair.id_A].startswith(OBSTACLE_PREFIX)
-            b = self._names[pair.id_B].startswith(OBSTACLE_PREFIX)
-            if a != b:  # one robot geometry, one obstacle
-                best = min(best, pair.distance)
-        return best
+    def tcp_poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """``{arm: (R_WF (N, 3, 3), p_WF (N, 3))}`` of the TCP frames at ``q`` ``(N, 14)``."""
+        R, p = self.tcp.poses(q)
+        return {arm: (R[:, i], p[:, i]) for i, arm in enumerate(("right", "left"))}
+
+
+def _batch_errors(R_WF: np.ndarray, p_WF: np.ndarray, target: Target) -> np.ndarray:
+    """:func:`_errors` for ``N`` TCP poses at once: ``(N, 2)`` (position, angle)."""
+    X_WT = target_pose(target)
+    out = np.zeros((p_WF.shape[0], 2))
+    out[:, 0] = np.linalg.norm(p_WF - X_WT.translation(), axis=1)
+    if target.rpy_WT:
+        R = X_WT.rotation().matrix().T @ R_WF  # R_TF
+        # The rotation angle from the skew part and the trace (robust at 0 and π).
+        skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]])
+        trace = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+        out[:, 1] = np.arctan2(0.5 * np.linalg.norm(skew, axis=0), 0.5 * (trace - 1.0))
+    return out
 
 
 def run_scenario(
@@ -229,6 +250,8 @@ def run_scenario(
     meshcat: Meshcat | None = None,
     plots: bool = True,
     html: bool = True,
+    clearance_margin: float = CLEARANCE_MARGIN,
+    scene_graph_stride: int = 1,
 ) -> DemoResult:
     """Simulates ``scenario`` phase by phase, checks it, and writes its outputs.
 
@@ -242,6 +265,11 @@ def run_scenario(
             ``None``).
         plots: Write the PNG plots.
         html: Write the Meshcat recording as one self-contained HTML file.
+        clearance_margin: Approaches of the link collision geometry closer than this (m)
+            are listed as warnings in the report.
+        scene_graph_stride: Cross-check SceneGraph's distances against the exact ones at
+            every ``stride``-th logged step (0: never); the counters are in the verbose
+            report.
 
     Returns:
         The measurements (see :class:`DemoResult`).
@@ -278,18 +306,22 @@ def run_scenario(
 
     checker = _Checker(scenario)
     plant = checker.plant
-    tcp_frames = {arm: plant.GetFrameByName(tcp_frame_name(arm)) for arm in ("right", "left")}
-    tcp = {arm: np.zeros((times.size, 3)) for arm in tcp_frames}
-    min_distance = np.zeros(times.size)
+    q = states[:, :14]
+    clearance = summarize_clearance(
+        checker.clearance,
+        times,
+        q,
+        margin=clearance_margin,
+        scene_graph_stride=scene_graph_stride,
+    )
+    poses = checker.tcp_poses(q)
+    tcp = {arm: p for arm, (_, p) in poses.items()}
     errors = {t.name: np.full((times.size, 2), np.nan) for t in scenario.targets}
-    for i, xi in enumerate(states):
-        min_distance[i] = checker.min_distance(xi[:14])
-        for arm, frame in tcp_frames.items():
-            tcp[arm][i] = frame.CalcPoseInWorld(checker.plant_context).translation()
-        for target in phases[int(phase_of[i])]:
-            errors[target.name][i] = _errors(
-                tcp_frames[target.arm], checker.plant_context, target_pose(target), target
-            )
+    for phase, targets in phases.items():
+        in_phase = phase_of == phase
+        for target in targets:
+            R_WF, p_WF = poses[target.arm]
+            errors[target.name][in_phase] = _batch_errors(R_WF[in_phase], p_WF[in_phase], target)
     reports = []
     for phase, targets in phases.items():
         in_phase = phase_of == phase
@@ -307,7 +339,15 @@ def run_scenario(
                 TargetReport(target.name, target.arm, phase, reached, ttr, float(e[-1, 0]), angle)
             )
     result = DemoResult(
-        times, states[:, :14], states[:, 14:], min_distance, reports, tcp, errors, wall
+        times,
+        q,
+        states[:, 14:],
+        clearance.series("robot–obstacle"),
+        reports,
+        tcp,
+        errors,
+        wall,
+        clearance=clearance,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -389,8 +429,15 @@ def _triad(meshcat: Meshcat, path: str, X_WT: RigidTransform, length=0.06, radiu
         meshcat.SetTransform(f"{path}/{name}", X_WT @ RigidTransform(R, offset))
 
 
-def print_report(result: DemoResult, scenario: Scenario) -> None:
-    """Prints the per-target report and the collision summary."""
+def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = False) -> None:
+    """Prints the per-target report and the clearance summary.
+
+    Args:
+        result: The run's measurements.
+        scenario: Its scenario.
+        verbose: Add the SceneGraph cross-check counters (disagreements with the exact
+            distances, FCL exceptions) and the checker's statistics.
+    """
     print(
         f"scenario {scenario.name}: {len(result.targets)} targets, "
         f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall"
@@ -406,11 +453,12 @@ def print_report(result: DemoResult, scenario: Scenario) -> None:
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
             f"{1000 * r.position_error:11.2f} {angle:>12s}"
         )
-    print(
-        f"minimum robot-obstacle distance (SceneGraph, every step): "
-        f"{1000 * result.min_distance.min():.1f} mm"
-    )
-    print(f"collision: {'none' if result.collision_free else 'YES'}")
+    if result.clearance is not None:
+        for line in clearance_lines(result.clearance, verbose=verbose):
+            print(line)
+    else:
+        print(f"minimum robot-obstacle distance: {1000 * result.min_distance.min():.1f} mm")
+        print(f"collision: {'none' if result.collision_free else 'YES'}")
 
 
 def load_demo_scenario(path: str | Path | None) -> Scenario:
