@@ -254,6 +254,10 @@ class ClearanceChecker:
 
     # -----------------------------------------------------------------------------------
 
+    def pose_in_body(self, geometry: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_BG (3, 3), p_BG (3,))``: geometry ``geometry``'s pose in its body (SceneGraph's)."""
+        return self._R_BG[geometry].copy(), self._p_BG[geometry].copy()
+
     def pair_names(self, pair: int) -> tuple[str, str]:
         """The two geometry names of pair ``pair`` (robot geometry first)."""
         p = self.pairs[pair]

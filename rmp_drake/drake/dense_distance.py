@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from rmp_drake.drake.convex_distance import BOX, CAPSULE, CYLINDER, SPHERE, Primitive
+from rmp_drake.drake.convex_distance import CAPSULE, CYLINDER, SPHERE, Primitive
 from rmp_drake.drake.obstacle_distance import (
     BoxObstacle,
     CapsuleObstacle,
@@ -53,28 +53,42 @@ def obstacle_of(primitive: Primitive) -> Obstacle:
     return BoxObstacle(primitive.size)
 
 
+#: The cube map of the unit sphere: face (axis, sign), with the two other axes as (u, v).
+_CUBE_FACES = [(axis, sign) for axis in range(3) for sign in (1.0, -1.0)]
+
+
 def surface_patches(
     primitive: Primitive,
 ) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
     """The surface of a primitive as parameter rectangles ``(name, (u0, u1), (v0, v1))``.
 
     :func:`surface_points` maps ``(u, v)`` of a patch to a point in the primitive's frame.
-    Angles ``φ`` (``u`` of the round patches) are periodic.
+    No chart is singular (no poles): round surfaces use the cube map of the sphere
+    (``"cube<axis><sign>"``, ``u, v ∈ [−1, 1]``; a capsule's caps keep the half of each
+    side face on their side), the cylinder's side its angle ``u`` and height ``v``, its
+    disks Cartesian coordinates clamped radially to the rim, a box its faces.
     """
     r, L = primitive.radius, primitive.length
     if primitive.kind == SPHERE:
-        return [("sphere", (0.0, _TAU), (0.0, math.pi))]
-    if primitive.kind == CAPSULE:
         return [
-            ("side", (0.0, _TAU), (-L / 2, L / 2)),
-            ("cap+", (0.0, _TAU), (0.0, math.pi / 2)),
-            ("cap-", (0.0, _TAU), (0.0, math.pi / 2)),
+            (f"cube{a}{'+' if s > 0 else '-'}", (-1.0, 1.0), (-1.0, 1.0)) for a, s in _CUBE_FACES
         ]
+    if primitive.kind == CAPSULE:
+        patches = [("side", (0.0, _TAU), (-L / 2, L / 2))]
+        for cap in ("+", "-"):
+            sign = 1.0 if cap == "+" else -1.0
+            for a, s in _CUBE_FACES:
+                if a == 2 and s != sign:
+                    continue
+                # Side faces: v is the z coordinate of the cube point; keep z on the cap's side.
+                v = (-1.0, 1.0) if a == 2 else ((0.0, 1.0) if sign > 0 else (-1.0, 0.0))
+                patches.append((f"cap{cap}cube{a}{'+' if s > 0 else '-'}", (-1.0, 1.0), v))
+        return patches
     if primitive.kind == CYLINDER:
         return [
             ("side", (0.0, _TAU), (-L / 2, L / 2)),
-            ("disk+", (0.0, _TAU), (0.0, r)),
-            ("disk-", (0.0, _TAU), (0.0, r)),
+            ("disk+", (-r, r), (-r, r)),
+            ("disk-", (-r, r), (-r, r)),
         ]
     hx, hy, hz = (0.5 * s for s in primitive.size)
     return [
@@ -87,22 +101,33 @@ def surface_patches(
     ]
 
 
+def _cube(name: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unit vectors of the cube-map face ``"cube<axis><sign>"`` at ``(u, v)``."""
+    axis, sign = int(name[4]), 1.0 if name[5] == "+" else -1.0
+    others = [i for i in range(3) if i != axis]
+    out = np.empty(u.shape + (3,))
+    out[..., axis] = sign
+    out[..., others[0]] = u
+    out[..., others[1]] = v
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
 def surface_points(primitive: Primitive, patch: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Points ``(..., 3)`` of a surface patch (see :func:`surface_patches`) in the frame ``G``."""
     r, L = primitive.radius, primitive.length
     u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
-    if patch == "sphere":
-        return np.stack([r * np.sin(v) * np.cos(u), r * np.sin(v) * np.sin(u), r * np.cos(v)], -1)
+    if patch.startswith("cube"):
+        return r * _cube(patch, u, v)
+    if patch.startswith("cap"):
+        centre = np.array([0.0, 0.0, (L / 2) if patch[3] == "+" else (-L / 2)])
+        return centre + r * _cube(patch[4:], u, v)
     if patch == "side":
         return np.stack([r * np.cos(u), r * np.sin(u), v], -1)
-    if patch in ("cap+", "cap-"):
-        s = 1.0 if patch == "cap+" else -1.0
-        return np.stack(
-            [r * np.sin(v) * np.cos(u), r * np.sin(v) * np.sin(u), s * (L / 2 + r * np.cos(v))], -1
-        )
     if patch in ("disk+", "disk-"):
-        s = 1.0 if patch == "disk+" else -1.0
-        return np.stack([v * np.cos(u), v * np.sin(u), np.full(u.shape, s * L / 2)], -1)
+        rho = np.hypot(u, v)
+        scale = np.minimum(1.0, np.divide(r, rho, out=np.ones_like(rho), where=rho > 0))
+        z = np.full(u.shape, (L / 2) if patch == "disk+" else (-L / 2))
+        return np.stack([u * scale, v * scale, z], -1)
     half = 0.5 * np.asarray(primitive.size)
     axis, sign = "xyz".index(patch[0]), 1.0 if patch[1] == "+" else -1.0
     others = [i for i in range(3) if i != axis]
@@ -144,23 +169,22 @@ def surface_upper(
             poses of each.
         spacing: Grid spacing of the first pass (m on flat patches; angles scaled by the
             radius).
-        keep: Candidates refined per pose.
-        levels: Zoom levels (each shrinks the window 3×, on a 9 × 9 grid).
+        keep: Candidates refined per pose: the best sample of each of the ``keep`` best
+            patches, and the ``keep`` best samples.
+        levels: Zoom levels (a 7 × 7 window around the best point, halved unless that
+            point is on the window's border).
 
     Returns:
         ``(M,)`` estimates.
     """
     obstacle = obstacle_of(B)
     patches = surface_patches(A)
-    periodic = A.kind != BOX  # u is the angle φ on every round patch
     M = p_WA.shape[0]
     values, params = [], []
     for k, (name, (u0, u1), (v0, v1)) in enumerate(patches):
-        angular = spacing / A.radius if periodic else spacing
-        su = angular
-        sv = angular if name in ("sphere", "cap+", "cap-") or not periodic else spacing
-        if not periodic:
-            sv = spacing
+        # Parameter spacing: angles and cube-map coordinates are scaled by the radius.
+        su = spacing / A.radius if name.startswith(("cube", "cap", "side")) else spacing
+        sv = spacing / A.radius if name.startswith(("cube", "cap")) else spacing
         us, vs = _grid(u0, u1, su), _grid(v0, v1, sv)
         U, V = (g.ravel() for g in np.meshgrid(us, vs, indexing="ij"))
         pts = surface_points(A, name, U, V)
@@ -173,9 +197,25 @@ def surface_upper(
     values = np.concatenate(values, axis=1)  # (M, S)
     params = np.concatenate(params, axis=0)  # (S, 5): patch, u, v, du, dv
     best = values.min(axis=1)
-    order = np.argsort(values, axis=1)[:, :keep]
-    offsets = np.linspace(-1.0, 1.0, 9)
+    # Refine the best sample of each of the ``keep`` best patches (distinct patches: a
+    # minimum on a seam is then approached from both sides) ...
+    patch_of = params[:, 0].astype(int)
+    per_patch = np.full((M, len(patches)), np.inf)
+    arg_patch = np.zeros((M, len(patches)), dtype=int)
+    for k in range(len(patches)):
+        cols = np.flatnonzero(patch_of == k)
+        j = values[:, cols].argmin(axis=1)
+        arg_patch[:, k] = cols[j]
+        per_patch[:, k] = values[np.arange(M), cols[j]]
+    pick = np.argsort(per_patch, axis=1)[:, : min(keep, len(patches))]
+    # ... and the ``keep`` best samples overall (other basins of a curved patch).
+    order = np.concatenate(
+        [np.take_along_axis(arg_patch, pick, axis=1), np.argsort(values, axis=1)[:, :keep]],
+        axis=1,
+    )
+    offsets = np.linspace(-1.0, 1.0, 7)
     OU, OV = (o.ravel() for o in np.meshgrid(offsets, offsets, indexing="ij"))
+    border = (np.abs(OU) == 1.0) | (np.abs(OV) == 1.0)
     for c in range(order.shape[1]):
         start = params[order[:, c]]  # (M, 5)
         patch = start[:, 0].astype(int)
@@ -184,14 +224,21 @@ def surface_upper(
             cand_u = u[:, None] + du[:, None] * OU
             cand_v = v[:, None] + dv[:, None] * OV
             f = np.full(cand_u.shape, np.inf)
+            free_u, free_v = cand_u.copy(), cand_v.copy()
             for k, (name, (u0, u1), (v0, v1)) in enumerate(patches):
                 rows = np.flatnonzero(patch == k)
                 if rows.size == 0:
                     continue
                 cu, cv = cand_u[rows], cand_v[rows]
-                if not periodic:
+                if name != "side":  # (the side's angle is periodic)
                     cu = np.clip(cu, u0, u1)
                 cv = np.clip(cv, v0, v1)
+                if name.startswith("disk"):  # keep the parameters of the clamped point
+                    rho = np.hypot(cu, cv)
+                    scale = np.minimum(
+                        1.0, np.divide(A.radius, rho, out=np.ones_like(rho), where=rho > 0)
+                    )
+                    cu, cv = cu * scale, cv * scale
                 pts = surface_points(A, name, cu, cv)  # (m, 81, 3)
                 x_W = p_WA[rows, None, :] + np.einsum("mij,msj->msi", R_WA[rows], pts)
                 f[rows] = _point_distance(obstacle, x_W, R_WB[rows], p_WB[rows])
@@ -200,7 +247,11 @@ def surface_upper(
             rows = np.arange(M)
             best = np.minimum(best, f[rows, j])
             u, v = cand_u[rows, j], cand_v[rows, j]
-            du, dv = du / 3.0, dv / 3.0
+            # Walk while the best point is on the window's border (a long valley) and was
+            # not moved onto the patch's edge, else zoom in.
+            clipped = (cand_u[rows, j] != free_u[rows, j]) | (cand_v[rows, j] != free_v[rows, j])
+            shrink = np.where(border[j] & ~clipped, 1.0, 0.5)
+            du, dv = du * shrink, dv * shrink
     return best
 
 
