@@ -531,6 +531,8 @@ def test_report_lists_approaches_and_collisions(fixture):
         lines = "\n".join(clearance_lines(summary))
         assert f"{checker.geometries[nearest].name.split('::')[1]} / cylinder_1" in lines
     assert summaries[0.003].collision_free
+    assert summaries[0.003].collision_intensity() == 0.0
+    assert summaries[-0.002].collision_intensity("robot–obstacle") == 1.0
     assert "WARNING" in "\n".join(clearance_lines(summaries[0.003]))
     assert not summaries[-0.002].collision_free
     report = "\n".join(clearance_lines(summaries[-0.002]))

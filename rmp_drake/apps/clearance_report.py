@@ -139,10 +139,27 @@ class ClearanceSummary:
         a, b = self.pair_names[int(self.closest[c][i])]
         return float(values[i]), float(self.times[i]), a, b
 
+    def in_collision(self, which: str | None = None) -> np.ndarray:
+        """Per logged step, contact or penetration (signed distance ``<= 0``), ``(N,)``.
+
+        Args:
+            which: A series of :meth:`series` (e.g. ``"robot–obstacle"``: the benchmark's
+                collisions); ``None``: any pair, robot–obstacle or robot–robot.
+        """
+        if which is None:
+            rows = list(self.minimum.values())
+            return np.min(rows, axis=0) <= 0.0 if rows else np.zeros(self.times.shape, bool)
+        return self.series(which) <= 0.0
+
+    def collision_intensity(self, which: str | None = None) -> float:
+        """The fraction of logged steps in collision (the benchmark's collision intensity)."""
+        hits = self.in_collision(which)
+        return float(hits.mean()) if hits.size else 0.0
+
     @property
     def collision_free(self) -> bool:
         """No contact or penetration (robot–obstacle or robot–robot) at any logged step."""
-        return all(bool(np.all(v > 0.0)) for v in self.minimum.values())
+        return not bool(self.in_collision().any())
 
 
 def _approaches(checker: ClearanceChecker, times: np.ndarray, result) -> list[Approach]:

@@ -539,10 +539,35 @@ def _fibonacci_sphere(count: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-_SEARCH_DIRECTIONS = _fibonacci_sphere(256)
-#: Samples of a ridge circle, candidates refined per search, refinement levels.
-_RIDGE_SAMPLES, _KEEP, _LEVELS = 128, 2, 32
-_STEPS = np.arange(-4, 5, dtype=float)  # a 9-point window, halved each level
+_SEARCH_DIRECTIONS = _fibonacci_sphere(128)
+#: Samples of a ridge circle, candidates refined per search, refinement levels (the
+#: final step is ~1e-9 rad).
+_RIDGE_SAMPLES, _KEEP, _LEVELS = 48, 1, 20
+_STEPS_1D = np.arange(-3, 4, dtype=float)  # a 7-point window, halved each level
+_STEPS_2D = np.arange(-2, 3, dtype=float)  # a 5 × 5 window, halved each level
+
+
+class _Directional:
+    """``f(n) = −h_A(n) − h_B(−n)`` of fixed core pairs, for many directions at once.
+
+    ``−n·(p_A − p_B) − Σ_i h_i |n·a_i| − ρ |n·(a_x, a_y)|`` over both cores' axes ``a_i``,
+    with every dot product from one product against the stacked vectors.
+    """
+
+    def __init__(self, R_A, p_A, h_A, rho_A, R_B, p_B, h_B, rho_B) -> None:
+        # (M, 7, 3): p_A − p_B, then the axes of A and of B.
+        self.V = np.concatenate(
+            [(p_A - p_B)[:, None, :], np.swapaxes(R_A, 1, 2), np.swapaxes(R_B, 1, 2)], axis=1
+        )
+        self.h = np.concatenate([h_A, h_B], axis=1)  # (M, 6)
+        self.rho_A, self.rho_B = rho_A, rho_B
+
+    def __call__(self, n: np.ndarray) -> np.ndarray:
+        c = np.einsum("...mi,mji->...mj", n, self.V)  # (..., M, 7)
+        value = -c[..., 0] - np.einsum("...mj,mj->...m", np.abs(c[..., 1:]), self.h)
+        value -= self.rho_A * np.hypot(c[..., 1], c[..., 2])
+        value -= self.rho_B * np.hypot(c[..., 4], c[..., 5])
+        return value
 
 
 def _candidate_axes(R_A: np.ndarray, R_B: np.ndarray) -> np.ndarray:
@@ -582,28 +607,25 @@ def _search(f, n0: np.ndarray, step: float, dims: int, basis=None) -> np.ndarray
 
     ``dims = 1``: along the great circles of the rows of ``basis = (e1, e2)`` (``n0`` given
     as angles); ``dims = 2``: over the sphere, in the tangent plane of the current best.
-    Each level evaluates a 9-point (``9 × 9``) window of spacing ``step`` around the best
+    Each level evaluates a 7-point (``5 × 5``) window of spacing ``step`` around the best
     point so far and halves ``step``.
     """
     M = n0.shape[0]
     rows = np.arange(M)
     best = np.full(M, -np.inf)
     x = n0
+    if dims == 2:
+        a, b = (g.ravel() for g in np.meshgrid(_STEPS_2D, _STEPS_2D, indexing="ij"))
     for _ in range(_LEVELS):
         if dims == 1:
-            t = x[:, None] + step * _STEPS[None, :]  # (M, 9) angles
+            t = x[:, None] + step * _STEPS_1D[None, :]  # (M, 7) angles
             e1, e2 = basis
-            cand = np.cos(t).T[:, :, None] * e1 + np.sin(t).T[:, :, None] * e2  # (9, M, 3)
+            cand = np.cos(t).T[:, :, None] * e1 + np.sin(t).T[:, :, None] * e2  # (7, M, 3)
         else:
             t1, t2 = _tangent_basis(x)
-            a, b = np.meshgrid(_STEPS, _STEPS, indexing="ij")
-            cand = (
-                x[None]
-                + step * a.ravel()[:, None, None] * t1[None]
-                + step * b.ravel()[:, None, None] * t2[None]
-            )
+            cand = x[None] + step * (a[:, None, None] * t1[None] + b[:, None, None] * t2[None])
             cand /= np.sqrt(_dot(cand, cand))[..., None]
-        values = f(cand)  # (9 or 81, M)
+        values = f(cand)  # (7 or 25, M)
         j = values.argmax(axis=0)
         best = np.maximum(best, values[j, rows])
         x = t[rows, j] if dims == 1 else cand[j, rows]
@@ -636,9 +658,7 @@ def _penetration(R_A, p_A, h_A, rho_A, R_B, p_B, h_B, rho_B):
     M = search.size
     rows = np.arange(M)
 
-    def f(n):
-        return _negative_support(*sub, n)
-
+    f = _Directional(*sub)
     found = best[search]
     # 1-D: along the circle orthogonal to each frame axis.
     t = np.linspace(0.0, 2.0 * math.pi, _RIDGE_SAMPLES, endpoint=False)
@@ -649,7 +669,7 @@ def _penetration(R_A, p_A, h_A, rho_A, R_B, p_B, h_B, rho_B):
             values = f(cand)
             found = np.maximum(found, values.max(axis=0))
             for j in np.argsort(-values, axis=0)[:_KEEP]:
-                step = 2.0 * math.pi / _RIDGE_SAMPLES / 4.0
+                step = 2.0 * math.pi / _RIDGE_SAMPLES / 3.0
                 found = np.maximum(found, _search(f, t[j], step, 1, (e1, e2)))
     # 2-D: the smooth cells, from the best directions of a Fibonacci sphere.
     grid = np.broadcast_to(_SEARCH_DIRECTIONS[:, None, :], (len(_SEARCH_DIRECTIONS), M, 3))
@@ -657,7 +677,7 @@ def _penetration(R_A, p_A, h_A, rho_A, R_B, p_B, h_B, rho_B):
     found = np.maximum(found, values.max(axis=0))
     spacing = math.sqrt(4.0 * math.pi / len(_SEARCH_DIRECTIONS))
     for j in np.argsort(-values, axis=0)[:_KEEP]:
-        found = np.maximum(found, _search(f, grid[j, rows], spacing / 4.0, 2))
+        found = np.maximum(found, _search(f, grid[j, rows], spacing / 2.0, 2))
     best[search] = found
     return best, exact
 

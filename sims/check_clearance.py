@@ -1,0 +1,248 @@
+"""Clearance report of a run, checked against an independent dense computation.
+
+Runs a scenario (or a part of it) with :func:`rmp_drake.apps.yumi_demo.run_scenario`, or
+loads a saved log, and prints the exact clearance report (the link collision geometry,
+robot–obstacle and robot–robot, every logged step, approaches below the margin, the
+SceneGraph cross-check). With ``--dense`` it recomputes the per-step minima independently
+and compares (issue 16: ≤ 0.5 mm at every step; no isolated jump > 2 mm):
+
+- body poses from Drake's plant (``EvalPoseInWorld``), not the batched kinematics;
+- candidate pairs by a bound of their own (bounding spheres and the closed-form point
+  distances of :mod:`rmp_drake.drake.obstacle_distance`): every pair that could be
+  within the reported minimum + 1 mm;
+- each candidate's distance by dense, zoomed surface sampling of the smaller shape
+  against the other's point distance, and by dense directions where they penetrate
+  (:mod:`rmp_drake.drake.dense_distance`).
+
+Examples::
+
+    python sims/check_clearance.py sims/scenarios/demo.yaml --dense
+    python sims/check_clearance.py sims/scenarios/demo.yaml --repeat 5 --json soak.json
+    python sims/check_clearance.py sims/scenarios/env_small_0.yaml --phases 0 1 --dense
+    python sims/check_clearance.py --log run.npz sims/scenarios/demo.yaml --dense
+
+The log (``--save-log``/``--log``) is an ``.npz`` with ``times``, ``q`` and ``v``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rmp_drake.apps.clearance_report import (
+    ARM_ARM_CATEGORY,
+    clearance_lines,
+    summarize_clearance,
+    yumi_clearance_checker,
+)
+from rmp_drake.drake.clearance import CLEARANCE_MARGIN, OBSTACLE_CATEGORY, ClearanceChecker
+from rmp_drake.drake.dense_distance import direction_lower, obstacle_of, surface_upper
+from rmp_drake.scenario import Scenario, load_scenario
+
+#: Acceptance of issue 16.
+DENSE_AGREEMENT = 5e-4
+JUMP = 2e-3
+
+
+def select(scenario: Scenario, phases: list[int] | None, repeat: int) -> Scenario:
+    """The scenario with only ``phases`` (all if ``None``), its phases repeated ``repeat``×."""
+    out = copy.deepcopy(scenario)
+    targets = [t for t in out.targets if phases is None or t.phase in phases]
+    if not targets:
+        raise SystemExit(f"no targets in phases {phases}")
+    if repeat > 1:
+        span = max(t.phase for t in targets) + 1
+        repeated = []
+        for k in range(repeat):
+            for t in targets:
+                c = copy.deepcopy(t)
+                c.name, c.phase = f"{t.name}_{k}", t.phase + k * span
+                repeated.append(c)
+        targets = repeated
+        out.name = f"{scenario.name}_x{repeat}"
+    out.targets = targets
+    return out
+
+
+def _bounds(checker: ClearanceChecker, R, p) -> np.ndarray:
+    """``(N, P)`` lower bounds of every pair, from the bounding spheres and the point
+    distance of each shape at the other's centre (obstacle_distance's shapes)."""
+    rho = checker.primitives.bounding_radius
+    shapes = [obstacle_of(g.primitive) for g in checker.geometries]
+    N = p.shape[0]
+    out = np.empty((N, len(checker.pairs)))
+    for k, pair in enumerate(checker.pairs):
+        a, b = pair.a, pair.b
+        centre = np.linalg.norm(p[:, a] - p[:, b], axis=1) - rho[a] - rho[b]
+        local_b = np.einsum("nji,nj->ni", R[:, b], p[:, a] - p[:, b])
+        local_a = np.einsum("nji,nj->ni", R[:, a], p[:, b] - p[:, a])
+        point_b = shapes[b].distance_local(local_b).phi - rho[a]
+        point_a = shapes[a].distance_local(local_a).phi - rho[b]
+        out[:, k] = np.maximum(centre, np.maximum(point_a, point_b))
+    return out
+
+
+def _plant_poses(checker: ClearanceChecker, q: np.ndarray):
+    """Geometry poses from Drake's own kinematics (one state at a time)."""
+    plant = checker.plant
+    context = plant.CreateDefaultContext()
+    bodies = [plant.GetBodyByName(g.body) for g in checker.geometries]
+    G = len(bodies)
+    R = np.empty((q.shape[0], G, 3, 3))
+    p = np.empty((q.shape[0], G, 3))
+    X_BG = [checker.pose_in_body(i) for i in range(G)]
+    for n in range(q.shape[0]):
+        plant.SetPositions(context, q[n])
+        for i, body in enumerate(bodies):
+            X = body.EvalPoseInWorld(context)
+            R_WB, p_WB = X.rotation().matrix(), X.translation()
+            R[n, i] = R_WB @ X_BG[i][0]
+            p[n, i] = p_WB + R_WB @ X_BG[i][1]
+    return R, p
+
+
+def dense_minima(checker: ClearanceChecker, q: np.ndarray, reported: dict[str, np.ndarray]):
+    """Independent per-step minima ``{"robot–obstacle": (N,), "robot–robot": (N,)}``."""
+    R, p = _plant_poses(checker, q)
+    bounds = _bounds(checker, R, p)
+    obstacle = np.array([pair.category == OBSTACLE_CATEGORY for pair in checker.pairs])
+    out = {}
+    for label, members in (("robot–obstacle", obstacle), ("robot–robot", ~obstacle)):
+        threshold = reported[label] + 1e-3
+        cand_s, cand_k = np.nonzero((bounds < threshold[:, None]) & members[None, :])
+        values = np.full(cand_s.size, np.inf)
+        for k in np.unique(cand_k):
+            rows = cand_k == k
+            s = cand_s[rows]
+            pair = checker.pairs[k]
+            A, B = checker.geometries[pair.a].primitive, checker.geometries[pair.b].primitive
+            a, b = pair.a, pair.b
+            if A.bounding_radius > B.bounding_radius:  # sample the smaller surface
+                A, B, a, b = B, A, b, a
+            d = surface_upper(A, R[s, a], p[s, a], B, R[s, b], p[s, b])
+            pen = d <= 0
+            if pen.any():
+                sp = s[pen]
+                d[pen] = direction_lower(A, R[sp, a], p[sp, a], B, R[sp, b], p[sp, b])
+            values[rows] = d
+        minimum = np.full(q.shape[0], np.inf)
+        np.minimum.at(minimum, cand_s, values)
+        out[label] = minimum
+    return out
+
+
+def isolated_jumps(d: np.ndarray, q: np.ndarray) -> tuple[float, int]:
+    """Largest isolated jump of a series (a step that comes back: ``|d_i − (d_{i−1} +
+    d_{i+1})/2|``), and how many exceed 2 mm. Stricter than "while settled": every step,
+    except across a trial boundary (where ``q`` restarts: a joint moves > 0.1 rad in a
+    step)."""
+    restart = np.flatnonzero(np.abs(np.diff(q, axis=0)).max(axis=1) > 0.1) + 1
+    spikes = []
+    for part in np.split(d, restart):
+        if part.size >= 3:
+            spikes.append(np.abs(part[1:-1] - 0.5 * (part[:-2] + part[2:])))
+    spike = np.concatenate(spikes) if spikes else np.zeros(0)
+    finite = spike[np.isfinite(spike)]
+    return float(finite.max(initial=0.0)), int((finite > JUMP).sum())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", type=Path, help="scenario YAML (the scene, and what to run)")
+    parser.add_argument("--phases", type=int, nargs="*", help="run only these phases")
+    parser.add_argument("--repeat", type=int, default=1, help="run the phases this many times")
+    parser.add_argument("--log", type=Path, help="check this saved log instead of running")
+    parser.add_argument("--save-log", type=Path, help="save the run's log (.npz)")
+    parser.add_argument("--margin", type=float, default=CLEARANCE_MARGIN, help="margin (m)")
+    parser.add_argument("--stride", type=int, default=1, help="SceneGraph cross-check stride")
+    parser.add_argument("--dense", action="store_true", help="independent dense comparison")
+    parser.add_argument("--json", type=Path, help="write the numbers here")
+    args = parser.parse_args(argv)
+
+    scenario = select(load_scenario(args.scenario), args.phases, args.repeat)
+    record: dict = {"scenario": scenario.name, "phases": args.phases, "repeat": args.repeat}
+    if args.log:
+        log = np.load(args.log)
+        times, q, v = log["times"], log["q"], log["v"]
+    else:
+        from rmp_drake.apps.yumi_demo import run_scenario
+
+        start = time.perf_counter()
+        result = run_scenario(scenario, "out/check_clearance", quiet=True, plots=False, html=False)
+        times, q, v = result.times, result.q, result.v
+        record["run_wall_s"] = time.perf_counter() - start
+        record["targets_reached"] = sum(r.reached for r in result.targets)
+        record["targets"] = len(result.targets)
+        if args.save_log:
+            np.savez(args.save_log, times=times, q=q, v=v)
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from rmp_drake.yumi import add_yumi_with_scene
+
+    builder = DiagramBuilder()
+    plant, scene_graph = add_yumi_with_scene(builder, scenario)
+    checker = yumi_clearance_checker(plant, scene_graph, builder.Build())
+    start = time.perf_counter()
+    summary = summarize_clearance(checker, times, q, margin=args.margin)
+    record["check_ms_per_state"] = 1e3 * (time.perf_counter() - start) / len(times)
+    if args.stride > 0:
+        summary.cross_check = checker.cross_check_scene_graph(q, stride=args.stride)
+    print(f"{scenario.name}: {len(times)} logged states, {times[-1]:.2f} s")
+    for line in clearance_lines(summary, verbose=True):
+        print(line)
+    rows = {"robot–obstacle": OBSTACLE_CATEGORY, "robot–robot": "robot–robot"}
+    if ARM_ARM_CATEGORY in summary.minimum:
+        rows["arm–arm"] = ARM_ARM_CATEGORY
+    record["minimum"] = {}
+    for label, which in rows.items():
+        d, t, a, b = summary.worst(which)
+        record["minimum"][label] = {"distance_m": d, "time_s": t, "pair": [a, b]}
+    record["approaches"] = [e.__dict__ for e in summary.approaches]
+    record["collision_free"] = summary.collision_free
+    cc = summary.cross_check
+    if cc is not None:
+        finite = [abs(s - e) for _, _, s, e in cc.disagreements if math.isfinite(s)]
+        record["scene_graph"] = {
+            "states": cc.states,
+            "compared": cc.compared,
+            "disagreements": len(cc.disagreements),
+            "largest_m": max(finite, default=0.0),
+            "exceptions": cc.exceptions,
+        }
+    ro = summary.series("robot–obstacle")
+    jump, count = isolated_jumps(ro, q)
+    record["isolated_jump_max_m"], record["isolated_jumps_over_2mm"] = jump, count
+    steady = np.abs(np.diff(q, axis=0)).max(axis=1) <= 0.1  # (not across a trial restart)
+    record["largest_step_m"] = float(np.abs(np.diff(ro))[steady].max(initial=0.0))
+    print(f"robot–obstacle series: largest isolated jump {1000 * jump:.3f} mm "
+          f"({count} above {1000 * JUMP:.0f} mm), largest step "
+          f"{1000 * record['largest_step_m']:.3f} mm")  # fmt: skip
+    ok = count == 0
+    if args.dense:
+        start = time.perf_counter()
+        reported = {"robot–obstacle": ro, "robot–robot": summary.series("robot–robot")}
+        dense = dense_minima(checker, q, reported)
+        record["dense_wall_s"] = time.perf_counter() - start
+        for label in reported:
+            diff = np.abs(dense[label] - reported[label])
+            worst = int(np.argmax(diff))
+            record[f"dense_{label}_max_diff_m"] = float(diff[worst])
+            print(f"dense check {label}: largest |dense − exact| {1000 * diff[worst]:.4f} mm "
+                  f"at t = {times[worst]:.3f} s over {len(times)} steps")  # fmt: skip
+            ok &= bool(diff[worst] <= DENSE_AGREEMENT)
+    if args.json:
+        args.json.write_text(json.dumps(record, indent=1, default=float))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
