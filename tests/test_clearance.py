@@ -537,3 +537,33 @@ def test_report_lists_approaches_and_collisions(fixture):
     assert not summaries[-0.002].collision_free
     report = "\n".join(clearance_lines(summaries[-0.002]))
     assert "COLLISION" in report and "collision: YES" in report
+
+
+def test_batched_target_errors_match_the_per_state_ones(fixture):
+    """The demo's post-processing computes TCP errors for all states at once; they equal
+    the per-state plant computation (``_errors``) it replaced."""
+    from rmp_drake.apps.yumi_demo import _batch_errors, _Checker, _errors
+    from rmp_drake.yumi import tcp_frame_name
+
+    scenario = load_scenario(ROOT / fixture["scenario"])
+    checker = _Checker(scenario)
+    rng = np.random.default_rng(11)
+    q = YUMI_Q0 + rng.normal(scale=0.8, size=(8, 14))
+    poses = checker.tcp_poses(q)
+    plant = checker.plant
+    context = plant.CreateDefaultContext()
+    for target in scenario.targets:
+        R_WF, p_WF = poses[target.arm]
+        batch = _batch_errors(R_WF, p_WF, target)
+        frame = plant.GetFrameByName(tcp_frame_name(target.arm))
+        for i in range(q.shape[0]):
+            plant.SetPositions(context, q[i])
+            np.testing.assert_allclose(
+                batch[i], _errors(frame, context, _pose(target), target), atol=1e-9
+            )
+
+
+def _pose(target):
+    from rmp_drake.apps.yumi_demo import target_pose
+
+    return target_pose(target)

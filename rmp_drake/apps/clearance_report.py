@@ -98,7 +98,8 @@ class ClearanceSummary:
         approaches: Every approach below the margin, in time order.
         margin: The margin (m).
         evaluated: Exact pair evaluations made.
-        uncertified: Evaluations not certified to the checker's tolerance (lower bounds).
+        uncertified: Positive clearances not certified to the checker's tolerance (lower
+            bounds).
         cross_check: SceneGraph against the exact values (``None`` when not run).
     """
 

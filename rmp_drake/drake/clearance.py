@@ -119,8 +119,10 @@ class ClearanceResult:
             ``margin`` (penetrations included), in state order: ``(K,)`` each.
         margin: The margin used (m).
         evaluated: Exact pair evaluations made.
-        uncertified: Of those, how many could not be certified to the tolerance (their
-            value is still a lower bound).
+        uncertified: Of those, how many positive clearances could not be certified to
+            the tolerance (their value is still a lower bound). Penetration depths of
+            cylinder pairs are certified lower bounds only and are not counted here: a
+            penetration is a collision whatever its depth.
     """
 
     minimum: dict[str, np.ndarray]
@@ -373,7 +375,8 @@ class ClearanceChecker:
             k_all = np.concatenate([k1, k2])
             d_all = np.concatenate([r1.distance, r2.distance])
             evaluated += s_all.size
-            uncertified += int((~r1.certified).sum() + (~r2.certified).sum())
+            uncertified += int(((~r1.certified) & (r1.distance > 0)).sum())
+            uncertified += int(((~r2.certified) & (r2.distance > 0)).sum())
             cat = self._category[k_all]
             order = np.lexsort((d_all, cat, s_all))  # per (state, category), closest first
             first = np.ones(order.size, dtype=bool)
