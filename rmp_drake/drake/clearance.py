@@ -288,11 +288,17 @@ class ClearanceChecker:
             ``(N, P')`` signed distances (m).
         """
         pairs = np.arange(len(self.pairs)) if pairs is None else np.asarray(pairs, dtype=int)
-        R, p = self.geometry_poses(q)
-        N = R.shape[0]
-        s = np.repeat(np.arange(N), pairs.size)
-        k = np.tile(pairs, N)
-        return self._exact(R, p, s, k).distance.reshape(N, pairs.size)
+        q = np.asarray(q, dtype=float)
+        q = q[None, :] if q.ndim == 1 else q
+        out = np.empty((q.shape[0], pairs.size))
+        chunk = max(1, _CHUNK * 10 // max(1, pairs.size))  # ≈ _CHUNK·10 pairs per batch
+        for start in range(0, q.shape[0], chunk):
+            R, p = self.geometry_poses(q[start : start + chunk])
+            N = R.shape[0]
+            s = np.repeat(np.arange(N), pairs.size)
+            k = np.tile(pairs, N)
+            out[start : start + N] = self._exact(R, p, s, k).distance.reshape(N, pairs.size)
+        return out
 
     def _exact(self, R, p, s, k):
         a, b = self._a[k], self._b[k]
@@ -463,19 +469,22 @@ class ClearanceChecker:
         reported = {(s, k): d for s, k, d in zip(states, pairs, values, strict=True)}
         # Exact values of the reported pairs and of every pair that could be within
         # max_distance (its bound says so), to catch the ones SceneGraph missed.
-        R, p = self.geometry_poses(q[checked])
-        near = self.lower_bounds(R, p) < max_distance - tolerance
-        rows = {int(s): r for r, s in enumerate(checked)}
-        for s, k in reported:
-            near[rows[s], k] = True
-        r_idx, k_idx = np.nonzero(near)
-        exact = self._exact(R, p, r_idx, k_idx).distance
-        for r, k, e in zip(r_idx, k_idx, exact, strict=True):
-            key = (int(checked[r]), int(k))
-            if key in reported:
-                result.compared += 1
-                if abs(reported[key] - e) > tolerance:
-                    result.disagreements.append((*key, float(reported[key]), float(e)))
-            elif e < max_distance - tolerance:
-                result.disagreements.append((*key, math.inf, float(e)))
+        for start in range(0, checked.size, _CHUNK):
+            part = checked[start : start + _CHUNK]
+            R, p = self.geometry_poses(q[part])
+            near = self.lower_bounds(R, p) < max_distance - tolerance
+            rows = {int(s): r for r, s in enumerate(part)}
+            for s, k in reported:
+                if s in rows:
+                    near[rows[s], k] = True
+            r_idx, k_idx = np.nonzero(near)
+            exact = self._exact(R, p, r_idx, k_idx).distance
+            for r, k, e in zip(r_idx, k_idx, exact, strict=True):
+                key = (int(part[r]), int(k))
+                if key in reported:
+                    result.compared += 1
+                    if abs(reported[key] - e) > tolerance:
+                        result.disagreements.append((*key, float(reported[key]), float(e)))
+                elif e < max_distance - tolerance:
+                    result.disagreements.append((*key, math.inf, float(e)))
         return result
