@@ -1,6 +1,7 @@
 """Geometric validity checks of a scenario: clearances and reachability (Drake IK).
 
-:func:`check_scenario` returns the list of problems found (empty = valid):
+:func:`check_scenario` checks the protocol of the generated benchmark files
+(``sims/make_scenarios.py``); it returns the list of problems found (empty = valid):
 
 * the values are valid (:func:`rmp_drake.scenario.validate_scenario`);
 * every cylinder stands on the table top (bottom at the table's top face);
@@ -22,11 +23,16 @@
   deterministic random restarts). The generator stores the posture found in
   each target's ``q_ik``; a stored posture is verified instead of searched,
   which makes the check fast and independent of the solver's luck.
+
+The milder checks every command runs before simulating (:func:`validate_for_run`,
+:class:`Problem`, :func:`arm_reach` and their limits) live in
+:mod:`rmp_drake.preflight`; they are importable from here too.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
@@ -42,7 +48,24 @@ from rmp_drake.scenario import (
     targets_by_phase,
     validate_scenario,
 )
-from rmp_drake.yumi import YumiScene, arm_position_indices, build_yumi_scene, tcp_frame_name
+from rmp_drake.scenario_file import cut_name
+from rmp_drake.yumi import (
+    YumiScene,
+    arm_position_indices,
+    build_yumi_scene,
+    tcp_frame_name,
+)
+
+#: Names defined in :mod:`rmp_drake.preflight` and importable from here (resolved
+#: lazily by :func:`__getattr__`: preflight imports this module).
+_PREFLIGHT_NAMES = (
+    "MAX_EXTENT",
+    "MAX_LOGGED_SAMPLES",
+    "Problem",
+    "REACH_SLACK",
+    "arm_reach",
+    "validate_for_run",
+)
 
 __all__ = [
     "IK_CLEARANCE",
@@ -62,7 +85,9 @@ __all__ = [
     "point_cylinder_distance",
     "solve_targets_ik",
     "table_top_z",
+    *_PREFLIGHT_NAMES,
 ]
+
 
 #: Minimum distance (m) from every target to every cylinder surface and the table top.
 TARGET_MARGIN = 0.05
@@ -151,7 +176,9 @@ def check_q0(scenario: Scenario, scene: YumiScene) -> list[str]:
         problems.append(f"q0[{k}] ({names[k]}) = {q0[k]} outside [{lo[k]}, {hi[k]}]")
     d, a, b = min_distance(scene, q0, max_distance=Q0_CLEARANCE + 0.01)
     if d < Q0_CLEARANCE:
-        problems.append(f"q0: {a} and {b} are {d:.4f} m apart (< {Q0_CLEARANCE} m)")
+        problems.append(
+            f"q0: {cut_name(a)} and {cut_name(b)} are {d:.4f} m apart (< {Q0_CLEARANCE} m)"
+        )
     return problems
 
 
@@ -163,13 +190,15 @@ def check_target_placement(scenario: Scenario, index: int) -> list[str]:
         index: the target's index in ``scenario.targets``.
     """
     tg = scenario.targets[index]
-    where = f"targets[{index}] ({tg.name})"
+    where = f"targets[{index}] ({cut_name(tg.name)})"
     p = np.asarray(tg.p_WT, float)
     problems = []
     for cyl in scenario.obstacles:
         d = point_cylinder_distance(p, cyl)
         if d < TARGET_MARGIN:
-            problems.append(f"{where}: {d:.4f} m from obstacle {cyl.name} (< {TARGET_MARGIN} m)")
+            problems.append(
+                f"{where}: {d:.4f} m from obstacle {cut_name(cyl.name)} (< {TARGET_MARGIN} m)"
+            )
     height = p[2] - table_top_z(scenario)
     if height < TARGET_MARGIN:
         problems.append(f"{where}: {height:.4f} m above the table top (< {TARGET_MARGIN} m)")
@@ -247,15 +276,15 @@ def posture_problems(
         X = plant.GetFrameByName(tcp_frame_name(tg.arm)).CalcPoseInWorld(context)
         err = float(np.max(np.abs(X.translation() - np.asarray(tg.p_WT))))
         if err > 1.5 * IK_POSITION_TOL:
-            problems.append(f"{tg.name}: TCP {err:.4f} m from the target")
+            problems.append(f"{cut_name(tg.name)}: TCP {err:.4f} m from the target")
         if tg.rpy_WT:
             R_err = RollPitchYaw(tg.rpy_WT).ToRotationMatrix().inverse() @ X.rotation()
             angle = R_err.ToAngleAxis().angle()
             if angle > 1.5 * IK_ORIENTATION_TOL:
-                problems.append(f"{tg.name}: TCP orientation {angle:.4f} rad off")
+                problems.append(f"{cut_name(tg.name)}: TCP orientation {angle:.4f} rad off")
     d, a, b = min_distance(scene, q, max_distance=clearance + 0.01)
     if d < clearance - 1e-3:
-        problems.append(f"{a} and {b} are {d:.4f} m apart (< {clearance} m)")
+        problems.append(f"{cut_name(a)} and {cut_name(b)} are {d:.4f} m apart (< {clearance} m)")
     return problems
 
 
@@ -368,7 +397,7 @@ def check_phase_reachable(
     targets = targets_by_phase(scenario).get(phase, [])
     if not targets:
         return [f"phase {phase}: no targets"]
-    names = ", ".join(t.name for t in targets)
+    names = ", ".join(cut_name(t.name) for t in targets)
     q0 = np.asarray(scenario.q0, float)
     stored = None if search else phase_posture(scenario, phase, scene.plant)
     if stored is not None:
@@ -412,8 +441,8 @@ def check_scenario(
         bottom = cyl.p_WC[2] - cyl.length / 2
         if abs(bottom - top) > 1e-6:
             problems.append(
-                f"obstacles[{k}] ({cyl.name}): bottom z = {bottom:.4f} is not on the table"
-                f" top z = {top:.4f}"
+                f"obstacles[{k}] ({cut_name(cyl.name)}): bottom z = {bottom:.4f} is not on the"
+                f" table top z = {top:.4f}"
             )
     if scene is None:
         scene = build_yumi_scene(scenario)
@@ -427,3 +456,12 @@ def check_scenario(
                 scenario, scene, phase, search=search, restarts=restarts
             )
     return problems
+
+
+def __getattr__(name: str) -> Any:
+    """Resolves the pre-run validation names of :mod:`rmp_drake.preflight` (PEP 562)."""
+    if name in _PREFLIGHT_NAMES:
+        from rmp_drake import preflight
+
+        return getattr(preflight, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
