@@ -9,8 +9,10 @@ kinematic drive at that period (``q̈`` sampled and held, integrated exactly:
   the end of the trial;
 - diverged: trials that raised (a non-finite value anywhere in the controller) or whose
   joint speed exceeded ``DIVERGED_SPEED`` (50 rad/s);
-- collisions: trials in which some robot collision geometry penetrated an obstacle at
-  a logged state (SceneGraph signed distance < 0, one state per control step);
+- collisions: trials in which some robot collision geometry touched an obstacle or the
+  other arm at a logged state (the exact signed distance of ``rmp_drake.drake.clearance``
+  ``<= 0``, one state per control step); ``min clear`` is the smallest robot–obstacle
+  clearance over the trials;
 - joint limits: trials in which a joint left its position limits by more than 1e-3 rad;
 - max |q̇|/limit: the largest joint speed over the trials, relative to its limit;
 - CPU s / sim s: process CPU time of the simulations over simulated time (the closed
@@ -34,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rmp_drake.apps.clearance_report import summarize_clearance
 from rmp_drake.apps.yumi_demo import (
     ANGLE_TOLERANCE,
     POSITION_TOLERANCE,
@@ -106,9 +109,11 @@ def _measure(trial: Trial, run: dict, checker: _Checker, plant) -> dict:
     finite = np.all(np.isfinite(run["states"]), axis=1)
     q, v = q[finite], v[finite]
     overshoot = float(np.max(np.maximum(lower - q, q - upper))) if q.size else math.inf
-    collided = False
+    collided, clearance = True, -math.inf
     if not run["diverged"]:
-        collided = any(checker.min_distance(qi) < 0.0 for qi in q)
+        summary = summarize_clearance(checker.clearance, np.arange(len(q)), q)
+        collided = not summary.collision_free
+        clearance = float(summary.series("robot–obstacle").min())
     reached = not run["diverged"] and len(run["finals"]) == len(trial.phases)
     context = plant.CreateDefaultContext()
     for targets, x in run["finals"]:
@@ -121,6 +126,7 @@ def _measure(trial: Trial, run: dict, checker: _Checker, plant) -> dict:
         reached=bool(reached),
         diverged=run["diverged"],
         collided=collided,
+        clearance=clearance,
         limits=overshoot > LIMIT_TOLERANCE,
         speed_ratio=float(np.max(np.abs(v) / v_max)) if v.size else math.inf,
         max_speed=float(np.max(np.abs(v))) if v.size else math.inf,
@@ -144,7 +150,7 @@ def main() -> None:
     )
     header = (
         f"{'period':>7s} {'reached':>8s} {'diverged':>9s} {'collisions':>11s} "
-        f"{'limits':>7s} {'max|qd|':>8s} {'|qd|/lim':>9s} {'CPU s/sim s':>12s}"
+        f"{'min clear':>9s} {'limits':>7s} {'max|qd|':>8s} {'|qd|/lim':>9s} {'CPU s/sim s':>12s}"
     )
     print(header)
     for period_ms in args.periods:
@@ -159,6 +165,7 @@ def main() -> None:
         print(
             f"{period_ms:5g} ms {sum(r['reached'] for r in rows):4d}/{n:<3d} "
             f"{sum(r['diverged'] for r in rows):9d} {sum(r['collided'] for r in rows):11d} "
+            f"{1000 * min(r['clearance'] for r in rows):6.2f} mm "
             f"{sum(r['limits'] for r in rows):7d} {max(r['max_speed'] for r in rows):8.2f} "
             f"{max(r['speed_ratio'] for r in rows):9.3f} "
             f"{sum(r['cpu'] for r in rows) / sum(r['sim'] for r in rows):12.3f}",

@@ -30,7 +30,12 @@ from rmp_drake.apps.clearance_report import (
     summarize_clearance,
     yumi_clearance_checker,
 )
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
+from rmp_drake.apps.yumi_rmpflow import (
+    YumiRmpParams,
+    arm_obstructions,
+    build_yumi_rmpflow,
+    yumi_control_points,
+)
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.clearance import CLEARANCE_MARGIN
 from rmp_drake.drake.drive import add_kinematic_drive
@@ -82,6 +87,10 @@ class TargetReport:
             ``nan`` when never reached.
         position_error: Final TCP position error (m).
         angle_error: Final orientation error (rad), ``nan`` for a position target.
+        obstructions: What holds the arm away from an exact convergence at the end of
+            the phase (:func:`~rmp_drake.apps.yumi_rmpflow.arm_obstructions`); empty
+            when unobstructed (then the target converges to :data:`ACCURACY_POSITION`
+            and :data:`ACCURACY_ANGLE`).
     """
 
     name: str
@@ -91,6 +100,13 @@ class TargetReport:
     time_to_reach: float
     position_error: float
     angle_error: float
+    obstructions: list[str] = field(default_factory=list)
+
+    @property
+    def accurate(self) -> bool:
+        """Within the accuracy tolerances (1 mm, 0.5°) at the end of its phase."""
+        angle_ok = math.isnan(self.angle_error) or self.angle_error <= ACCURACY_ANGLE
+        return self.position_error <= ACCURACY_POSITION and angle_ok
 
 
 @dataclass
@@ -340,6 +356,7 @@ def run_scenario(
     for phase, targets in phases.items():
         in_phase = phase_of == phase
         t_phase = times[in_phase]
+        blocked = arm_obstructions(plant, checker.scene_graph, q[in_phase][-1], params)
         for target in targets:
             e = errors[target.name][in_phase]
             ok = (e[:, 0] <= POSITION_TOLERANCE) & (e[:, 1] <= ANGLE_TOLERANCE)
@@ -350,7 +367,16 @@ def run_scenario(
             ttr = float(t_phase[first_ok] - t_phase[0]) if reached else math.nan
             angle = float(e[-1, 1]) if target.rpy_WT else math.nan
             reports.append(
-                TargetReport(target.name, target.arm, phase, reached, ttr, float(e[-1, 0]), angle)
+                TargetReport(
+                    target.name,
+                    target.arm,
+                    phase,
+                    reached,
+                    ttr,
+                    float(e[-1, 0]),
+                    angle,
+                    blocked[target.arm],
+                )
             )
     result = DemoResult(
         times,
@@ -467,14 +493,19 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
     )
     print(
         f"{'target':12s} {'arm':5s} {'ph':>2s} {'reached':7s} {'t_reach[s]':>10s} "
-        f"{'pos err[mm]':>11s} {'ang err[deg]':>12s}"
+        f"{'pos err[mm]':>11s} {'ang err[deg]':>12s}  accuracy"
     )
     for r in result.targets:
         angle = "-" if math.isnan(r.angle_error) else f"{math.degrees(r.angle_error):.2f}"
         ttr = "-" if math.isnan(r.time_to_reach) else f"{r.time_to_reach:.2f}"
+        if r.obstructions:
+            accuracy = "obstructed: " + "; ".join(r.obstructions)
+        else:
+            accuracy = "unobstructed, " + ("within" if r.accurate else "NOT within")
+            accuracy += f" {1000 * ACCURACY_POSITION:g} mm / {math.degrees(ACCURACY_ANGLE):g} deg"
         print(
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
-            f"{1000 * r.position_error:11.2f} {angle:>12s}"
+            f"{1000 * r.position_error:11.2f} {angle:>12s}  {accuracy}"
         )
     if result.clearance is not None:
         for line in clearance_lines(result.clearance, verbose=verbose):

@@ -24,7 +24,13 @@ from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.kinematics import ControlPoint
 from rmp_drake.scenario import Target
-from rmp_drake.yumi import OBSTACLE_PREFIX, load_control_points, tcp_frame_name
+from rmp_drake.yumi import (
+    OBSTACLE_PREFIX,
+    arm_joint_names,
+    arm_position_indices,
+    load_control_points,
+    tcp_frame_name,
+)
 
 
 @dataclass(frozen=True)
@@ -92,7 +98,7 @@ class YumiRmpParams:
     velocity_limit_onset: float = 0.8
     velocity_limit_lam: float = 10.0
     velocity_limit_damping: float = 50.0
-    posture_gain: float = 5.0
+    posture_gain: float = 1.0
     posture_damping: float = 15.0
     posture_lam: float = 0.1
     damping_gamma: float = 1.0
@@ -211,3 +217,52 @@ def build_yumi_rmpflow(
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
     add_joint_space_leaves(rmp, p, q0)
     return rmp, rmp.build(builder)
+
+
+def arm_obstructions(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    q: np.ndarray,
+    params: YumiRmpParams | None = None,
+) -> dict[str, list[str]]:
+    """What holds each arm's TCP away from an exact convergence at ``q``.
+
+    An arm is *obstructed* when a leaf other than its attractors exerts a force on it at
+    rest: a control point of the arm within the collision radius of influence ``r_w`` of
+    an obstacle, or a joint of the arm within the joint-limit barrier (``ℓ_b`` of a
+    limit). An unobstructed target converges exactly (up to the posture's small pull in
+    the null space); an obstructed one settles where the forces balance.
+
+    Args:
+        plant: The finalized plant with the YuMi and the scene.
+        scene_graph: Its SceneGraph (obstacles are the ``obstacle::*`` geometries).
+        q: Positions (14).
+        params: The controller's parameters (default :class:`YumiRmpParams`).
+
+    Returns:
+        ``{"right": [...], "left": [...]}``: one short reason per obstruction (empty
+        when unobstructed), e.g. ``"gripper_r_base 12.3 mm from cylinder_1"``.
+    """
+    p = params or YumiRmpParams()
+    points = load_control_points()
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_control_points(yumi_control_points())
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    maps = rmp.task_maps
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(q, dtype=float))
+    C, O = len(maps.control_points), len(maps.obstacles)
+    s = maps.compute(context)["distance"].y.reshape(C, O)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    out: dict[str, list[str]] = {"right": [], "left": []}
+    for arm in out:
+        rows = [c for c, point in enumerate(points) if point.arm == arm]
+        c, o = np.unravel_index(np.argmin(s[rows]), (len(rows), O))
+        if s[rows][c, o] < p.collision_r_w:
+            obstacle = maps.obstacles[o].name.removeprefix(OBSTACLE_PREFIX)
+            out[arm].append(f"{points[rows[c]].body} {1000 * s[rows][c, o]:.1f} mm from {obstacle}")
+        for name, i in zip(arm_joint_names(arm), arm_position_indices(plant, arm), strict=True):
+            margin = min(q[i] - lower[i], upper[i] - q[i])
+            if margin < p.joint_limit_barrier_length:
+                out[arm].append(f"{name} {margin:.3f} rad from its limit")
+    return out

@@ -38,7 +38,7 @@ JOINT_LIMITS = dict(
 #: The joint-velocity-limit RMP (docs/math.md §5.7).
 VELOCITY_LIMITS = dict(onset=0.8, lam=10.0, damping=50.0)
 #: The C-space posture (docs/math.md §5.5): an acceleration policy on the metric 0.1 I.
-POSTURE = dict(gamma_p=5.0, gamma_d=15.0, lam=0.1)
+POSTURE = dict(gamma_p=1.0, gamma_d=15.0, lam=0.1)
 #: The C-space damping ``[−γBq̇, B]`` with ``B = weight · I``.
 DAMPING = dict(gamma=1.0, weight=0.01)
 
