@@ -46,7 +46,7 @@ JOINT_LIMITS = dict(
 #: The joint-velocity-limit RMP (docs/math.md §5.7).
 VELOCITY_LIMITS = dict(onset=0.8, weight=10.0, damping=50.0)
 #: The C-space posture (docs/math.md §5.5): an acceleration policy on the metric 0.1 I.
-POSTURE = dict(gain=5.0, damping=15.0, weight=0.1)
+POSTURE = dict(gain=1.0, damping=15.0, weight=0.1)
 #: The C-space damping ``[−γBq̇, B]`` with ``γ = damping`` and ``B = weight · I``.
 DAMPING = dict(damping=1.0, weight=0.01)
 
