@@ -1,5 +1,5 @@
 """Task maps from a MultibodyPlant: frame origins and axes, control points, their signed
-distances to obstacles, and joint coordinates — each kind vectorized.
+distances to obstacles and to each other, and joint coordinates — each kind vectorized.
 
 Everything is computed from one plant context in one pass (:meth:`PlantTaskMaps.compute`),
 so every leaf of a kind shares the same kinematics. Conventions: the root space is the
@@ -9,18 +9,33 @@ plant's generalized velocity ``v`` (``JacobianWrtVariable.kV``), and ``q̇ = v``
 Jacobian, ``Jdot_v_WC`` its bias acceleration ``J̇v``. The formulas are those of
 docs/math.md §1 (task maps) written out for rigid bodies.
 
-Spaces (each a :class:`TaskSpaceBatch` of ``K`` instances, ``J`` of shape ``(K, m, nv)``):
+Spaces (each a :class:`TaskSpaceBatch` of ``K`` instances, ``J`` of shape ``(K, m, nr)``,
+``nr`` the root dimension, ``nv`` by default):
 
 - frame origin ``p_WF`` (m = 3): ``J = J_v_WF``, ``J̇v = a_bias_WF``;
 - frame axis ``a = R_WF e_i`` (m = 3): ``ȧ = ω × a`` so ``J = −[a]× J_ω_WF`` and
   ``J̇v = α_bias × a + ω × (ω × a)``;
-- control-point distance ``s = φ_O(p_WC) − r_C`` (m = 1): ``J = ∇φᵀ J_WC`` and
-  ``J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC``. Obstacles are treated as static at their current
-  pose (their velocity does not enter ṡ);
+- control-point distance ``s = φ_O(p_WC) − r_C`` (m = 1) to an obstacle O posed at
+  ``X_WO`` and moving with the spatial velocity ``V_WO = (ω_O, v_O)`` (zero for a static
+  one): with ``u = ṗ_WC − v_O − ω_O × (p_WC − p_WO)`` the point's velocity relative to
+  the obstacle-fixed point at C, ``ṡ = ∇φ·u``, ``J = ∇φᵀ J_WC`` and
+  ``J̇v = ∇φ·(J̇v_WC − ω_O × (ṗ_WC − v_O) − ω_O × u) + uᵀ ∇²φ u`` (docs/math.md §1.6; the
+  obstacle's spatial acceleration is taken as zero: it is not an input);
+- control-point pair distance ``s = ‖d‖ − r_a − r_b``, ``d = p_WA − p_WB``, between two
+  control points (robot against robot, m = 1): with ``n̂ = d/‖d‖``, ``J = n̂ᵀ(J_WA − J_WB)``,
+  ``ṡ = n̂·ḋ`` and ``J̇v = n̂·(J̇v_WA − J̇v_WB) + (‖ḋ‖² − (n̂·ḋ)²)/‖d‖`` (the last term is
+  ``ḋᵀ (dn̂/dd) ḋ``, the rate of ``n̂``; docs/math.md §1.7);
 - control-point position ``p_WC`` (m = 3): ``J = J_WC``, ``J̇v`` its bias acceleration
   (the spaces of the operational-space baselines' obstacle controllers);
 - joint coordinate ``q_i`` (m = 1): ``J = e_iᵀ``, ``J̇v = 0``;
 - configuration ``q`` itself (m = nv, one instance): ``J = I``.
+
+**Root.** By default the root is every velocity of the plant. With ``root_joints`` it is
+the velocities of those joints only (a subtree controller, e.g. one arm of a dual-arm
+robot): the other velocities are *external* — their motion still enters every ``ẏ`` and
+``J̇v`` (the other arm's control points move like obstacles), but the Jacobians keep
+only the root's columns, the joint spaces must be root joints and the configuration
+space is the root's coordinates (docs/math.md §1.8).
 
 Evaluation: one Drake call per body (its cached pose ``X_WB``), the rest one vectorized
 numpy pass. Every frame origin and control point is a point, every frame axis a
@@ -59,9 +74,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, Frame, FrameIndex, JacobianWrtVariable
 
+from rmp_drake.drake.distance_spaces import obstacle_distance_space, pair_distance_space
 from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -149,6 +166,12 @@ class _Plan:
     # Everything else:
     obstacle_set: ObstacleSet | None
     radii: np.ndarray  # (C,)
+    # Control-point pairs (the "pair_distance" kind):
+    pair_a: np.ndarray  # (Kp,): the first control point of each pair
+    pair_b: np.ndarray  # (Kp,): the second
+    pair_radii: np.ndarray  # (Kp, 1): r_a + r_b
+    # Root (None: every velocity):
+    root: np.ndarray | None  # (nr,) root velocity indices
     joint_index: np.ndarray  # (Kj,): velocity index of each joint space
     joint_J: np.ndarray  # (Kj, 1, nv), read-only
     joint_bias: np.ndarray  # (Kj, 1), read-only
@@ -214,12 +237,15 @@ class PlantTaskMaps:
 
     Args:
         plant: A finalized MultibodyPlant with ``q̇ = v``.
+        root_joints: Names of the joints whose velocities form the root (default: every
+            velocity; see the module docstring, "Root").
 
     Raises:
-        ValueError: if the plant is not finalized or has joints with ``nq ≠ nv``.
+        ValueError: if the plant is not finalized, has joints with ``nq ≠ nv``, or a root
+            joint is unknown (listing the valid ones), repeated, or has no velocity.
     """
 
-    def __init__(self, plant: MultibodyPlant) -> None:
+    def __init__(self, plant: MultibodyPlant, root_joints: list[str] | None = None) -> None:
         if not plant.is_finalized():
             raise ValueError("PlantTaskMaps: the plant must be finalized")
         if plant.num_positions() != plant.num_velocities():
@@ -234,8 +260,49 @@ class PlantTaskMaps:
         self.control_points: list[ControlPoint] = []
         self.obstacles: list[Obstacle] = []
         self.joints: list[tuple[str, int]] = []  # (name, velocity index)
+        self.point_pairs: list[tuple[int, int]] = []  # (a, b) control-point indices
         self._distance_fns: list = []
         self._plan: _Plan | None = None
+        #: Root velocity indices (increasing), or ``None``: every velocity.
+        self.root: np.ndarray | None = None
+        if root_joints is not None:
+            self.root = self._root_velocities(list(root_joints))
+        #: Root dimension.
+        self.nr = self.nv if self.root is None else int(self.root.size)
+
+    def _root_velocities(self, names: list[str]) -> np.ndarray:
+        plant = self.plant
+        joints = {plant.get_joint(j).name(): plant.get_joint(j) for j in plant.GetJointIndices()}
+        moving = sorted(n for n, j in joints.items() if j.num_velocities() > 0)
+        if not names:
+            raise ValueError("PlantTaskMaps: root_joints is empty")
+        if len(set(names)) != len(names):
+            raise ValueError(f"PlantTaskMaps: root_joints has repeated names: {names}")
+        indices = []
+        for name in names:
+            joint = joints.get(name)
+            if joint is None or joint.num_velocities() == 0:
+                raise ValueError(
+                    f"root joint {name!r} is not a joint with velocities of the plant; "
+                    f"valid joints: {moving}"
+                )
+            if joint.position_start() != joint.velocity_start():
+                raise ValueError(f"root joint {name!r}: its positions and velocities differ")
+            start = joint.velocity_start()
+            indices += range(start, start + joint.num_velocities())
+        return np.array(sorted(indices), dtype=int)
+
+    def root_state(self, x: np.ndarray) -> np.ndarray:
+        """The root's ``[q_r; v_r]`` from a plant state ``[q; v]``."""
+        if self.root is None:
+            return np.asarray(x)
+        return np.concatenate([x[: self.nv][self.root], x[self.nv :][self.root]])
+
+    def external_velocities(self) -> np.ndarray:
+        """The velocity indices outside the root, increasing (empty for a full root)."""
+        if self.root is None:
+            return np.zeros(0, dtype=int)
+        return np.setdiff1d(np.arange(self.nv), self.root)
 
     # ---- registration -------------------------------------------------------------------
     def frame(self, name: str) -> Frame:
@@ -306,25 +373,57 @@ class PlantTaskMaps:
         self.obstacles.append(obstacle)
         return len(self.obstacles) - 1
 
+    def add_point_pairs(self, pairs: list[tuple[int, int]]) -> int:
+        """Adds distance spaces between pairs of registered control points.
+
+        Each pair ``(a, b)`` gives ``s = ‖p_WA − p_WB‖ − r_a − r_b`` (the
+        ``"pair_distance"`` kind, module docstring), in registration order.
+
+        Returns:
+            The index of the first pair added.
+
+        Raises:
+            ValueError: naming a pair whose indices are not registered control points or
+                are equal.
+        """
+        C = len(self.control_points)
+        start = len(self.point_pairs)
+        checked = []
+        for pair in pairs:
+            a, b = (int(i) for i in pair)
+            if not (0 <= a < C and 0 <= b < C) or a == b:
+                raise ValueError(
+                    f"control-point pair {tuple(pair)}: needs two different indices in "
+                    f"[0, {C}) (the registered control points)"
+                )
+            checked.append((a, b))
+        self.point_pairs.extend(checked)
+        return start
+
     def add_joints(self, joint_names: list[str] | None = None) -> list[str]:
-        """Adds joint-coordinate spaces (all 1-DOF joints when ``joint_names`` is None).
+        """Adds joint-coordinate spaces (all 1-DOF root joints when ``joint_names`` is None).
 
         Returns:
             The names of the joints added.
 
         Raises:
-            ValueError: naming an unknown joint (listing valid ones) or a multi-DOF joint.
+            ValueError: naming an unknown joint (listing valid ones), a multi-DOF joint or
+                a joint outside the root; nothing is added then.
         """
         plant = self.plant
         joints = [plant.get_joint(j) for j in plant.GetJointIndices()]
-        one_dof = {j.name(): j for j in joints if j.num_velocities() == 1}
+        in_root = (
+            (lambda j: True) if self.root is None else (lambda j: j.velocity_start() in self.root)
+        )
+        one_dof = {j.name(): j for j in joints if j.num_velocities() == 1 and in_root(j)}
         names = list(one_dof) if joint_names is None else list(joint_names)
         for name in names:
             if name not in one_dof:
+                where = "in the plant" if self.root is None else "in the root"
                 raise ValueError(
-                    f"no 1-DOF joint named {name!r} in the plant; valid joints: {sorted(one_dof)}"
+                    f"no 1-DOF joint named {name!r} {where}; valid joints: {sorted(one_dof)}"
                 )
-            self.joints.append((name, one_dof[name].velocity_start()))
+        self.joints.extend((name, one_dof[name].velocity_start()) for name in names)
         return names
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
@@ -332,6 +431,14 @@ class PlantTaskMaps:
         lower, upper = self.plant.GetPositionLowerLimits(), self.plant.GetPositionUpperLimits()
         idx = [i for _, i in self.joints]
         return lower[idx], upper[idx]
+
+    def points_moved_by_root(self) -> np.ndarray:
+        """Per control point, whether some root velocity moves it (from the topology)."""
+        C = len(self.control_points)
+        masks = self._current_plan().vector_masks[:C]
+        if self.root is not None:
+            masks = masks[:, self.root]
+        return np.any(masks > 0, axis=1)
 
     # ---- evaluation ---------------------------------------------------------------------
     def _plan_key(self) -> tuple:
@@ -342,6 +449,7 @@ class PlantTaskMaps:
             len(self.control_points),
             len(self.obstacles),
             len(self.joints),
+            len(self.point_pairs),
         )
 
     def _make_plan(self) -> _Plan:
@@ -469,8 +577,14 @@ class PlantTaskMaps:
             )
         joint_index = np.array([i for _, i in self.joints], dtype=int)
         Kj = joint_index.size
-        joint_J = np.zeros((Kj, 1, nv))
-        joint_J[np.arange(Kj), 0, joint_index] = 1.0
+        nr, root = self.nr, self.root
+        # Joint spaces are root joints (add_joints checks): their column in the root.
+        column = joint_index if root is None else np.searchsorted(root, joint_index)
+        joint_J = np.zeros((Kj, 1, nr))
+        joint_J[np.arange(Kj), 0, column] = 1.0
+        radii = np.array([p.radius for p in self.control_points], dtype=float)
+        a, b = np.array(self.point_pairs, dtype=int).reshape(-1, 2).T
+        pair_radii = (radii[a] + radii[b])[:, None]
         all_revolute = bool(np.all(revolute == 1.0))
         return _Plan(
             key=self._plan_key(),
@@ -492,12 +606,16 @@ class PlantTaskMaps:
             representatives=representatives,
             column_owner=column_owner[1:],
             obstacle_set=obstacle_set,
-            radii=np.array([p.radius for p in self.control_points], dtype=float),
+            radii=radii,
+            pair_a=a,
+            pair_b=b,
+            pair_radii=pair_radii,
+            root=root,
             joint_index=joint_index,
             joint_J=_read_only(joint_J),
             joint_bias=_read_only(np.zeros((Kj, 1))),
-            eye=_read_only(np.eye(nv)[None]),
-            configuration_bias=_read_only(np.zeros((1, nv))),
+            eye=_read_only(np.eye(nr)[None]),
+            configuration_bias=_read_only(np.zeros((1, nr))),
             zero_vdot=np.zeros(nv),
         )
 
@@ -593,34 +711,44 @@ class PlantTaskMaps:
         outer = B[:, :6, None] * np.concatenate([y, yd], axis=1)[:, None, :]
         bias = outer.reshape(N, 36) @ _BIAS_CROSS
         bias += pi * B[:, 6:9]
+        if plan.root is not None:  # ẏ and J̇v include the external motion; J the root's columns
+            J = J[:, :, plan.root]
         return TaskSpaceBatch(y, yd, J, bias)
 
     def compute(
-        self, context, X_WO: list[RigidTransform] | None = None
+        self,
+        context,
+        X_WO: list[RigidTransform] | None = None,
+        V_WO: list[SpatialVelocity] | None = None,
     ) -> dict[str, TaskSpaceBatch]:
         """Evaluates every registered space at the plant context's state.
 
         Args:
             context: The plant's context (its positions and velocities are used).
             X_WO: Obstacle poses in registration order (default: their default poses).
+            V_WO: Obstacle spatial velocities in world (angular velocity and the velocity
+                of the obstacle frame's origin), in registration order (default: static).
 
         Returns:
             A dict with keys ``"origin"``, ``"axis"``, ``"point"`` (control-point
-            positions ``p_WC``), ``"distance"``, ``"joint"``, ``"configuration"`` (only
-            the kinds that have instances, plus configuration).
-            The constant arrays (the joint and configuration Jacobians and their zero
-            biases) are shared between calls and read-only.
+            positions ``p_WC``), ``"distance"``, ``"pair_distance"``, ``"joint"``,
+            ``"configuration"`` (only the kinds that have instances, plus configuration).
+            Jacobians have the root's ``nr`` columns. The constant arrays (the joint and
+            configuration Jacobians and their zero biases) are shared between calls and
+            read-only.
 
         Raises:
-            ValueError: if ``X_WO`` does not have one pose per obstacle.
+            ValueError: if ``X_WO`` or ``V_WO`` does not have one entry per obstacle.
         """
         plant = self.plant
         return self._compute(
-            context, plant.GetPositions(context), plant.GetVelocities(context), X_WO
+            context, plant.GetPositions(context), plant.GetVelocities(context), X_WO, V_WO
         )
 
-    def _compute(self, context, q: np.ndarray, v: np.ndarray, X_WO) -> dict[str, TaskSpaceBatch]:
-        """:meth:`compute` with the context's ``q`` and ``v`` given."""
+    def _compute(
+        self, context, q: np.ndarray, v: np.ndarray, X_WO, V_WO=None
+    ) -> dict[str, TaskSpaceBatch]:
+        """:meth:`compute` with the context's (full) ``q`` and ``v`` given."""
         plan = self._current_plan()
         out: dict[str, TaskSpaceBatch] = {}
         C, P = len(self.control_points), plan.num_points
@@ -637,44 +765,83 @@ class PlantTaskMaps:
             if C:
                 out["point"] = rows(slice(0, C))
             if C and self.obstacles:
-                out["distance"] = self._distances(plan, out["point"], X_WO)
+                out["distance"] = self._distances(plan, out["point"], X_WO, V_WO)
+            if self.point_pairs:
+                out["pair_distance"] = self._pair_distances(plan, out["point"])
         if self.joints:
             idx = plan.joint_index
             out["joint"] = TaskSpaceBatch(
                 q[idx][:, None], v[idx][:, None], plan.joint_J, plan.joint_bias
             )
+        if plan.root is not None:
+            q, v = q[plan.root], v[plan.root]
         out["configuration"] = TaskSpaceBatch(q[None], v[None], plan.eye, plan.configuration_bias)
         return out
 
     def control_point_kinematics(self, context) -> TaskSpaceBatch:
-        """Positions, velocities, Jacobians and bias accelerations of every control point."""
+        """Positions, velocities, Jacobians (root columns) and bias accelerations of every
+        control point."""
         plan = self._current_plan()
         C = len(self.control_points)
         if C == 0:
             return TaskSpaceBatch(
-                np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, self.nv)), np.zeros((0, 3))
+                np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, self.nr)), np.zeros((0, 3))
             )
         vectors = self._vector_spaces(context, plan, self.plant.GetVelocities(context))
         return TaskSpaceBatch(vectors.y[:C], vectors.yd[:C], vectors.J[:C], vectors.Jdot_v[:C])
 
-    def _distances(self, plan: _Plan, points: TaskSpaceBatch, X_WO) -> TaskSpaceBatch:
-        """``s = φ_O(p_WC) − r_C`` for every (control point, obstacle) pair."""
-        R_WO = p_WO = None  # the registered poses
+    def _obstacle_arrays(self, X_WO, V_WO):
+        """``(R_WO, p_WO, w_WO, v_WO)`` from the pose and velocity lists (``None``: default
+        poses / static)."""
+        O = len(self.obstacles)
+        R_WO = p_WO = w_WO = v_WO = None  # the registered poses; static
         if X_WO is not None:
-            if len(X_WO) != len(self.obstacles):
-                raise ValueError(f"expected {len(self.obstacles)} obstacle poses, got {len(X_WO)}")
+            if len(X_WO) != O:
+                raise ValueError(f"expected {O} obstacle poses, got {len(X_WO)}")
             R_WO = np.array([X.rotation().matrix() for X in X_WO])
             p_WO = np.array([X.translation() for X in X_WO])
-        # (C, O) pairs; curvature = ṗ_WCᵀ ∇²φ ṗ_WC.
-        phi, grad, curvature = plan.obstacle_set.distance_and_curvature(
-            points.y, points.yd, R_WO, p_WO
+        if V_WO is not None:
+            if len(V_WO) != O:
+                raise ValueError(f"expected {O} obstacle velocities, got {len(V_WO)}")
+            V = np.array([V.get_coeffs() for V in V_WO], dtype=float).reshape(O, 6)
+            if not np.all(np.isfinite(V)):
+                o = int(np.argwhere(~np.isfinite(V))[0, 0])
+                raise ValueError(
+                    f"obstacle {self.obstacles[o].name!r}: non-finite spatial velocity {V[o]}"
+                )
+            if np.any(V):
+                w_WO, v_WO = V[:, :3], V[:, 3:]
+                if p_WO is None:
+                    R_WO, p_WO = self._current_plan().obstacle_set.default_poses
+        return R_WO, p_WO, w_WO, v_WO
+
+    def _distances(self, plan: _Plan, points: TaskSpaceBatch, X_WO, V_WO=None) -> TaskSpaceBatch:
+        """``s = φ_O(p_WC) − r_C`` for every (control point, obstacle) pair
+        (:func:`~rmp_drake.drake.distance_spaces.obstacle_distance_space`)."""
+        poses_and_velocities = self._obstacle_arrays(X_WO, V_WO)
+        return TaskSpaceBatch(
+            *obstacle_distance_space(
+                points.y,
+                points.yd,
+                points.J,
+                points.Jdot_v,
+                plan.radii,
+                plan.obstacle_set,
+                *poses_and_velocities,
+            )
         )
-        C, O = phi.shape
-        # Instance order: point major (k = c·O + o). J = ∇φᵀ J_WC, ṡ = ∇φ·ṗ_WC,
-        # J̇v = ∇φ·J̇v_WC + ṗ_WCᵀ ∇²φ ṗ_WC.
-        J = np.matmul(grad, points.J).reshape(C * O, 1, self.nv)
-        yd = np.matmul(grad, points.yd[:, :, None]).reshape(C * O, 1)
-        bias = np.matmul(grad, points.Jdot_v[:, :, None]).reshape(C * O, 1)
-        bias += curvature.reshape(C * O, 1)
-        y = (phi - plan.radii[:, None]).reshape(C * O, 1)
-        return TaskSpaceBatch(y, yd, J, bias)
+
+    def _pair_distances(self, plan: _Plan, points: TaskSpaceBatch) -> TaskSpaceBatch:
+        """``s = ‖p_WA − p_WB‖ − r_a − r_b`` for every registered control-point pair
+        (:func:`~rmp_drake.drake.distance_spaces.pair_distance_space`)."""
+        return TaskSpaceBatch(
+            *pair_distance_space(
+                points.y,
+                points.yd,
+                points.J,
+                points.Jdot_v,
+                plan.pair_a,
+                plan.pair_b,
+                plan.pair_radii,
+            )
+        )

@@ -791,18 +791,28 @@ class ObstacleSet:
         hess = np.matmul(np.matmul(R, hess_O), np.swapaxes(R, 1, 2))
         return ObstacleDistance(phi, grad, 0.5 * (hess + np.swapaxes(hess, -1, -2)))
 
+    @property
+    def default_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """The default ``(R_WO (O, 3, 3), p_WO (O, 3))``, read-only."""
+        return self._default_poses
+
     def distance_and_curvature(
         self,
         p_WQ: np.ndarray,
         v_WQ: np.ndarray,
         R_WO: np.ndarray | None = None,
         p_WO: np.ndarray | None = None,
+        w_WO: np.ndarray | None = None,
+        v_WO: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``phi``, ``grad`` (in world) and the curvature term ``v_WQᵀ hess v_WQ`` per pair.
+        """``phi``, ``grad`` (in world) and the curvature term ``uᵀ hess u`` per pair.
 
-        What a distance task map needs (``s̈ = gradᵀ p̈ + ṗᵀ hess ṗ``), without forming
-        the Hessians: ``ṗᵀ hess_W ṗ = v_Oᵀ hess_O v_O`` with ``v_O = R_WOᵀ ṗ``, and each
-        shape evaluates ``v_Oᵀ hess_O v_O`` from its region expressions directly.
+        ``u`` is the point's velocity relative to the obstacle-fixed point at Q:
+        ``u = v_WQ − v_WO − w_WO × (p_WQ − p_WO)`` for obstacles moving with angular
+        velocity ``w_WO`` and origin velocity ``v_WO``, ``u = v_WQ`` for static ones.
+        What a distance task map needs (``s̈ = gradᵀ u̇ + uᵀ hess u``), without forming
+        the Hessians: ``uᵀ hess_W u = u_Oᵀ hess_O u_O`` with ``u_O = R_WOᵀ u``, and each
+        shape evaluates ``u_Oᵀ hess_O u_O`` from its region expressions directly.
         Evaluated component-major (an array per coordinate, contiguous over the pairs).
 
         Args:
@@ -811,13 +821,17 @@ class ObstacleSet:
             R_WO: The obstacles' rotations in world, shape ``(O, 3, 3)`` (None with
                 ``p_WO`` None: the default poses).
             p_WO: The obstacles' origins in world, shape ``(O, 3)``.
+            w_WO: The obstacles' angular velocities in world, ``(O, 3)`` (None with
+                ``v_WO`` None: static obstacles).
+            v_WO: The velocities of the obstacles' origins in world, ``(O, 3)``.
 
         Returns:
             ``(phi (K, O), grad (K, O, 3), curvature (K, O))``.
 
         Raises:
             ValueError: naming ``p_WQ``, ``R_WO`` or ``p_WO`` (as :meth:`Obstacle.distance`);
-                ``v_WQ`` if it is not of the shape of ``p_WQ``.
+                ``v_WQ`` if it is not of the shape of ``p_WQ``; ``w_WO`` or ``v_WO`` if
+                one is given without the other or not of shape ``(O, 3)``.
         """
         points = _points(p_WQ)
         velocities = np.asarray(v_WQ, dtype=float)
@@ -831,6 +845,24 @@ class ObstacleSet:
             R_rows, offset = self._transforms(R, p)
         q_O = (R_rows @ points.T).reshape(3, O, K) - offset
         v_O = (R_rows @ velocities.T).reshape(3, O, K)
+        if w_WO is not None or v_WO is not None:
+            if w_WO is None or v_WO is None:
+                raise ValueError("w_WO and v_WO must be given together")
+            w, v = np.asarray(w_WO, dtype=float), np.asarray(v_WO, dtype=float)
+            if w.shape != (O, 3) or v.shape != (O, 3):
+                raise ValueError(
+                    f"w_WO and v_WO must have shape ({O}, 3); got {w.shape} and {v.shape}"
+                )
+            # In the obstacle frame: u_O = R_WOᵀ(v_WQ − v_WO) − (R_WOᵀ w_WO) × q_O.
+            w_O = np.einsum("oji,oj->io", R, w)[:, :, None]  # (3, O, 1)
+            v_O = v_O - np.einsum("oji,oj->io", R, v)[:, :, None]
+            v_O = v_O - np.stack(
+                [
+                    w_O[1] * q_O[2] - w_O[2] * q_O[1],
+                    w_O[2] * q_O[0] - w_O[0] * q_O[2],
+                    w_O[0] * q_O[1] - w_O[1] * q_O[0],
+                ]
+            )
         phi, grad_O, curvature = np.empty((O, K)), np.empty((3, O, K)), np.empty((O, K))
         for (members, n, shape, *_, first), params in zip(
             self._groups, self._params_for(K)[1], strict=True

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from rmp_drake.core.leaves.base import LeafRmp
@@ -97,14 +98,21 @@ class RmpKinematics(LeafSystem):
         name: RmpKinematics
         input_ports:
         - state
+        - other_state (when the root is a subset of the plant's velocities)
         - obstacle_poses (when the tree has obstacles)
+        - obstacle_velocities (when the tree has obstacles)
         output_ports:
         - task_spaces
 
-    ``state`` is the plant state ``[q; v]``. ``obstacle_poses`` is an abstract
-    ``list[RigidTransform]`` in the obstacles' registration order; left unconnected,
-    the obstacles stay at their registered poses. ``task_spaces`` is a
-    ``dict[str, TaskSpaceBatch]`` (see :meth:`PlantTaskMaps.compute`).
+    ``state`` is the root's state ``[q; v]`` (the plant state for a full root). For a
+    subtree root (:class:`PlantTaskMaps` ``root_joints``), ``other_state`` is
+    ``[q; v]`` of the plant's other coordinates (increasing index order): their motion
+    enters every ``ẏ`` and ``J̇v``, not the Jacobians. ``obstacle_poses`` is an abstract
+    ``list[RigidTransform]`` in the obstacles' registration order; left unconnected, the
+    obstacles stay at their registered poses. ``obstacle_velocities`` is an abstract
+    ``list[SpatialVelocity]`` (each obstacle frame's angular velocity and origin velocity,
+    in world) in the same order; left unconnected, the obstacles are static.
+    ``task_spaces`` is a ``dict[str, TaskSpaceBatch]`` (see :meth:`PlantTaskMaps.compute`).
 
     Args:
         task_maps: The registered task maps.
@@ -115,16 +123,27 @@ class RmpKinematics(LeafSystem):
         self.task_maps = task_maps
         plant = task_maps.plant
         self._plant_context = plant.CreateDefaultContext()
-        n = plant.num_positions() + plant.num_velocities()
-        self._state = self.DeclareVectorInputPort("state", n)
+        nv = task_maps.nv
+        self._state = self.DeclareVectorInputPort("state", 2 * task_maps.nr)
         prerequisites = {self.input_port_ticket(self._state.get_index())}
-        self._obstacles = None
+        self._other = None
+        self._root, self._external = task_maps.root, task_maps.external_velocities()
+        self._x = np.zeros(2 * nv)  # the assembled plant state of a subtree root
+        if task_maps.root is not None:
+            self._other = self.DeclareVectorInputPort("other_state", 2 * self._external.size)
+            prerequisites.add(self.input_port_ticket(self._other.get_index()))
+        self._obstacles = self._velocities = None
         if task_maps.obstacles:
             default = [o.X_WO for o in task_maps.obstacles]
             self._obstacles = self.DeclareAbstractInputPort(
                 "obstacle_poses", AbstractValue.Make(default)
             )
+            self._velocities = self.DeclareAbstractInputPort(
+                "obstacle_velocities",
+                AbstractValue.Make([SpatialVelocity.Zero() for _ in task_maps.obstacles]),
+            )
             prerequisites.add(self.input_port_ticket(self._obstacles.get_index()))
+            prerequisites.add(self.input_port_ticket(self._velocities.get_index()))
         self.DeclareAbstractOutputPort(
             "task_spaces",
             lambda: AbstractValue.Make({}),
@@ -132,24 +151,45 @@ class RmpKinematics(LeafSystem):
             prerequisites_of_calc=prerequisites,
         )
 
-    def _calc_task_spaces(self, context, output) -> None:
+    def _plant_state(self, context) -> np.ndarray:
+        """The full plant state ``[q; v]`` (the root's and, for a subtree, the others')."""
         x = self._state.Eval(context)
         if not _all_finite(x):
             _raise_if_non_finite("RmpKinematics", "state", state=x)
+        if self._other is None:
+            return x
+        other = self._other.Eval(context)
+        if not _all_finite(other):
+            _raise_if_non_finite("RmpKinematics", "other_state", other_state=other)
+        full, nv, nr = self._x, self.task_maps.nv, self.task_maps.nr
+        full[self._root], full[nv + self._root] = x[:nr], x[nr:]
+        ne = self._external.size
+        full[self._external], full[nv + self._external] = other[:ne], other[ne:]
+        return full
+
+    def _obstacle_input(self, port, name: str, context):
+        if not port.HasValue(context):
+            return None
+        values = port.Eval(context)
+        expected = self.task_maps.obstacles
+        if len(values) != len(expected):
+            raise RuntimeError(
+                f"RmpKinematics: input port {name!r} has {len(values)} entries; "
+                f"expected {len(expected)} ({[o.name for o in expected]})"
+            )
+        return values
+
+    def _calc_task_spaces(self, context, output) -> None:
+        x = self._plant_state(context)
         task_maps = self.task_maps
         task_maps.plant.SetPositionsAndVelocities(self._plant_context, x)
-        poses = None
-        if self._obstacles is not None and self._obstacles.HasValue(context):
-            poses = self._obstacles.Eval(context)
-            if len(poses) != len(task_maps.obstacles):
-                raise RuntimeError(
-                    f"RmpKinematics: input port 'obstacle_poses' has {len(poses)} poses; "
-                    f"expected {len(task_maps.obstacles)} "
-                    f"({[o.name for o in task_maps.obstacles]})"
-                )
+        poses = velocities = None
+        if self._obstacles is not None:
+            poses = self._obstacle_input(self._obstacles, "obstacle_poses", context)
+            velocities = self._obstacle_input(self._velocities, "obstacle_velocities", context)
         # compute() with q and v taken from the state (q̇ = v: nq = nv), not re-read.
         nq = task_maps.nv
-        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses))
+        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses, velocities))
 
 
 @dataclass
