@@ -6,15 +6,25 @@ Example::
     rmp.add_pose_target("right", frame="gripper_r_tcp")           # input X_WT_right
     rmp.add_control_points(points)
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_self_collision(scene_graph)                            # arm against arm and torso
     rmp.add_joint_limits()
     rmp.add_posture(q0)
     rmp.add_damping()
     controller = rmp.build(builder)     # a Diagram: state in, desired_acceleration out
 
-The controller's ports: inputs ``state`` (plant ``[q; v]``), ``p_WT_<name>`` (3-vector)
-or ``X_WT_<name>`` (RigidTransform) per target, ``obstacle_poses`` (list of
-RigidTransform) when there are obstacles; outputs ``desired_acceleration`` (``q̈``,
-``nv``) and ``root_rmp`` (:class:`~rmp_drake.drake.systems.RootRmp`).
+The controller's ports: inputs ``state`` (the root's ``[q; v]``: the plant state by
+default), ``other_state`` (the plant's other ``[q; v]``, for a subtree root given by
+``root_joints``), ``p_WT_<name>`` (3-vector) or ``X_WT_<name>`` (RigidTransform) per
+target, ``obstacle_poses`` (list of RigidTransform) and ``obstacle_velocities`` (list of
+SpatialVelocity) when there are obstacles (unconnected: at their registered poses,
+static); outputs ``desired_acceleration`` (``q̈`` of the root) and ``root_rmp``
+(:class:`~rmp_drake.drake.systems.RootRmp`).
+
+A subtree root (``RmpFlowBuilder(plant, root_joints=[...])``) is one controller of a
+partitioned robot (seed Appendix F: one tree per arm): the other joints' motion enters its
+task spaces as external motion — the other arm's control points are moving obstacles to
+its self-collision RMPs — and :func:`~rmp_drake.drake.subtrees.combine_subtree_controllers`
+assembles several such controllers into one with the plant-wide ports.
 """
 
 from __future__ import annotations
@@ -40,6 +50,12 @@ from rmp_drake.drake.defaults import (
     default_collision,
 )
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
+from rmp_drake.drake.self_collision import (
+    DEFAULT_SAMPLES,
+    SelfCollisionPairs,
+    fixed_parts,
+    select_self_collision_pairs,
+)
 from rmp_drake.drake.systems import LeafGroup, PullbackCombiner, RmpKinematics, RmpLeafSystem
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -49,20 +65,31 @@ class RmpFlowBuilder:
     """Declares an RMP-tree over a MultibodyPlant and builds it as a Drake Diagram.
 
     Leaves of one kind become one :class:`RmpLeafSystem` (kinds: ``attractors``,
-    ``collision``, ``joint_limits``, ``posture``, ``damping``, plus ``custom_<name>``).
+    ``collision``, ``self_collision``, ``joint_limits``, ``velocity_limits``, ``posture``,
+    ``damping``, plus ``custom_<name>``).
 
     Args:
         plant: A finalized MultibodyPlant with ``q̇ = v``.
         rcond: Resolve's pseudo-inverse cut-off.
+        root_joints: The joints whose velocities form the root (default: all; see the
+            module docstring on subtree roots).
     """
 
-    def __init__(self, plant: MultibodyPlant, rcond: float = RESOLVE_RCOND) -> None:
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        rcond: float = RESOLVE_RCOND,
+        root_joints: list[str] | None = None,
+    ) -> None:
         self.plant = plant
-        self.task_maps = PlantTaskMaps(plant)
+        self.task_maps = PlantTaskMaps(plant, root_joints)
         self.rcond = rcond
         self._groups: dict[str, list[LeafGroup]] = {}
         self._goal_ports: dict[str, dict[str, str]] = {}
         self._collision_leaf: LeafRmp | None = None
+        self._self_collision: SelfCollisionPairs | None = None
+        # (control point, obstacle) distances left out of the collision kind.
+        self._excluded_distances: set[tuple[int, int]] = set()
         self._target_names: set[str] = set()
         self._built = False
 
@@ -210,12 +237,95 @@ class RmpFlowBuilder:
             )
         return added
 
+    def add_self_collision(
+        self,
+        scene_graph: SceneGraph | None = None,
+        q0: np.ndarray | None = None,
+        *,
+        within_limbs: bool = False,
+        samples: int = DEFAULT_SAMPLES,
+        seed: int = 0,
+        margin: float = 0.0,
+        leaf: LeafRmp | None = None,
+        selection: SelfCollisionPairs | None = None,
+    ) -> SelfCollisionPairs:
+        """Adds robot-against-robot collision avoidance between the registered control points.
+
+        The watched pairs follow the exclusion rule of :mod:`rmp_drake.drake.self_collision`
+        (same or adjacent links, same limb unless ``within_limbs``, always close at ``q0``
+        and over ``samples`` random configurations), computed from the model. Each pair
+        ``(a, b)`` is a ``pair_distance`` space ``s = ‖p_WA − p_WB‖ − r_a − r_b`` under the
+        collision RMP (kind ``self_collision``). With ``scene_graph``, the proximity
+        geometries of bodies welded to the world (a fixed torso) become obstacles too,
+        appended to ``obstacle_poses`` in SceneGraph order, watched by the ``collision``
+        kind for the points the rule keeps.
+
+        Register the control points first; points added later are not paired.
+
+        Args:
+            scene_graph: The plant's SceneGraph, to watch the fixed parts too.
+            q0: The reference configuration (default: the plant's default positions).
+            within_limbs: Also watch non-adjacent links of one limb (one arm).
+            samples: Random configurations of the always-close test.
+            seed: Their seed.
+            margin: The always-close threshold (m).
+            leaf: The 1-D collision RMP on every pair (default
+                :func:`~rmp_drake.drake.defaults.default_collision` with each pair's
+                larger radius, as for obstacles).
+            selection: A selection made before for the same control points and fixed
+                parts (e.g. on another plant of the same robot), used as it is instead
+                of applying the rule again (the rule's arguments are then ignored).
+
+        Returns:
+            The watched and excluded pairs.
+
+        Raises:
+            ValueError: without control points, when called twice, or for a
+                ``selection`` made for another number of control points.
+        """
+        if self._self_collision is not None:
+            raise ValueError("add_self_collision was called already")
+        tm = self.task_maps
+        if selection is None:
+            parts = fixed_parts(self.plant, scene_graph) if scene_graph is not None else []
+            selection = select_self_collision_pairs(
+                tm, parts, q0, within_limbs=within_limbs, samples=samples, seed=seed, margin=margin
+            )
+        elif selection.num_points != len(tm.control_points):
+            raise ValueError(
+                f"add_self_collision: the selection is for {selection.num_points} control "
+                f"points; {len(tm.control_points)} are registered"
+            )
+        parts = selection.parts
+        first = len(tm.obstacles)
+        for part in parts:
+            tm.add_obstacle(part.obstacle)
+        watched = set(selection.point_parts)
+        self._excluded_distances |= {
+            (c, first + p)
+            for c in range(len(tm.control_points))
+            for p in range(len(parts))
+            if (c, p) not in watched
+        }
+        self._self_collision = selection
+        if selection.pairs:
+            start = tm.add_point_pairs(selection.pairs)
+            if leaf is None:
+                radii = np.array([p.radius for p in tm.control_points])
+                a, b = np.array(selection.pairs).T
+                leaf = default_collision(np.maximum(radii[a], radii[b]), 1)
+            indices = np.arange(start, start + len(selection.pairs))
+            self._add_group(
+                "self_collision", LeafGroup("self_collision", "pair_distance", indices, leaf), {}
+            )
+        return selection
+
     # ---- joint space --------------------------------------------------------------------
     def add_joint_limits(self, joints: list[str] | None = None, **params) -> None:
         """Adds the joint-limit RMP (eqs. 33, 39) on joints, limits read from the plant.
 
         Args:
-            joints: 1-DOF joint names (default: all).
+            joints: 1-DOF joint names (default: all the root's).
             **params: Passed to :class:`JointLimitRmp` (``sigma``, ``eta_p``, ...), over
                 :data:`~rmp_drake.drake.defaults.JOINT_LIMITS` (a position barrier that
                 holds each joint inside its limits).
@@ -242,7 +352,7 @@ class RmpFlowBuilder:
         """Adds the joint-velocity-limit RMP (docs/math.md §5.7), limits read from the plant.
 
         Args:
-            joints: 1-DOF joint names (default: all).
+            joints: 1-DOF joint names (default: all the root's).
             **params: Passed to :class:`VelocityLimitRmp` (``onset``, ``lam``, ``damping``),
                 over :data:`~rmp_drake.drake.defaults.VELOCITY_LIMITS`.
 
@@ -268,15 +378,16 @@ class RmpFlowBuilder:
         """Adds the C-space posture RMP pulling toward ``q0`` (spec §5.5).
 
         Args:
-            q0: Posture, shape ``(nq,)``.
+            q0: Posture of the root's coordinates, shape ``(nr,)`` (``(nq,)`` for the
+                default root).
             leaf: A configuration-space leaf (default ``PostureRmp(q0, **params)``).
             **params: Passed to :class:`PostureRmp`, over
                 :data:`~rmp_drake.drake.defaults.POSTURE` (an acceleration policy on the
                 small metric 0.1 I: the posture fills the directions the tasks leave free).
         """
         q0 = np.asarray(q0, dtype=float)
-        if q0.shape != (self.plant.num_positions(),):
-            raise ValueError(f"add_posture: q0 must have shape ({self.plant.num_positions()},)")
+        if q0.shape != (self.task_maps.nr,):
+            raise ValueError(f"add_posture: q0 must have shape ({self.task_maps.nr},)")
         leaf = leaf or PostureRmp(q0, **{**POSTURE, **params})
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
@@ -294,7 +405,7 @@ class RmpFlowBuilder:
                 leaf's metric competes with every task's, and a large one slows them all.
             B: An explicit metric (diagonal ``(nv,)`` or ``(nv, nv)``).
         """
-        B = weight * np.ones(self.plant.num_velocities()) if B is None else B
+        B = weight * np.ones(self.task_maps.nr) if B is None else B
         leaf = DampingRmp(B, gamma)
         self._add_group("damping", LeafGroup("damping", "configuration", np.array([0]), leaf), {})
 
@@ -303,8 +414,9 @@ class RmpFlowBuilder:
 
         Args:
             kind: Name of the new kind.
-            space: ``"origin"``, ``"axis"``, ``"point"``, ``"distance"``, ``"joint"`` or
-                ``"configuration"`` (see :meth:`PlantTaskMaps.compute`).
+            space: ``"origin"``, ``"axis"``, ``"point"``, ``"distance"``,
+                ``"pair_distance"``, ``"joint"`` or ``"configuration"`` (see
+                :meth:`PlantTaskMaps.compute`).
             indices: Instances of that space.
             leaf: The leaf, vectorized over ``len(indices)`` instances.
         """
@@ -317,6 +429,35 @@ class RmpFlowBuilder:
         self._goal_ports.setdefault(kind, {}).update(goal_ports)
 
     # ---- build --------------------------------------------------------------------------
+    def _collision_group(self) -> LeafGroup:
+        """Every (control point, obstacle) distance, except those the self-collision rule
+        excluded and those of points the root does not move (their Jacobian is zero)."""
+        tm = self.task_maps
+        C, O = len(tm.control_points), len(tm.obstacles)
+        radii = np.array([p.radius for p in tm.control_points])
+        moved = tm.points_moved_by_root()
+        keep = np.array(
+            [
+                moved[c] and (c, o) not in self._excluded_distances
+                for c in range(C)
+                for o in range(O)
+            ],
+            dtype=bool,
+        )
+        indices = np.flatnonzero(keep)
+        leaf = self._collision_leaf
+        if leaf is None:
+            leaf = default_collision(radii[indices // O], 1)
+        elif indices.size != C * O and getattr(leaf, "batch_size", None) not in (
+            None,
+            indices.size,
+        ):
+            raise ValueError(
+                f"the collision leaf has {leaf.batch_size} instances; the tree watches "
+                f"{indices.size} of the {C * O} (control point, obstacle) distances"
+            )
+        return LeafGroup("collision", "distance", indices, leaf)
+
     def build(self, builder: DiagramBuilder | None = None, name: str = "rmpflow") -> Diagram:
         """Builds the controller Diagram, adding it to ``builder`` when given.
 
@@ -327,25 +468,25 @@ class RmpFlowBuilder:
         groups = dict(self._groups)
         goal_ports = dict(self._goal_ports)
         if tm.control_points and tm.obstacles:
-            C, O = len(tm.control_points), len(tm.obstacles)
-            radii = np.array([p.radius for p in tm.control_points])
-            leaf = self._collision_leaf or default_collision(radii, O)
-            groups["collision"] = [LeafGroup("collision", "distance", np.arange(C * O), leaf)]
+            groups["collision"] = [self._collision_group()]
             goal_ports["collision"] = {}
         if not groups:
             raise ValueError("the RMP-tree has no leaves: add targets, obstacles or joint RMPs")
         self._built = True
         inner = DiagramBuilder()
         kinematics = inner.AddNamedSystem("kinematics", RmpKinematics(tm))
-        nq, nv = self.plant.num_positions(), self.plant.num_velocities()
+        nr = tm.nr
         combiner = inner.AddNamedSystem(
-            "combiner", PullbackCombiner(nq, nv, list(groups), self.rcond)
+            "combiner", PullbackCombiner(nr, nr, list(groups), self.rcond)
         )
         state_ports = [kinematics.GetInputPort("state"), combiner.GetInputPort("state")]
         inner.ExportInput(state_ports[0], "state")
         inner.ConnectInput("state", state_ports[1])
+        if tm.root is not None:
+            inner.ExportInput(kinematics.GetInputPort("other_state"), "other_state")
         if tm.obstacles:
             inner.ExportInput(kinematics.GetInputPort("obstacle_poses"), "obstacle_poses")
+            inner.ExportInput(kinematics.GetInputPort("obstacle_velocities"), "obstacle_velocities")
         for kind, kind_groups in groups.items():
             system = inner.AddNamedSystem(kind, RmpLeafSystem(kind, kind_groups, goal_ports[kind]))
             inner.Connect(
