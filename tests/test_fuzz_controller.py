@@ -58,8 +58,9 @@ COLLISION_FORCE_MAX = _PARAMS.collision_alpha * _PARAMS.collision_r_w**2 / 1e-6
 #: its distance from the joint axis, under 1 m (the reach bound of
 #: ``scenario_check.arm_reach`` is 0.81 m, the fingertips 2 cm beyond): ``sqrt(7) · 1 m``.
 DISTANCE_GRADIENT_MAX = np.sqrt(7.0)
-#: (control point, obstacle) pairs of the demo tree: 44 control points x 4 obstacles.
-NUM_PAIRS = 44 * 4
+#: Distance leaves of the demo tree: 44 control points x 4 scene obstacles, and the
+#: self-collision RMPs' 120 point-torso and 22 x 22 arm-against-arm distances.
+NUM_PAIRS = 44 * 4 + 120 + 22 * 22
 #: Bound asserted on every ``|q̈_i|`` (rad/s²): every pair at contact pushing with
 #: ``COLLISION_FORCE_MAX`` through the largest gradient, resolved through the smallest
 #: root metric, ``|q̈| <= |f|/λ_min <= NUM_PAIRS · F · |∂s/∂q| / λ_min ≈ 3.2e8``. The
@@ -188,7 +189,12 @@ def test_fuzzed_states_give_finite_bounded_qdd(controller):
     nq = lo.size
 
     # The tree the bound was derived for, and the families hold what they claim.
-    assert len(task_maps.control_points) * len(task_maps.obstacles) == NUM_PAIRS
+    leaves = sum(
+        group.indices.size
+        for kind in ("collision", "self_collision")
+        for group in diagram.GetSubsystemByName(kind).groups
+    )
+    assert leaves == NUM_PAIRS
     q = fuzzed.x[:, :nq]
     assert len(fuzzed.x) >= 10_000
     assert np.all(np.abs(fuzzed.x[:, nq:]) <= MAX_SPEED)

@@ -3,14 +3,20 @@
 :func:`build_yumi_rmpflow` declares, through :class:`~rmp_drake.drake.builder.RmpFlowBuilder`,
 one target per arm that has one (a pose target when the scenario gives ``rpy_WT``,
 else a position target on the TCP), collision avoidance between every control point
-and every scene obstacle (table and cylinders), joint and velocity limits, posture and
-damping.
+and every scene obstacle (table, cylinders and moving spheres), self-collision
+avoidance (left arm against right arm and either arm against the torso, the pairs
+chosen from the model by :mod:`rmp_drake.drake.self_collision`), joint and velocity
+limits, posture and damping — as one 14-D tree, or (``per_arm_trees``) as one 7-D tree
+per arm, each receiving the other arm's state and treating its control points as
+moving obstacles (seed Appendix F).
 Its parameters are :class:`YumiRmpParams`' fields, in SI units.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from pydrake.geometry import SceneGraph
@@ -22,9 +28,18 @@ from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.kinematics import ControlPoint
+from rmp_drake.drake.kinematics import ControlPoint, Obstacle
+from rmp_drake.drake.self_collision import SelfCollisionPairs
+from rmp_drake.drake.subtrees import combine_subtree_controllers
 from rmp_drake.scenario import Target
-from rmp_drake.yumi import OBSTACLE_PREFIX, load_control_points, tcp_frame_name
+from rmp_drake.yumi import (
+    ARMS,
+    OBSTACLE_PREFIX,
+    add_yumi,
+    arm_joint_names,
+    load_control_points,
+    tcp_frame_name,
+)
 
 
 @dataclass(frozen=True)
@@ -66,6 +81,9 @@ class YumiRmpParams:
         pf_alpha: repulsion gain of the potential-field baselines' obstacle controllers.
         pf_approach_damping: approach damping gain of the baselines' obstacle controllers.
         pf_r_w: activation distance of the baselines' obstacle controllers (m).
+        self_collision: collision RMPs between the arms and between each arm and the
+            torso (the obstacles' collision leaf, on the pairs the model gives).
+        per_arm_trees: one tree per arm (7-D roots) instead of one 14-D tree.
     """
 
     attractor_gain: float = 15.0
@@ -100,6 +118,8 @@ class YumiRmpParams:
     pf_alpha: float = 10.0
     pf_approach_damping: float = 2.0
     pf_r_w: float = 0.12
+    self_collision: bool = True
+    per_arm_trees: bool = False
 
     def collision_leaf(self) -> BoundedCollisionRmp:
         """The collision RMP these parameters describe (every control point, obstacle)."""
@@ -174,27 +194,52 @@ def build_yumi_rmpflow(
     q0: np.ndarray,
     params: YumiRmpParams | None = None,
     builder: DiagramBuilder | None = None,
+    moving_obstacles: Sequence[Obstacle] = (),
 ) -> tuple[RmpFlowBuilder, Diagram]:
     """Builds the RMPflow controller for the YuMi in its scene.
 
     Args:
         plant: The finalized plant with the YuMi and the scene (``add_yumi``, ``add_scene``).
-        scene_graph: Its SceneGraph; every geometry named ``obstacle::*`` is an obstacle.
+        scene_graph: Its SceneGraph; every anchored geometry named ``obstacle::*`` is an
+            obstacle, and the torso's geometry is watched by the self-collision RMPs.
         targets: At most one target per arm (the arms pursued now).
-        q0: The posture (14 values).
+        q0: The posture (14 values); also the reference of the self-collision pair rule.
         params: Leaf parameters (default :class:`YumiRmpParams`).
         builder: Add the controller to this builder when given.
+        moving_obstacles: Obstacles whose poses and velocities come from the controller's
+            ``obstacle_poses``/``obstacle_velocities`` inputs (e.g. the scenario's moving
+            spheres), registered after the scene's.
 
     Returns:
-        The RMP builder (for its task maps) and the controller Diagram, whose goal
-        inputs are ``X_WT_<arm>`` (pose targets) or ``p_WT_<arm>`` (position targets).
+        The RMP builder (for its task maps; with ``per_arm_trees`` the right arm's — both
+        register the same obstacles in the same order) and the controller Diagram, whose
+        inputs are ``state``, ``X_WT_<arm>`` (pose targets) or ``p_WT_<arm>`` (position
+        targets), ``obstacle_poses`` and ``obstacle_velocities`` (obstacles in
+        ``task_maps.obstacles`` order).
 
     Raises:
         ValueError: if an arm has two targets.
     """
     p = params or YumiRmpParams()
     check_one_target_per_arm(targets)
-    rmp = RmpFlowBuilder(plant)
+    q0 = np.asarray(q0, dtype=float)
+    if not p.per_arm_trees:
+        rmp = _yumi_tree(plant, scene_graph, targets, q0, p, moving_obstacles, None)
+        return rmp, rmp.build(builder)
+    subtrees = {}
+    for arm in ARMS:
+        mine = [t for t in targets if t.arm == arm]
+        rmp = _yumi_tree(plant, scene_graph, mine, q0, p, moving_obstacles, arm)
+        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}"))
+    controller = combine_subtree_controllers(subtrees, builder, name="rmpflow_per_arm")
+    return subtrees[ARMS[0]][0], controller
+
+
+def _yumi_tree(
+    plant, scene_graph, targets, q0, p: YumiRmpParams, moving_obstacles, arm: str | None
+) -> RmpFlowBuilder:
+    """The YuMi tree's declarations, on both arms (``arm`` None) or one arm's root."""
+    rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
     attractor = AttractorRmp(
         3,
         gain=p.attractor_gain,
@@ -207,7 +252,38 @@ def build_yumi_rmpflow(
     )
     axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     add_tcp_targets(rmp, targets, attractor, axis)
-    rmp.add_control_points(yumi_control_points(), leaf=p.collision_leaf())
+    collision = p.collision_leaf()
+    rmp.add_control_points(yumi_control_points(), leaf=collision)
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
-    add_joint_space_leaves(rmp, p, q0)
-    return rmp, rmp.build(builder)
+    for obstacle in moving_obstacles:
+        rmp.add_obstacle(obstacle.name, obstacle.shape, obstacle.X_WO)
+    if p.self_collision:
+        rmp.add_self_collision(
+            scene_graph, q0, leaf=collision, selection=yumi_self_collision_pairs(q0, arm)
+        )
+    root = rmp.task_maps.root
+    add_joint_space_leaves(rmp, p, q0 if root is None else q0[root])
+    return rmp
+
+
+@lru_cache(maxsize=8)
+def _cached_pairs(q0: tuple[float, ...], arm: str | None) -> SelfCollisionPairs:
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_yumi(plant)
+    plant.Finalize()
+    rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
+    rmp.add_control_points(yumi_control_points())
+    return rmp.add_self_collision(scene_graph, np.asarray(q0))
+
+
+def yumi_self_collision_pairs(q0: np.ndarray, arm: str | None = None) -> SelfCollisionPairs:
+    """The YuMi's self-collision pairs for posture ``q0`` (both arms, or ``arm``'s root).
+
+    The rule of :mod:`rmp_drake.drake.self_collision` on the robot alone (its control
+    points and torso), computed once per ``(q0, arm)`` and reused by every controller
+    built for the same posture (the scene does not enter it).
+    """
+    return _cached_pairs(tuple(float(v) for v in q0), arm)
