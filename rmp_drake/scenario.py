@@ -1,4 +1,5 @@
-"""Scenario files: the table, the cylindrical obstacles, the targets and the controller.
+"""Scenario files: the table, the cylindrical obstacles, moving spheres, the targets and
+the controller.
 
 A scenario is a YAML file read into the dataclasses below with pydrake's typed
 YAML (:func:`pydrake.common.yaml.yaml_load_typed`), and written with
@@ -71,6 +72,8 @@ __all__ = [
     "MAX_YAML_DEPTH",
     "MAX_YAML_NODES",
     "MODES",
+    "MOVING_PATHS",
+    "MovingSphere",
     "NUM_POSITIONS",
     "SCALINGS",
     "Scenario",
@@ -101,6 +104,14 @@ MAX_CONTROL_PERIOD = 0.05
 #: started from ``q0`` (the benchmark); ``"sequence"``: the phases are pursued one
 #: after another in one run (the demo).
 MODES: tuple[str, ...] = ("trials", "sequence")
+#: Valid ``MovingSphere.path`` values.
+MOVING_PATHS: tuple[str, ...] = ("line", "circle")
+#: How far (m) a circle's start point ``p_WB`` may lie off the plane through its centre
+#: normal to ``axis`` (the files keep 5 decimals).
+CIRCLE_PLANE_TOLERANCE = 1e-6
+#: Fields written only when not empty (added after the first files were stored: an
+#: empty one is left out, so those files still round-trip byte for byte).
+_OMITTED_WHEN_EMPTY: tuple[str, ...] = ("moving_obstacles",)
 #: Length of ``Scenario.q0`` (the YuMi's 14 arm joints).
 NUM_POSITIONS = 14
 #: Joints per arm.
@@ -147,6 +158,36 @@ class Cylinder:
     p_WC: list[float] = _required(default_factory=list)
     radius: float = _required(default=0.0)
     length: float = _required(default=0.0)
+
+
+@dataclass
+class MovingSphere:
+    """A sphere moving on a time-parameterized path; ``t`` is the scenario's time (s),
+    which runs on across phases (and trials).
+
+    Attributes:
+        name: unique object name (geometry name ``obstacle::<name>``). Required.
+        radius: sphere radius (m), > 0. Required.
+        path: ``"line"`` or ``"circle"`` (:data:`MOVING_PATHS`). Required.
+        p_WA: line: one end; circle: its centre (m), 3 values. Required.
+        p_WB: line: the other end; circle: the sphere's centre at ``t = 0``, on the
+            circle (m), 3 values, different from ``p_WA``. Required.
+        period: duration of one cycle (s), > 0. A line is swept ``A → B → A`` as
+            ``p(t) = A + (B − A)(1 − cos 2πt/T)/2`` (at rest at the ends, starting at
+            ``A``); a circle is run at constant speed, ``p(t) = A + R(â, 2πt/T)(B − A)``.
+            Required.
+        axis: circle only (empty for a line): the normal ``â`` of the circle's plane,
+            3 values, not zero; ``p_WB − p_WA`` must be normal to it (within
+            :data:`CIRCLE_PLANE_TOLERANCE`). The sphere turns counter-clockwise about it.
+    """
+
+    name: str = _required(default="")
+    radius: float = _required(default=0.0)
+    path: str = _required(default="")
+    p_WA: list[float] = _required(default_factory=list)
+    p_WB: list[float] = _required(default_factory=list)
+    period: float = _required(default=0.0)
+    axis: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -204,6 +245,8 @@ class Scenario:
         seed: the seed it was generated from (reproducibility). Required.
         table: the table (a box whose top is the z = 0 plane). Required.
         obstacles: the cylinders (may be an empty list). Required.
+        moving_obstacles: spheres moving on time-parameterized paths (optional; written
+            only when not empty).
         targets: the targets (at least one). Required.
         q0: initial (ready) posture, 14 values in the plant's position order
             (``rmp_drake.yumi.YUMI_POSITION_NAMES``). Required.
@@ -220,6 +263,7 @@ class Scenario:
     seed: int = _required(default=0)
     table: Box = _required(default_factory=Box)
     obstacles: list[Cylinder] = _required(default_factory=list)
+    moving_obstacles: list[MovingSphere] = field(default_factory=list)
     targets: list[Target] = _required(default_factory=list)
     q0: list[float] = _required(default_factory=list)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -234,7 +278,7 @@ def required_fields(cls: type) -> list[str]:
 
     Args:
         cls: one of :class:`Scenario`, :class:`Box`, :class:`Cylinder`,
-            :class:`Target`, :class:`ControllerConfig`.
+            :class:`MovingSphere`, :class:`Target`, :class:`ControllerConfig`.
     """
     return [f.name for f in dataclasses.fields(cls) if f.metadata.get("required", False)]
 
@@ -340,11 +384,14 @@ def validate_scenario(scenario: Scenario) -> None:
     """Check a scenario's values (not its geometry or reachability).
 
     Checks: non-empty unique names; vector lengths (3 for positions and sizes,
-    0 or 3 for ``rpy_WT``, 0 or 7 for ``q_ik``, :data:`NUM_POSITIONS` for ``q0``);
+    0 or 3 for ``rpy_WT``, 0 or 7 for ``q_ik``, :data:`NUM_POSITIONS` for ``q0``;
+    a moving sphere's ``axis`` 3 for a circle, 0 for a line);
     finite numbers;
-    radius, length, sizes, duration and time_step > 0 and time_step <= duration;
-    arm, controller kind, scaling and mode among their valid values; phase >= 0;
-    at most one target per arm and phase; at least one target.
+    radius, length, sizes, period, duration and time_step > 0 and time_step <= duration;
+    arm, controller kind, scaling, mode and path among their valid values; phase >= 0;
+    at most one target per arm and phase; at least one target; a moving sphere's ends
+    (or centre and start) distinct, a circle's axis not zero and normal to its radius;
+    moving spheres only with the ``rmpflow`` controller.
 
     Args:
         scenario: the scenario.
@@ -382,6 +429,8 @@ def validate_scenario(scenario: Scenario) -> None:
         _finite_vector(c.p_WC, 3, f"{p}.p_WC")
         _positive(c.radius, f"{p}.radius")
         _positive(c.length, f"{p}.length")
+    for k, m in enumerate(scenario.moving_obstacles):
+        _validate_moving_sphere(m, f"moving_obstacles[{k}]", unique)
     if not scenario.targets:
         _fail("targets", "at least one target is required")
     target_names: dict[str, str] = {}
@@ -412,6 +461,12 @@ def validate_scenario(scenario: Scenario) -> None:
         slots[slot] = p
     _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
     _choice(scenario.controller.kind, CONTROLLER_KINDS, "controller.kind")
+    if scenario.moving_obstacles and scenario.controller.kind != "rmpflow":
+        _fail(
+            "moving_obstacles",
+            f"only the rmpflow controller reads moving obstacles; controller.kind is"
+            f" {quote_value(scenario.controller.kind)}",
+        )
     _choice(scenario.controller.scaling, SCALINGS, "controller.scaling")
     period = scenario.controller.control_period
     if not (math.isfinite(period) and 0.0 <= period <= MAX_CONTROL_PERIOD):
@@ -424,6 +479,35 @@ def validate_scenario(scenario: Scenario) -> None:
     _positive(scenario.time_step, "time_step")
     if scenario.time_step > scenario.duration:
         _fail("time_step", f"must be <= duration ({scenario.duration}), got {scenario.time_step}")
+
+
+def _validate_moving_sphere(m: MovingSphere, p: str, unique) -> None:
+    unique(m.name, f"{p}.name")
+    _positive(m.radius, f"{p}.radius")
+    _choice(m.path, MOVING_PATHS, f"{p}.path")
+    _finite_vector(m.p_WA, 3, f"{p}.p_WA")
+    _finite_vector(m.p_WB, 3, f"{p}.p_WB")
+    _positive(m.period, f"{p}.period")
+    radius = [b - a for a, b in zip(m.p_WA, m.p_WB, strict=True)]
+    length = math.sqrt(sum(c * c for c in radius))
+    if length == 0.0:
+        what = "the line's other end" if m.path == "line" else "a point on the circle"
+        _fail(f"{p}.p_WB", f"equals p_WA; it must be {what}")
+    if m.path == "line":
+        if m.axis:
+            _fail(f"{p}.axis", f"must be empty for a line, got {quote_value(m.axis)}")
+        return
+    _finite_vector(m.axis, 3, f"{p}.axis")
+    norm = math.sqrt(sum(c * c for c in m.axis))
+    if norm == 0.0:
+        _fail(f"{p}.axis", "must not be zero")
+    off_plane = abs(sum(a * r for a, r in zip(m.axis, radius, strict=True))) / norm
+    if off_plane > CIRCLE_PLANE_TOLERANCE:
+        _fail(
+            f"{p}.p_WB",
+            f"is {off_plane:.3g} m off the circle's plane (normal to axis through p_WA);"
+            f" p_WB - p_WA must be normal to axis",
+        )
 
 
 def targets_by_phase(scenario: Scenario) -> dict[int, list[Target]]:
@@ -511,7 +595,11 @@ def scenario_to_yaml(scenario: Scenario) -> str:
         ScenarioError: if :func:`validate_scenario` fails.
     """
     validate_scenario(scenario)
-    return yaml_dump_typed(scenario)
+    text = yaml_dump_typed(scenario)
+    for name in _OMITTED_WHEN_EMPTY:  # top-level keys start a line
+        if not getattr(scenario, name):
+            text = text.replace(f"\n{name}: []\n", "\n", 1)
+    return text
 
 
 def save_scenario(scenario: Scenario, path: Path | str, *, header: str = "") -> None:

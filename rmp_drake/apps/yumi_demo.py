@@ -24,6 +24,11 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from rmp_drake.apps.browser import frame_camera
+from rmp_drake.apps.moving_spheres import (
+    add_moving_spheres,
+    moving_sphere_clearance,
+    moving_sphere_obstacles,
+)
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.drive import add_kinematic_drive
@@ -133,7 +138,12 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
     if kind == "rmpflow":
-        _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+        rmp, controller = build_yumi_rmpflow(
+            plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
+        )
+        # The moving spheres' poses and velocities (time-parameterized) feed the
+        # controller's obstacle inputs and pose their SceneGraph geometry.
+        add_moving_spheres(builder, scene_graph, scenario, rmp.task_maps.obstacles, controller)
     else:
         from rmp_drake.apps.baselines import build_baseline
 
@@ -320,6 +330,10 @@ def run_scenario(
             reports.append(
                 TargetReport(target.name, target.arm, phase, reached, ttr, float(e[-1, 0]), angle)
             )
+    if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
+        min_distance = np.minimum(
+            min_distance, moving_sphere_clearance(scenario, times, states[:, :14])
+        )
     result = DemoResult(
         times, states[:, :14], states[:, 14:], min_distance, reports, tcp, errors, wall
     )
@@ -338,6 +352,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     frame_camera(meshcat)
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario)
+    add_moving_spheres(builder, scene_graph, scenario)  # posed by the context's time
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
