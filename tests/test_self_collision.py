@@ -3,6 +3,9 @@ roots (one tree per arm) and their combination (docs/math.md §1.7–§1.8)."""
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 from drake_models import ARM_DOF, make_two_arm_plant, two_arm_control_points
@@ -10,13 +13,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from rmp_drake.apps.yumi_rmpflow import yumi_control_points
+from rmp_drake.apps.dual_arm import RobotSelfDistance
+from rmp_drake.apps.yumi_demo import run_scenario
+from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, yumi_control_points
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.drive import add_kinematic_drive
 from rmp_drake.drake.kinematics import PlantTaskMaps
 from rmp_drake.drake.self_collision import REASONS, _samples, select_self_collision_pairs
 from rmp_drake.drake.subtrees import combine_subtree_controllers
+from rmp_drake.scenario import load_scenario
 from rmp_drake.yumi import YUMI_Q0, build_yumi_scene, load_control_points
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios"
 
 NV = 2 * ARM_DOF
 ARMS = ("left", "right")
@@ -322,3 +330,48 @@ def test_combine_subtree_controllers_errors(two_arms):
     assert combined.GetInputPort("state").size() == 2 * NV
     assert combined.GetOutputPort("desired_acceleration").size() == NV
     assert combined.HasOutputPort("root_rmp_l") and combined.HasOutputPort("root_rmp_r")
+
+
+def test_yumi_crossing_collides_without_self_collision_and_not_with_it():
+    """``crossing.yaml`` (the forearms pass each other), its first 1.2 s: without
+    self-collision RMPs the arms interpenetrate (SceneGraph, from ~0.25 s); with them
+    (the YuMi default) they never touch and both hands reach their targets."""
+    scenario = load_scenario(SCENARIOS / "crossing.yaml")
+    scenario = dataclasses.replace(scenario, duration=1.2)
+    distance = RobotSelfDistance(scenario)
+    without = run_scenario(
+        scenario, params=YumiRmpParams(self_collision=False), quiet=True, plots=False, html=False
+    )
+    assert distance.distances(without.q).arm_to_arm.min() < -0.01
+    with_ = run_scenario(scenario, quiet=True, plots=False, html=False)
+    d = distance.distances(with_.q)
+    assert not d.contact and d.arm_to_arm.min() > 0.01
+    assert all(r.reached for r in with_.targets) and with_.collision_free
+
+
+def test_arm_distances_are_bounded_below_by_the_control_spheres():
+    """The control spheres contain each body's collision geometry, so the SceneGraph
+    arm-to-arm distance is at least the closest cross-arm sphere distance (both capped at
+    the checker's 0.5 m query range) on random configurations."""
+    scenario = load_scenario(SCENARIOS / "crossing.yaml")
+    distance = RobotSelfDistance(scenario)
+    scene = build_yumi_scene()
+    maps = PlantTaskMaps(scene.plant)
+    points = yumi_control_points()
+    maps.add_control_points(points)
+    right = [k for k, p in enumerate(load_control_points()) if p.arm == "right"]
+    left = [k for k, p in enumerate(load_control_points()) if p.arm == "left"]
+    r = np.array([p.radius for p in points])
+    rng = np.random.default_rng(5)
+    lo, hi = scene.plant.GetPositionLowerLimits(), scene.plant.GetPositionUpperLimits()
+    q = YUMI_Q0 + 0.6 * rng.uniform(lo, hi, (30, 14))
+    q = np.clip(q, lo, hi)
+    d = distance.distances(q)
+    context = scene.plant.CreateDefaultContext()
+    for i, qi in enumerate(q):
+        scene.plant.SetPositions(context, qi)
+        p = maps.compute(context)["point"].y
+        s = np.linalg.norm(p[right][:, None] - p[left][None], axis=2) - r[right][:, None]
+        s -= r[left][None]
+        assert d.arm_to_arm[i] >= min(s.min(), 0.5) - 1e-9
+    assert np.any(d.arm_to_arm < 0.5)
