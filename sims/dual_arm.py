@@ -110,15 +110,13 @@ def benchmark(args) -> None:
     totals.update(limits=0, speeding=0, contact=0)
     extremes = dict(clearance=math.inf, sphere=math.inf, arm=math.inf, torso=math.inf)
     extremes.update(limit_margin=math.inf, speed_ratio=0.0)
-    cpu = wall = 0.0
-    sim_time = 0.0
+    wall = sim_time = 0.0
     for name in args.only or ENVS:
         scenario = load_scenario(SCENARIOS / f"{name}.yaml")
         scenario = dataclasses.replace(
             scenario,
             controller=dataclasses.replace(scenario.controller, control_period=args.period),
         )
-        start = time.thread_time()
         try:
             result = run_scenario(scenario, params=params, quiet=True, plots=False, html=False)
         except RuntimeError as error:  # a non-finite state or leaf output: a divergence
@@ -126,7 +124,6 @@ def benchmark(args) -> None:
             totals["divergences"] += len(scenario.targets)
             totals["trials"] += len(scenario.targets)
             continue
-        cpu += time.thread_time() - start
         wall += result.wall_time
         sim_time += float(result.times[-1])
         scene = build_yumi_scene(scenario)
@@ -180,8 +177,8 @@ def benchmark(args) -> None:
     )
     if sim_time:
         print(
-            f"simulation: {cpu / sim_time:.2f} s CPU and {wall / sim_time:.2f} s wall per "
-            f"simulated second; {_load()}"
+            f"simulation (without the checks): {wall / sim_time:.2f} s wall per simulated "
+            f"second; {_load()}"
         )
 
 

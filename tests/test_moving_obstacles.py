@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake.apps.moving_spheres import (
@@ -195,3 +196,17 @@ def test_the_hands_dodge_the_sweeping_sphere(first_phase):
     assert clearance.min() < 0.05  # the ball did come close
     assert np.nanmax(result.errors["right_hold"][:, 0]) > 0.03  # the hand moved away
     assert np.all(np.isfinite(result.q))
+
+
+def test_a_motion_that_is_not_finite_is_an_error():
+    def bad(t):
+        p = np.array([0.4, 0.0, 0.3]) if t < 1.0 else np.array([np.nan, 0.0, 0.3])
+        return RigidTransform(p), SpatialVelocity(np.zeros(3), np.zeros(3))
+
+    source = ObstacleMotion([Obstacle("ball", Sphere(0.05))], {"ball": bad})
+    context = source.CreateDefaultContext()
+    context.SetTime(0.5)
+    assert source.GetOutputPort("obstacle_poses").Eval(context)[0].translation()[0] == 0.4
+    context.SetTime(2.0)
+    with pytest.raises(RuntimeError, match="motion of 'ball' is not finite at t = 2.0"):
+        source.GetOutputPort("obstacle_velocities").Eval(context)

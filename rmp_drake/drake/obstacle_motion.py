@@ -58,7 +58,8 @@ class ObstacleMotion(LeafSystem):
 
     Raises:
         ValueError: naming a motion whose obstacle is not in ``obstacles`` (listing them),
-            or a motion that gives a non-finite pose or velocity at ``t = 0``.
+            or a motion that gives a non-finite pose or velocity at ``t = 0``; an output
+            evaluated at a time where a motion is not finite raises ``RuntimeError``.
     """
 
     def __init__(
@@ -133,7 +134,14 @@ class ObstacleMotion(LeafSystem):
         poses = list(self._static_poses)
         velocities = [SpatialVelocity.Zero() for _ in poses]
         for k, motion in self._moving:
-            poses[k], velocities[k] = motion(t)
+            X, V = motion(t)
+            # One sum per obstacle proves it finite (a NaN or inf makes it non-finite).
+            if not np.isfinite(X.GetAsMatrix34().sum() + V.get_coeffs().sum()):
+                raise RuntimeError(
+                    f"ObstacleMotion: the motion of {self.obstacles[k].name!r} is not finite "
+                    f"at t = {t}"
+                )
+            poses[k], velocities[k] = X, V
         return poses, velocities
 
     def _calc_poses(self, context, output) -> None:
