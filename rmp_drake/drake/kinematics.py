@@ -292,12 +292,6 @@ class PlantTaskMaps:
             indices += range(start, start + joint.num_velocities())
         return np.array(sorted(indices), dtype=int)
 
-    def root_state(self, x: np.ndarray) -> np.ndarray:
-        """The root's ``[q_r; v_r]`` from a plant state ``[q; v]``."""
-        if self.root is None:
-            return np.asarray(x)
-        return np.concatenate([x[: self.nv][self.root], x[self.nv :][self.root]])
-
     def external_velocities(self) -> np.ndarray:
         """The velocity indices outside the root, increasing (empty for a full root)."""
         if self.root is None:
