@@ -30,6 +30,11 @@ from rmp_drake.apps.clearance_report import (
     summarize_clearance,
     yumi_clearance_checker,
 )
+from rmp_drake.apps.moving_spheres import (
+    add_moving_spheres,
+    moving_sphere_clearance,
+    moving_sphere_obstacles,
+)
 from rmp_drake.apps.yumi_rmpflow import (
     YumiRmpParams,
     arm_obstructions,
@@ -144,11 +149,12 @@ class DemoResult:
 
     @property
     def collision_free(self) -> bool:
-        """Whether every exact signed distance (robot–obstacle and robot–robot) stayed > 0
-        at every logged step."""
+        """Whether every exact signed distance (robot–obstacle and robot–robot) and every
+        distance to a moving sphere stayed > 0 at every logged step."""
+        free = bool(np.all(self.min_distance > 0.0))
         if self.clearance is not None:
-            return self.clearance.collision_free
-        return bool(np.all(self.min_distance > 0.0))
+            free &= self.clearance.collision_free
+        return free
 
 
 def target_pose(target: Target) -> RigidTransform:
@@ -164,7 +170,12 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
     if kind == "rmpflow":
-        _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+        rmp, controller = build_yumi_rmpflow(
+            plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
+        )
+        # The moving spheres' poses and velocities (time-parameterized) feed the
+        # controller's obstacle inputs and pose their SceneGraph geometry.
+        add_moving_spheres(builder, scene_graph, scenario, rmp.task_maps.obstacles, controller)
     else:
         from rmp_drake.apps.baselines import build_baseline
 
@@ -378,11 +389,15 @@ def run_scenario(
                     blocked[target.arm],
                 )
             )
+    min_distance = clearance.series("robot–obstacle")
+    if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
+        # (SceneGraph's sphere distances are exact; the exact checker sees static geometry).
+        min_distance = np.minimum(min_distance, moving_sphere_clearance(scenario, times, q))
     result = DemoResult(
         times,
         q,
         states[:, 14:],
-        clearance.series("robot–obstacle"),
+        min_distance,
         reports,
         tcp,
         errors,
@@ -404,6 +419,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     frame_camera(meshcat)
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario)
+    add_moving_spheres(builder, scene_graph, scenario)  # posed by the context's time
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
