@@ -34,6 +34,7 @@ def test_readme_snippet_reaches_past_an_obstacle_with_defaults():
     rmp.add_pose_target("hand", frame="arm_tool")
     rmp.add_control_points(arm_control_points())
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_self_collision(scene_graph)
     rmp.add_joint_limits()
     rmp.add_velocity_limits()
     rmp.add_posture(Q0)

@@ -121,7 +121,7 @@ class Result:
 def run(duration: float = 5.0, meshcat: bool = False) -> Result:
     """Builds the diagram (the README snippet, completed) and simulates ``duration`` s."""
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.004)  # 4 ms control
     points = add_arm(plant)
     add_obstacle(plant)
     plant.Finalize()
@@ -130,7 +130,9 @@ def run(duration: float = 5.0, meshcat: bool = False) -> Result:
     goal_port = rmp.add_pose_target("hand", frame="tool")  # goal input X_WT_hand
     rmp.add_control_points(points)  # spheres on links
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+    rmp.add_self_collision(scene_graph)  # robot against itself, pairs from the model
     rmp.add_joint_limits()
+    rmp.add_velocity_limits()
     rmp.add_posture(Q_START)
     rmp.add_damping()
     controller = rmp.build(builder)  # state in, desired_acceleration out
