@@ -14,7 +14,7 @@ uses", "weight functions matching RMPflow"), all read from :class:`YumiRmpParams
 
 - ``w_o^max`` is RMPflow's collision weight at contact, ``κ`` (``collision_kappa``);
   ``w_o(s) = κ (1 − s/r_w)₊² / (1 + s/ℓ)`` is RMPflow's collision weight (the bounded
-  D.3 weight of :class:`~rmp_drake.core.leaves.collision_bounded.BoundedCollisionRmp`,
+  D.3 weight of :class:`~rmp_drake.core.leaves.collision_bounded.CollisionRmp`,
   continued along its tangent below contact), with RMPflow's ``r_w`` and ``ℓ``.
 - ``w_a^max`` is the attractor's weight at the target ``w_u``; ``w_a(x)`` its blend
   from ``w_l`` far away to ``w_u`` at the target.
@@ -45,6 +45,7 @@ from rmp_drake.apps.yumi_rmpflow import (
 )
 from rmp_drake.core.leaves.attractor import OriginalAttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
@@ -71,37 +72,58 @@ class PotentialFieldObstacleRmp(LeafRmp):
     ``w(s) = w_max (1 − s/r_w)₊²/(1 + s/ℓ)`` (``nonlinear=True``; below contact its
     tangent ``w_max (1 − (2/r_w + 1/ℓ) s)``, so it stays finite).
 
-    Args:
+    Args (symbols of the module docstring and docs/math.md §6, unit):
         obstacles: ``(shape, X_WO)`` pairs (``pydrake.geometry`` shapes).
         radii: Control-point radii, shape ``(K,)`` (m).
-        r_w: Activation distance (m), > 0.
-        alpha: Rest repulsion at contact (m/s²), ≥ 0.
-        damping: Approach braking rate ``k_d`` (1/s), ≥ 0.
-        sigma: Approach-speed scale of the braking gate (m/s), > 0.
-        ell: Contact length ``ℓ`` of the nonlinear weight (m), > 0.
-        w_max: Metric weight at contact (see above), > 0.
+        influence_radius: ``r_w > 0``, the activation distance (m).
+        repulsion: ``α ≥ 0``, the rest repulsion at contact (m/s²).
+        damping: ``k_d ≥ 0``, the approach braking rate (1/s).
+        speed_scale: ``σ > 0``, the approach-speed scale of the braking gate (m/s).
+        contact_length: ``ℓ > 0``, the contact length of the nonlinear weight (m).
+        weight: ``w_max > 0``, the metric weight at contact (see above); dimensionless.
         nonlinear: Distance-dependent weight (PF-nonlinear) instead of constant.
     """
 
     dim = 3
 
+    @renamed_parameters(
+        r_w="influence_radius",
+        alpha="repulsion",
+        eta="damping",
+        sigma="speed_scale",
+        ell="contact_length",
+        w_max="weight",
+    )
     def __init__(
         self,
         obstacles: list[tuple[object, RigidTransform]],
         radii: np.ndarray,
-        r_w: float = 0.05,
-        alpha: float = 30.0,
+        *,
+        influence_radius: float = 0.05,
+        repulsion: float = 30.0,
         damping: float = 50.0,
-        sigma: float = 0.1,
-        ell: float = 0.005,
-        w_max: float = 100.0,
+        speed_scale: float = 0.1,
+        contact_length: float = 0.005,
+        weight: float = 100.0,
         nonlinear: bool = False,
     ) -> None:
-        positive = (("r_w", r_w), ("sigma", sigma), ("ell", ell), ("w_max", w_max))
+        r_w, alpha, sigma, ell, w_max = (
+            influence_radius,
+            repulsion,
+            speed_scale,
+            contact_length,
+            weight,
+        )
+        positive = (
+            ("influence_radius", r_w),
+            ("speed_scale", sigma),
+            ("contact_length", ell),
+            ("weight", w_max),
+        )
         for name, value in positive:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be > 0, got {value}")
-        for name, value in (("alpha", alpha), ("damping", damping)):
+        for name, value in (("repulsion", alpha), ("damping", damping)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"PotentialFieldObstacleRmp: {name} must be ≥ 0, got {value}")
         self.radii = np.asarray(radii, dtype=float).reshape(-1)
@@ -196,21 +218,21 @@ def build_baseline(
         3,
         gain=p.attractor_gain,
         damping=p.attractor_damping,
-        eta=p.attractor_eta,
+        sharpness=p.attractor_eta,
         metric=metric,
-        w_u=p.attractor_w_u,
-        w_l=p.attractor_w_l,
-        sigma=p.attractor_sigma,
+        weight_goal=p.attractor_w_u,
+        weight_far=p.attractor_w_l,
+        blend_length=p.attractor_sigma,
     )
     axis = OriginalAttractorRmp(
         3,
         gain=p.axis_gain,
         damping=p.axis_damping,
-        eta=2.0,
+        sharpness=2.0,
         metric=metric,
-        w_u=10.0,
-        w_l=1.0,
-        sigma=0.5,
+        weight_goal=10.0,
+        weight_far=1.0,
+        blend_length=0.5,
     )
     add_tcp_targets(rmp, targets, attractor, axis)
     points = yumi_control_points()
@@ -218,12 +240,12 @@ def build_baseline(
     obstacle_leaf = PotentialFieldObstacleRmp(
         _scene_obstacles(plant, scene_graph),
         np.array([c.radius for c in points]),
-        r_w=p.collision_r_w,
-        alpha=p.collision_alpha,
+        influence_radius=p.collision_r_w,
+        repulsion=p.collision_alpha,
         damping=p.collision_damping,
-        sigma=p.collision_sigma,
-        ell=p.collision_ell,
-        w_max=obstacle_scale * p.collision_kappa,
+        speed_scale=p.collision_sigma,
+        contact_length=p.collision_ell,
+        weight=obstacle_scale * p.collision_kappa,
         nonlinear=kind == "pf_nonlinear",
     )
     rmp.add_leaf("pf_obstacles", "point", np.arange(len(points)), obstacle_leaf)

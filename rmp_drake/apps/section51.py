@@ -1,13 +1,13 @@
 """Section 5.1 demonstrations: why the ``J̇ẋ`` term and the curvature terms matter.
 
-Two numerical experiments on the pure-numpy core (spec ``rmpflow-math.md`` §1, §2,
-§5.1–5.3; ``experiment.md`` "Section 5.1"), each a library function returning numbers,
+Two numerical experiments on the pure-numpy core (docs/math.md §1, §2, §5.1–5.3; the
+paper's Section 5.1), each a library function returning numbers,
 a plotting function writing a PNG, and :func:`run_section51` running both at figure
 settings (the ``rmp-drake demo2d`` subcommand and ``python sims/section51.py``).
 
 **1-D barrier (Fig. 2).** Root ``q > −1``, task ``z = ψ(q) = ln(1 + q)`` (monotone,
 concave; ``ψ″/ψ′² = −1``, so ``J̇q̇ = ψ″q̇² = −ż²`` exactly). The designed leaf on ``z``
-is the Section 3.6 barrier :class:`~rmp_drake.core.leaves.collision.CollisionBarrierRmp`
+is the Section 3.6 barrier :class:`~rmp_drake.core.leaves.collision.BarrierCollisionRmp`
 (barrier at ``z = 0``, ``η = 0``) plus a constant pull toward it
 (:class:`ConstantPullRmp`, a GDS with ``G = m_p``, ``Φ = m_p c z``): an undamped
 "bouncing ball" whose energy ``V = ½ g ż² + Φ_b + ½ m_p ż² + m_p c z`` is conserved.
@@ -28,7 +28,7 @@ in ``z``.
 **2-D particle (Fig. 3).** A point ``x ∈ R²`` (the root), one circular obstacle seen
 through :class:`~rmp_drake.core.task_map.SphereDistanceMap` with the Appendix D.3
 velocity-dependent collision RMP
-(:class:`~rmp_drake.core.leaves.collision.CollisionAvoidanceRmp`, ``g = w(s)u(ṡ)``),
+(:class:`~rmp_drake.core.leaves.collision.D3CollisionRmp`, ``g = w(s)u(ṡ)``),
 optionally an :class:`~rmp_drake.core.leaves.attractor.AttractorRmp`, and always a
 constant isotropic metric leaf ``[0, εI]`` (:class:`ConstantMetricRmp`): with only the
 1-D obstacle leaf the root metric ``g nnᵀ`` is rank-1 (and zero when moving away), so
@@ -39,8 +39,8 @@ Theorem 1 conclusions still hold. The variants are the :data:`FAN_VARIANTS`.
 tree is the structured GDS ``(G + Ξ_G) ẍ + η_{G;S} = −∇Φ − Bẋ`` with
 ``η_{G;S} = Jᵀ(ξ_g + (g + Ξ_g) J̇ẋ)``. Ignoring curvature drops every curvature term,
 ``Ξ``, ``ξ`` *and* the map's ``J̇ẋ``, leaving ``G ẍ = −∇Φ − Bẋ`` (operational-space
-practice, spec §6 PF-nonlinear): the obstacle leaf becomes :class:`CurvatureFreeCollisionRmp`
-behind a :class:`DroppedJdotMap`, the attractor drops ``ξ_M``
+practice, docs/math.md §6 PF-nonlinear): the obstacle leaf becomes
+:class:`CurvatureFreeCollisionRmp` behind a :class:`DroppedJdotMap`, the attractor drops ``ξ_M``
 (:class:`CurvatureFreeAttractorRmp`; its map ``x − x_goal`` is affine, ``J̇ẋ = 0``). With
 neither curvature nor barrier the root force is 0, so the particle moves in straight lines.
 
@@ -71,8 +71,8 @@ import numpy as np
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
 from rmp_drake.core.leaves.collision import (
-    CollisionAvoidanceRmp,
-    CollisionBarrierRmp,
+    BarrierCollisionRmp,
+    D3CollisionRmp,
     _SeparableDistanceRmp,
 )
 from rmp_drake.core.leaves.generic import check_state
@@ -226,7 +226,7 @@ def integrate(
 class DroppedJdotMap(TaskMap):
     """Wraps a task map and reports ``J̇ẋ = 0``: the pullback then drops ``−M J̇ẋ``.
 
-    This is the "inconsistent" pullback ``f = Jᵀf_c``, ``M = JᵀM_cJ`` of spec §1 built
+    This is the "inconsistent" pullback ``f = Jᵀf_c``, ``M = JᵀM_cJ`` of docs/math.md §1 built
     from the core's own :func:`~rmp_drake.core.tree.pullback`.
 
     Args:
@@ -395,7 +395,7 @@ class Barrier1DConfig:
     """Parameters of the 1-D barrier demonstration (Fig. 2).
 
     Attributes:
-        epsilon: Barrier metric at rest ``ε`` (:class:`CollisionBarrierRmp`).
+        epsilon: Barrier metric at rest ``ε`` (:class:`BarrierCollisionRmp`).
         alpha: Barrier potential gain ``α`` (``Φ_b = ½ α z⁻⁸``).
         s_min: Barrier evaluation floor.
         pull: Constant pull ``c`` [1/s²] toward the barrier.
@@ -508,8 +508,11 @@ class Barrier1D:
 
     def __init__(self, config: Barrier1DConfig) -> None:
         self.config = config
-        self.barrier = CollisionBarrierRmp(
-            epsilon=config.epsilon, alpha=config.alpha, eta=0.0, s_min=config.s_min
+        self.barrier = BarrierCollisionRmp(
+            rest_fraction=config.epsilon,
+            gain=config.alpha,
+            damping=0.0,
+            distance_floor=config.s_min,
         )
         self.pull = ConstantPullRmp(config.pull, config.pull_metric)
         self.task_map = log_task_map()
@@ -624,12 +627,12 @@ def simulate_barrier_1d(
 # ----------------------------------------------------------------------------------------
 
 
-class CurvatureFreeCollisionRmp(CollisionAvoidanceRmp):
-    """:class:`CollisionAvoidanceRmp` with its curvature terms ignored: ``[−∂ₛΦ − ηgṡ, g]``.
+class CurvatureFreeCollisionRmp(D3CollisionRmp):
+    """:class:`D3CollisionRmp` with its curvature terms ignored: ``[−∂ₛΦ − ηgṡ, g]``.
 
     ``ξ`` and ``Ξ`` are dropped (metric ``g = w u`` instead of ``g + Ξ``). Use it behind
     a :class:`DroppedJdotMap` to drop the root curvature ``η_{G;S}`` entirely (module
-    docstring). Not a GDS. Same arguments as :class:`CollisionAvoidanceRmp`.
+    docstring). Not a GDS. Same arguments as :class:`D3CollisionRmp`.
     """
 
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
@@ -648,12 +651,12 @@ class CurvatureFreeCollisionRmp(CollisionAvoidanceRmp):
         return Rmp(f[:, None], g[:, None, None])
 
 
-class VelocityFreeCollisionRmp(CollisionAvoidanceRmp):
-    """:class:`CollisionAvoidanceRmp` with the velocity gate removed: ``g = w(s)``.
+class VelocityFreeCollisionRmp(D3CollisionRmp):
+    """:class:`D3CollisionRmp` with the velocity gate removed: ``g = w(s)``.
 
     A GDS with a velocity-free metric (``u ≡ 1``, so ``Ξ = 0`` and ``ξ = ½ w′ ṡ²``); the
     metric no longer vanishes when moving away from the obstacle. Same arguments as
-    :class:`CollisionAvoidanceRmp`.
+    :class:`D3CollisionRmp`.
     """
 
     def _gate(self, sd, p):
@@ -848,12 +851,16 @@ class ParticleFan:
         self.config, self.variant, self.n = config, variant, n
         alpha = config.alpha if variant.barrier else 0.0
         kwargs = dict(
-            r_w=config.r_w, sigma=config.sigma, alpha=alpha, eta=config.eta, s_min=config.s_min
+            influence_radius=config.r_w,
+            speed_scale=config.sigma,
+            repulsion=alpha,
+            damping=config.eta,
+            distance_floor=config.s_min,
         )
         if variant.obstacle == "velocity_free":
             self.obstacle = VelocityFreeCollisionRmp(**kwargs)
         elif variant.curvature:
-            self.obstacle = CollisionAvoidanceRmp(**kwargs)
+            self.obstacle = D3CollisionRmp(**kwargs)
         else:
             self.obstacle = CurvatureFreeCollisionRmp(**kwargs)
         self.regularizer = ConstantMetricRmp(2, config.epsilon)
@@ -864,10 +871,10 @@ class ParticleFan:
                 2,
                 gain=config.gain,
                 damping=config.damping,
-                eta=config.attractor_eta,
-                w_u=config.w_u,
-                w_l=config.w_l,
-                sigma=config.attractor_sigma,
+                sharpness=config.attractor_eta,
+                weight_goal=config.w_u,
+                weight_far=config.w_l,
+                blend_length=config.attractor_sigma,
                 metric=config.metric,
             )
         select = np.zeros((n, 2, 2 * n))

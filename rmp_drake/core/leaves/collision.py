@@ -1,4 +1,4 @@
-"""Collision avoidance RMPs on 1-D distance spaces ``s = d(x)`` (spec §5.1–5.2).
+"""Collision avoidance RMPs on 1-D distance spaces ``s = d(x)`` (docs/math.md §5.1–5.2).
 
 Both leaves are GDSs with a separable velocity-dependent metric ``g(s, ṡ) = w(s) u(ṡ)``
 (Appendix D.2), for which the curvature terms have the closed forms (eqs. 12–16)
@@ -9,8 +9,8 @@ a position-only potential ``Φ(s)`` and the damping ``B = η g ⪰ 0``. The natu
 ``[−∂ₛΦ − η g ṡ − ξ, g + Ξ]``. Stability (Theorem 2, eq. 12) needs ``ṡ u′(ṡ) ≥ 0``,
 which both gates ``u`` satisfy, so ``Ξ ≥ 0`` and ``m ≥ 0``.
 
-- :class:`CollisionAvoidanceRmp`: Appendix D.3, eqs. 17–19 (``w = (r_w − s)₊²/s``).
-- :class:`CollisionBarrierRmp`: the Section 3.6 barrier of the authors' code
+- :class:`D3CollisionRmp`: Appendix D.3, eqs. 17–19 (``w = (r_w − s)₊²/s``).
+- :class:`BarrierCollisionRmp`: the Section 3.6 barrier of the authors' code
   (``w = s⁻⁴``, ``u = ε + min(0, ṡ) ṡ``, ``Φ = ½ α w²``, ``B = η g``).
 
 Contact (``s ≤ 0``) and ``s → 0``: the weight is singular at ``s = 0``, so both leaves
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -35,7 +35,18 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
 from rmp_drake.core.rmp import Rmp
+
+#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
+__getattr__ = renamed_module_attributes(
+    __name__,
+    {
+        "CollisionAvoidanceRmp": "D3CollisionRmp (the Appendix D.3 leaf)",
+        "CollisionBarrierRmp": "BarrierCollisionRmp (the Section 3.6 barrier)",
+        "BoundedCollisionRmp": "CollisionRmp from rmp_drake.core.leaves.collision_bounded",
+    },
+)
 
 # Complex-safe elementwise helpers (the GDS functions are differentiated by complex step,
 # so branches test the real part and keep the complex value where it is not clamped).
@@ -112,7 +123,8 @@ class _SeparableDistanceRmp(LeafRmp):
         self.batch_size = common_batch_size(name, {}, **params)
         if "r_w" in params and np.any(params["s_min"] >= params["r_w"]):
             raise ValueError(
-                f"{name}: s_min must be < r_w; got s_min={params['s_min']}, r_w={params['r_w']}"
+                f"{name}: distance_floor must be < influence_radius; got distance_floor="
+                f"{params['s_min']}, influence_radius={params['r_w']}"
             )
         self._params = params
 
@@ -125,6 +137,7 @@ class _SeparableDistanceRmp(LeafRmp):
         s_c = _clamp_below(s, p["s_min"])
         return self._potential(s_c, p) + self._potential_slope(p["s_min"], p) * (s - s_c)
 
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−∂ₛΦ − η g ṡ − ξ, g + Ξ]`` of the instances.
 
@@ -139,6 +152,10 @@ class _SeparableDistanceRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks)."""
         p = self._params
         s, sd = x[:, 0], xd[:, 0]
         inside = s < p["s_min"]
@@ -195,7 +212,7 @@ class _SeparableDistanceRmp(LeafRmp):
         return GdsSpec(G=G, B=B, Phi=Phi)
 
 
-class CollisionAvoidanceRmp(_SeparableDistanceRmp):
+class D3CollisionRmp(_SeparableDistanceRmp):
     """Collision avoidance on a distance space, Appendix D.3 (eqs. 17–19).
 
     Metric ``g = w(s) u(ṡ)`` with
@@ -226,12 +243,16 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
     ``½ (u/δ) |w′/w| ṡ² ≈ ṡ²/(2s)`` near contact; moving away (``ṡ ≥ 0``) its metric is
     0 but its force ``−w ∂ₛΦ̃ > 0`` still pushes in a tree.
 
-    Args:
-        r_w: Radius of action ``r_w > 0`` [distance units, e.g. m]; nothing happens beyond.
-        sigma: Velocity-gate width ``σ > 0`` [distance/s].
-        alpha: Repulsive gain ``α ≥ 0`` [distance/s²]: ``−∂ₛΦ̃`` at contact.
-        eta: Damping gain ``η ≥ 0`` [1/s] (``B = η g``; 0 is eq. 19 exactly).
-        s_min: Evaluation floor ``0 < s_min < r_w`` [distance] for ``s → 0`` and contact.
+    Args (paper symbol, equation as docs/math.md §5.2 numbers it, unit):
+        influence_radius: ``r_w > 0``, eq. (17); length (e.g. m): nothing happens at
+            ``s ≥ r_w``.
+        speed_scale: ``σ > 0`` of the velocity gate ``u``, eq. (18); length/s: full
+            weight for approach speeds ≳ 2σ.
+        repulsion: ``α ≥ 0`` of the designed field ``∂ₛΦ̃ = −α (1 − s/r_w)₊``, eq. (19);
+            length/s²: the repulsive acceleration at contact.
+        damping: ``η ≥ 0`` of the damping ``B = η g``; 1/s (0 is eq. 19 exactly).
+        distance_floor: ``s_min``, ``0 < s_min < r_w``; length: the leaf evaluates at
+            ``max(s, s_min)`` (module docstring), so ``w ≤ r_w²/s_min``.
 
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
@@ -239,21 +260,31 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
+    @renamed_parameters(
+        r_w="influence_radius",
+        sigma="speed_scale",
+        alpha="repulsion",
+        eta="damping",
+        s_min="distance_floor",
+    )
     def __init__(
         self,
-        r_w: float | np.ndarray = 0.5,
-        sigma: float | np.ndarray = 0.5,
-        alpha: float | np.ndarray = 10.0,
-        eta: float | np.ndarray = 0.0,
-        s_min: float | np.ndarray = 1e-6,
+        *,
+        influence_radius: float | np.ndarray = 0.5,
+        speed_scale: float | np.ndarray = 0.5,
+        repulsion: float | np.ndarray = 10.0,
+        damping: float | np.ndarray = 0.0,
+        distance_floor: float | np.ndarray = 1e-6,
     ) -> None:
         name = type(self).__name__
         self._set_params(
-            r_w=leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True),
-            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
-            eta=leaf_parameter(name, "eta", eta, minimum=0.0),
-            s_min=leaf_parameter(name, "s_min", s_min, minimum=0.0, strict=True),
+            r_w=leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            ),
+            sigma=leaf_parameter(name, "speed_scale", speed_scale, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "repulsion", repulsion, minimum=0.0),
+            eta=leaf_parameter(name, "damping", damping, minimum=0.0),
+            s_min=leaf_parameter(name, "distance_floor", distance_floor, minimum=0.0, strict=True),
         )
 
     def _weight(self, s, p):
@@ -309,7 +340,7 @@ class CollisionAvoidanceRmp(_SeparableDistanceRmp):
         return p["alpha"] * r_w**2 * log_series_tail(y, np.log(r_w / s_r))
 
 
-class CollisionBarrierRmp(_SeparableDistanceRmp):
+class BarrierCollisionRmp(_SeparableDistanceRmp):
     """The Section 3.6 barrier collision RMP (as in the authors' public code).
 
         w(s) = s⁻⁴,   u(ṡ) = ε + min(0, ṡ) ṡ,   g = w u,   Φ = ½ α w²,   B = η g
@@ -320,39 +351,55 @@ class CollisionBarrierRmp(_SeparableDistanceRmp):
     ``w(s) = s⁻⁴ (1 − s/r_w)₊²`` (C¹, non-increasing), so the leaf is exactly zero
     beyond ``r_w``. Below ``s_min`` see the module docstring.
 
-    Args:
-        epsilon: Metric at rest ``ε > 0`` [dimensionless]; keeps ``g > 0`` for ``ṡ ≥ 0``.
-        alpha: Potential gain ``α ≥ 0`` (``Φ = ½ α w²``, in the units of ``V``·``w⁻²``).
-        eta: Damping gain ``η ≥ 0`` [1/s].
-        r_w: Optional cut-off radius ``r_w > s_min`` [distance]; ``None``: no cut-off.
-        s_min: Evaluation floor ``s_min > 0`` [distance]: ``w ≤ s_min⁻⁴`` (1e12 by default).
+    Args (paper symbol, unit; the authors' reference ``CollisionAvoidance`` name in
+    brackets):
+        rest_fraction: ``ε > 0``, the gate's value at rest, ``u(ṡ) = ε + min(0, ṡ) ṡ``
+            [``epsilon``]; dimensionless: the metric at rest is ``ε w(s)``.
+        gain: ``α ≥ 0`` of the potential ``Φ = ½ α w²`` [``alpha``]; in the units of
+            ``V`` times length⁸ (``w = s⁻⁴``).
+        damping: ``η ≥ 0`` of the damping ``B = η g`` [``eta``]; 1/s.
+        influence_radius: optional cut-off ``r_w > s_min``; length; ``None``: no cut-off.
+        distance_floor: ``s_min > 0``; length: ``w ≤ s_min⁻⁴`` (1e12 by default).
 
     Defaults ``ε = 0.2, α = 1e-5, η = 0`` are the authors' code's, whose distance is
-    normalized (``s = ‖x − c‖/R − 1``); rescale ``α`` when ``s`` is in metres.
+    normalized, ``s = ‖x − c‖/R − 1``: use ``SphereDistanceMap(..., normalized=True)``
+    for that, or, on the metric distance ``s_m = R s``, the converted parameters
+    ``rest_fraction = ε R²``, ``gain = α R⁸``, ``distance_floor = s_min R`` (and ``R r_w``
+    for a cut-off) with the same damping: the same leaf, in metres (docs/policies.md).
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
     Raises:
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
+    @renamed_parameters(
+        epsilon="rest_fraction",
+        alpha="gain",
+        eta="damping",
+        r_w="influence_radius",
+        s_min="distance_floor",
+    )
     def __init__(
         self,
-        epsilon: float | np.ndarray = 0.2,
-        alpha: float | np.ndarray = 1e-5,
-        eta: float | np.ndarray = 0.0,
-        r_w: float | np.ndarray | None = None,
-        s_min: float | np.ndarray = 1e-3,
+        *,
+        rest_fraction: float | np.ndarray = 0.2,
+        gain: float | np.ndarray = 1e-5,
+        damping: float | np.ndarray = 0.0,
+        influence_radius: float | np.ndarray | None = None,
+        distance_floor: float | np.ndarray = 1e-3,
     ) -> None:
         name = type(self).__name__
         params = dict(
-            epsilon=leaf_parameter(name, "epsilon", epsilon, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
-            eta=leaf_parameter(name, "eta", eta, minimum=0.0),
-            s_min=leaf_parameter(name, "s_min", s_min, minimum=0.0, strict=True),
+            epsilon=leaf_parameter(name, "rest_fraction", rest_fraction, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "gain", gain, minimum=0.0),
+            eta=leaf_parameter(name, "damping", damping, minimum=0.0),
+            s_min=leaf_parameter(name, "distance_floor", distance_floor, minimum=0.0, strict=True),
         )
-        self.has_cutoff = r_w is not None
+        self.has_cutoff = influence_radius is not None
         if self.has_cutoff:
-            params["r_w"] = leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True)
+            params["r_w"] = leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            )
         self._set_params(**params)
 
     def _cutoff(self, s, p):
