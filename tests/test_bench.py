@@ -4,6 +4,7 @@ Ray, the trial drive, the collision checker, the results store and bad input."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -19,7 +20,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake.apps.bench import QUICK, parse_targets
-from rmp_drake.apps.bench_collision import PREFILTER_MARGIN, SceneGraphCollisionChecker
+from rmp_drake.apps.bench_collision import ExactCollisionChecker
 from rmp_drake.apps.bench_store import ResultsStore, StoreError, read_trials_csv
 from rmp_drake.apps.bench_trial import (
     CONTROLLERS,
@@ -31,9 +32,10 @@ from rmp_drake.apps.bench_trial import (
 )
 from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
 from rmp_drake.cli import main
+from rmp_drake.drake.clearance import OBSTACLE_CATEGORY
 from rmp_drake.drake.drive import add_kinematic_drive
 from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene, build_yumi_scene
+from rmp_drake.yumi import add_yumi_with_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = ROOT / "sims" / "scenarios" / "env_small_0.yaml"
@@ -106,8 +108,8 @@ def test_quick_summary_is_recomputed_from_the_csv(quick_run):
         assert stats["collisions"] == len(colliding)
         smallest = min(float(r["min_distance"]) for r in mine)
         assert stats["min_distance"] == smallest
-        # At or above the checker's exact range the distance is its lower bound, marked.
-        assert stats["min_distance_is_bound"] == (smallest >= PREFILTER_MARGIN)
+        assert stats["self_collisions"] == sum(r["self_collision"] == "true" for r in mine)
+        assert stats["min_self_distance"] == min(float(r["min_self_distance"]) for r in mine)
         row = f"| {stats['label']} | {len(mine)} | {stats['time_to_goal']['mean']:.2f} ± "
         assert row in markdown
 
@@ -245,39 +247,29 @@ def test_every_controller_builds_with_its_goal_port():
 # The collision checker: its prefilter never hides a distance below its margin.
 
 
-def test_checker_is_exact_below_its_margin_and_a_lower_bound_above():
+def test_checker_gives_the_exact_minimum_over_every_pair():
+    """The bench's minima are those of evaluating every unfiltered pair exactly (no pair
+    the clearance checker prunes could have been closer), at contact and in collision."""
     scenario = load_scenario(ENV)
-    scene = build_yumi_scene(scenario)
-    checker = SceneGraphCollisionChecker(scenario, scene)
-    plant = scene.plant
+    checker = ExactCollisionChecker(scenario)
+    plant = checker.scene.plant
     lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     rng = np.random.default_rng(3)
     q0 = np.asarray(scenario.q0)
     # From far away to deep penetration: random joint offsets of growing size around q0.
     qs = np.array([np.clip(q0 + rng.normal(0, s, 14), lo, hi) for s in np.linspace(0, 1.5, 200)])
-    d = checker.min_signed_distance(qs)
-    context = scene.diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    sg_context = scene.scene_graph.GetMyContextFromRoot(context)
-    inspector = scene.scene_graph.model_inspector()
-    near = 0
-    for qi, di in zip(qs, d, strict=True):
-        plant.SetPositions(plant_context, qi)
-        query = scene.scene_graph.get_query_output_port().Eval(sg_context)
-        pairs = [
-            p.distance
-            for p in query.ComputeSignedDistancePairwiseClosestPoints(1.0)
-            if inspector.GetName(p.id_A).startswith(OBSTACLE_PREFIX)
-            != inspector.GetName(p.id_B).startswith(OBSTACLE_PREFIX)
-        ]
-        truth = min(pairs)
-        if truth < PREFILTER_MARGIN:
-            near += 1
-            assert di == pytest.approx(truth, abs=1e-12)
-        else:
-            assert PREFILTER_MARGIN <= di <= truth + 1e-12
-    # The sample covers contact and collision (counts of this seed: see the message).
-    assert near >= 20 and np.sum(d < 0) >= 10, (near, int(np.sum(d < 0)))
+    got = checker.clearances(qs)
+    every = checker.clearance.pair_distances(qs)  # (N, P), no pruning
+    category = np.array([p.category for p in checker.clearance.pairs])
+    obstacle = category == OBSTACLE_CATEGORY
+    assert obstacle.any() and (~obstacle).any()
+    # Same exact evaluations of the same pairs: equal to the last bit.
+    np.testing.assert_array_equal(got.obstacle, every[:, obstacle].min(axis=1))
+    np.testing.assert_array_equal(got.robot, every[:, ~obstacle].min(axis=1))
+    np.testing.assert_array_equal(checker.min_signed_distance(qs), got.obstacle)
+    assert got.uncertified == 0
+    # The sample covers clearance, contact and collision (counts of this seed).
+    assert np.sum(got.obstacle < 0) >= 10 and np.sum(got.obstacle > 0.05) >= 10
 
 
 # ----------------------------------------------------------------------------
@@ -346,4 +338,22 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, messag
     assert main(["bench", *argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_scenario_failing_the_preflight_checks_is_refused_in_one_line(tmp_path, capsys):
+    """The bench validates every environment before it runs (as demo and sim do)."""
+    text = ENV.read_text()
+    scenario = load_scenario(ENV)
+    bad = tmp_path / "bad.yaml"
+    q0 = list(scenario.q0)
+    q0[0] = 4.0  # outside joint_1_r's limits
+    from rmp_drake.scenario import save_scenario
+
+    save_scenario(dataclasses.replace(scenario, q0=q0), bad)
+    assert bad.read_text() != text
+    out = tmp_path / "never"
+    assert main(["bench", "--envs", str(bad), "--targets", "0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "q0[0] = 4.0" in err and "limits" in err and len(err.splitlines()) == 1
     assert not out.exists()

@@ -15,7 +15,6 @@ use, read back afterwards; 10 targets each by default).
 from __future__ import annotations
 
 import importlib.util
-import math
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -24,7 +23,7 @@ from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
-from rmp_drake.apps.bench_collision import CHECKER, PREFILTER_MARGIN
+from rmp_drake.apps.bench_collision import ExactCollisionChecker
 from rmp_drake.apps.bench_store import ResultsStore, summarize, write_summary
 from rmp_drake.apps.bench_trial import (
     CONTROLLERS,
@@ -106,8 +105,7 @@ def protocol() -> dict:
         "converged_tcp_speed_m_per_s": CONVERGED_TCP_SPEED,
         "converged_progress_m": CONVERGED_PROGRESS,
         "reached_distance_m": REACHED_DISTANCE,
-        "collision_checker": CHECKER.__name__,
-        "collision_prefilter_margin_m": PREFILTER_MARGIN,
+        "collision_checker": ExactCollisionChecker.__name__,
     }
 
 
@@ -198,7 +196,8 @@ def resolve_envs(
         written here).
 
     Raises:
-        BenchError: for an unknown name, a missing file or a duplicate environment.
+        BenchError: for an unknown name, a missing file, a duplicate environment or one
+            with moving obstacles.
     """
     names = [n for v in (values or []) for n in v.replace(",", " ").split()] or list(DEFAULT_ENVS)
     envs: list[Environment] = []
@@ -242,6 +241,13 @@ def resolve_envs(
                 f"--envs: {env.source!r} and {seen[env.name]!r} are both environment {env.name!r}"
             )
         seen[env.name] = env.source
+        if env.scenario.moving_obstacles:
+            # The trials' controllers get no obstacle poses: a moving sphere would be
+            # neither avoided nor checked.
+            raise BenchError(
+                f"--envs {env.source!r}: environment {env.name!r} has moving_obstacles; the"
+                " benchmark's scenes are static"
+            )
     return envs, pending
 
 
@@ -413,6 +419,7 @@ def run_benchmark(
         if bar is not None:
             bar.update(1)
 
+    load_start = os.getloadavg()
     start = time.perf_counter()
     try:
         if todo and executor == "ray":
@@ -424,13 +431,15 @@ def run_benchmark(
             bar.close()
     wall = time.perf_counter() - start
     rows = [store.rows[t.key] for t in plan.trials]
-    summary = summarize(rows, plan.controllers, getattr(CHECKER, "EXACT_BELOW", math.inf))
+    summary = summarize(rows, plan.controllers)
     info = {
         "command": command or "(python API)",
         "trials": len(rows),
         "environments": ", ".join(e.name for e in plan.envs),
         "run now": f"{len(todo)} trials in {wall:.1f} s wall ({workers} {executor} workers)",
+        "CPU-seconds of all the trials (their cpu_time)": f"{sum(r.cpu_time for r in rows):.1f}",
         "already in the store": skipped,
+        "load average at the start (1, 5, 15 min)": ", ".join(f"{x:.2f}" for x in load_start),
         "load average at the end (1, 5, 15 min)": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
     }
     outputs = [store.csv_path, *write_summary(summary, out, info)]

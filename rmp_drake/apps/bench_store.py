@@ -183,23 +183,19 @@ def _mean_std(values: list[float]) -> dict:
     return {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
 
 
-def summarize(
-    rows: list[TrialResult], controllers: list[str], exact_below: float = math.inf
-) -> dict:
+def summarize(rows: list[TrialResult], controllers: list[str]) -> dict:
     """The Fig. 4 measures per controller (experiment protocol, docs/benchmark.md).
 
     Mean and (population) standard deviation over the controller's trials of time to
     goal, path length and goal distance; collision intensity over the trials *with* a
     collision (0 with ``n = 0`` when none collided, as the paper plots it); collision
     failure as the fraction of trials with a collision (its std that of the 0/1 flags).
-    Also counts: trials, reached, converged, diverged, collisions, and the smallest
-    robot–obstacle distance.
+    Also counts: trials, reached, converged, diverged, collisions, self-collisions, and
+    the smallest robot–obstacle and robot–robot distances (exact).
 
     Args:
         rows: The trials.
         controllers: The controllers to summarize, in output order.
-        exact_below: The collision checker's ``exact_below``: a smallest distance at or
-            above it is a lower bound (``min_distance_is_bound``).
     """
     out = {}
     for name in controllers:
@@ -218,7 +214,8 @@ def summarize(
             "diverged": sum(r.diverged for r in mine),
             "collisions": len(colliding),
             "min_distance": min((r.min_distance for r in mine), default=math.nan),
-            "min_distance_is_bound": min((r.min_distance for r in mine), default=0) >= exact_below,
+            "self_collisions": sum(r.self_collision for r in mine),
+            "min_self_distance": min((r.min_self_distance for r in mine), default=math.nan),
         }
     return out
 
@@ -237,8 +234,8 @@ def summary_markdown(summary: dict, title: str = "Benchmark summary") -> str:
         "",
         "| controller | trials | time to goal (s) | path length (rad) | goal distance (m) "
         "| collision intensity | collision failure | reached (≤ 1 cm) | converged | diverged "
-        "| min distance (mm; ≥: a lower bound) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| min distance (mm) | self-collisions | min self distance (mm) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary.values():
         lines.append(
@@ -246,8 +243,8 @@ def summary_markdown(summary: dict, title: str = "Benchmark summary") -> str:
             f"| {_fmt(s['path_length'], 2)} | {_fmt(s['goal_distance'], 3)} "
             f"| {_fmt(s['collision_intensity'], 3)} (n = {s['collision_intensity']['n']}) "
             f"| {_fmt(s['collision_failure'], 3)} | {s['reached']} | {s['converged']} "
-            f"| {s['diverged']} | {'≥ ' if s.get('min_distance_is_bound') else ''}"
-            f"{1000 * s['min_distance']:.1f} |"
+            f"| {s['diverged']} | {1000 * s['min_distance']:.1f} "
+            f"| {s['self_collisions']} | {1000 * s['min_self_distance']:.1f} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -14,9 +14,10 @@ non-finite output into a diverged trial.
 It ends at convergence (:data:`CONVERGENCE_WINDOW`, :data:`CONVERGED_TCP_SPEED`,
 :data:`CONVERGED_PROGRESS`), on divergence, or at the scenario's ``duration`` (5 s).
 Measures (docs/benchmark.md): time to goal, C-space path length ``∫‖q̇‖dt``, the
-smallest TCP–target distance, and, from the collision checker run on the state of
-every control step, the collision flag and the fraction of the trial's steps in
-collision.
+smallest TCP–target distance, and, from the exact clearance checker run on the state of
+every control step, the collision flag, the fraction of the trial's steps in collision
+and the smallest robot–obstacle distance; beside them, the smallest robot–robot
+(self-collision) distance.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.bench_collision import CollisionChecker, make_collision_checker
+from rmp_drake.apps.bench_collision import ExactCollisionChecker, make_collision_checker
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow
 from rmp_drake.scenario import Scenario, Target, load_scenario, targets_by_phase
 from rmp_drake.yumi import add_yumi_with_scene, build_yumi_scene, tcp_frame_name
@@ -87,14 +88,16 @@ class TrialResult:
         goal_distance: Smallest TCP–target distance over the trial (m).
         final_distance: TCP–target distance at the end (m).
         reached: ``final_distance <= REACHED_DISTANCE``.
-        collision: Any checked state with signed distance < 0.
+        collision: Any checked state with robot–obstacle signed distance < 0.
         collision_fraction: Fraction of the checked states in collision.
-        min_distance: Smallest robot–obstacle signed distance over the states (m; exact
-            below the checker's ``exact_below``, a lower bound above it).
+        min_distance: Smallest robot–obstacle signed distance over the states (m, exact).
+        self_collision: Any checked state with robot–robot signed distance < 0.
+        min_self_distance: Smallest robot–robot signed distance over the states (m,
+            exact; arm against arm and arms against the torso).
         diverged: The controller raised (non-finite output) or a joint exceeded
             :data:`DIVERGED_SPEED`.
-        error: The divergence message, and a note when the collision checker fell back
-            to its conservative bound at some states (empty otherwise).
+        error: The divergence message, and a note when some exact clearances could not
+            be certified to the checker's tolerance (empty otherwise).
         steps: Control steps run (the states checked are ``steps + 1``).
         control_period: The drive's period (s).
         max_tcp_step: Largest TCP displacement between two checked states (m): the
@@ -120,6 +123,8 @@ class TrialResult:
     collision: bool
     collision_fraction: float
     min_distance: float
+    self_collision: bool
+    min_self_distance: float
     diverged: bool
     error: str
     steps: int
@@ -190,7 +195,7 @@ class _Scene:
         self.scenario = load_scenario(path)
         self.phases = list(targets_by_phase(self.scenario).values())
         self.scene = build_yumi_scene(self.scenario)
-        self.checker: CollisionChecker = make_collision_checker(self.scenario, self.scene)
+        self.checker: ExactCollisionChecker = make_collision_checker(self.scenario, self.scene)
         plant = self.scene.plant
         self.plant_context = plant.CreateDefaultContext()
         self.lower = plant.GetPositionLowerLimits()
@@ -323,12 +328,11 @@ def run_trial(
                 converged_at = start
                 break
     states = qs[: k + 1]
-    failures = getattr(scene.checker, "query_failures", 0)
-    d = scene.checker.min_signed_distance(states)
-    failures = getattr(scene.checker, "query_failures", 0) - failures
-    if failures:
-        note = f"collision query failed at {failures} states (sphere lower bound kept)"
+    clearance = scene.checker.clearances(states)
+    if clearance.uncertified:
+        note = f"{clearance.uncertified} exact clearances uncertified (lower bounds)"
         error = f"{error}; {note}" if error else note
+    d = clearance.obstacle
     in_collision = d < 0.0
     t_goal = converged_at * h if converged_at is not None else scenario.duration
     length = path[converged_at] if converged_at is not None else path[k]
@@ -348,6 +352,8 @@ def run_trial(
         collision=bool(in_collision.any()),
         collision_fraction=float(in_collision.mean()),
         min_distance=float(d.min()),
+        self_collision=bool((clearance.robot < 0.0).any()),
+        min_self_distance=float(clearance.robot.min()),
         diverged=diverged,
         error=error,
         steps=k,
