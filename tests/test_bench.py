@@ -244,7 +244,7 @@ def test_every_controller_builds_with_its_goal_port():
 
 
 # ----------------------------------------------------------------------------
-# The collision checker: its prefilter never hides a distance below its margin.
+# The collision checker: exact minima, no pair pruned that could be the closest.
 
 
 def test_checker_gives_the_exact_minimum_over_every_pair():

@@ -6,8 +6,9 @@ evaluated at each control step, held for the period, and integrated exactly,
 ``q⁺ = q + h v + ½h²q̈``, ``v⁺ = v + h q̈`` — the update of
 :class:`~rmp_drake.drake.drive.KinematicIntegrator`, run as a lean loop (the controller
 Diagram's ``desired_acceleration`` evaluated with its ``state`` input fixed). It gives
-the states of a ``Simulator`` over ``add_kinematic_drive`` (``tests/test_bench.py``) at
-about its cost per step (``sims/bench_drive.py``), and stops exactly at convergence,
+the states of a ``Simulator`` over ``add_kinematic_drive`` (``tests/test_bench.py``); it
+is not faster per step (``sims/bench_drive.py``: the controller dominates), but it stops
+exactly at convergence,
 keeps every step's state for the batched collision check, and turns a controller's
 non-finite output into a diverged trial.
 
