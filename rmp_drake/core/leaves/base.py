@@ -74,3 +74,39 @@ class LeafRmp(ABC):
     @abstractmethod
     def gds(self, k: int = 0) -> GdsSpec:
         """Instance ``k`` as a GDS, for the generic curvature helpers."""
+
+    def vanishes_beyond(self) -> float | np.ndarray | None:
+        """Where the leaf is exactly zero: a 1-D leaf (a distance ``s``) whose RMP is
+        ``f = 0``, ``M = 0`` exactly, for every velocity, wherever ``s ≥`` this value.
+
+        Returns:
+            ``None`` (the default: no such value), a float (every instance) or a ``(K,)``
+            array (per instance). The Drake layer does not evaluate instances known to be
+            beyond it (active sets, docs/architecture.md): they would add exact zeros.
+        """
+        return None
+
+    def take(self, indices: np.ndarray) -> LeafRmp:
+        """The leaf restricted to some of its instances: instance ``i`` of the result is
+        instance ``indices[i]`` of this leaf (same outputs, row for row).
+
+        A leaf with shared parameters (``batch_size is None``) is itself. A leaf with
+        per-instance parameters must implement this to be evaluated on active sets.
+
+        Args:
+            indices: Instance indices, a 1-D integer array.
+
+        Raises:
+            NotImplementedError: for per-instance parameters without an implementation.
+        """
+        if self.batch_size is None:
+            return self
+        raise NotImplementedError(
+            f"{type(self).__name__} has per-instance parameters and no take(indices)"
+        )
+
+
+def take_parameters(params: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-instance parameters (arrays with a leading ``K`` axis, item ``ndim`` 0) indexed by
+    ``indices``; shared ones (0-d) as they are. For :meth:`LeafRmp.take`."""
+    return {name: value[indices] if value.ndim else value for name, value in params.items()}

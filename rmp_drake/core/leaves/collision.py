@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates, take_parameters
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -127,6 +127,18 @@ class _SeparableDistanceRmp(LeafRmp):
                 f"{params['s_min']}, influence_radius={params['r_w']}"
             )
         self._params = params
+
+    def take(self, indices: np.ndarray) -> _SeparableDistanceRmp:
+        """The leaf on instances ``indices`` (:meth:`LeafRmp.take`); parameters unchecked
+        (they were checked here)."""
+        if self.batch_size is None:
+            return self
+        leaf = object.__new__(type(self))
+        leaf.__dict__.update(self.__dict__)
+        leaf.__dict__.pop("_constants_cache", None)  # per-instance constants: recomputed
+        leaf._params = take_parameters(self._params, indices)
+        leaf.batch_size = len(indices)
+        return leaf
 
     def _instance_params(self, k: int) -> dict[str, np.ndarray]:
         check_instance(type(self).__name__, k, self.batch_size)
@@ -287,6 +299,12 @@ class D3CollisionRmp(_SeparableDistanceRmp):
             s_min=leaf_parameter(name, "distance_floor", distance_floor, minimum=0.0, strict=True),
         )
 
+    def vanishes_beyond(self) -> float | np.ndarray:
+        """``r_w``: at ``s ≥ r_w`` the weight (17), its slope and the ramp ``∂ₛΦ̃`` are 0,
+        so ``f = 0`` and ``M = 0`` exactly (:meth:`LeafRmp.vanishes_beyond`)."""
+        r_w = self._params["r_w"]
+        return float(r_w) if r_w.ndim == 0 else r_w
+
     def _weight(self, s, p):
         return _positive_part(p["r_w"] - s) ** 2 / s  # eq. 17
 
@@ -401,6 +419,14 @@ class BarrierCollisionRmp(_SeparableDistanceRmp):
                 name, "influence_radius", influence_radius, minimum=0.0, strict=True
             )
         self._set_params(**params)
+
+    def vanishes_beyond(self) -> float | np.ndarray | None:
+        """``r_w`` with a cut-off (``w = 0`` and ``w′ = 0`` beyond it, so ``f = 0``,
+        ``M = 0`` exactly), else ``None`` (:meth:`LeafRmp.vanishes_beyond`)."""
+        if not self.has_cutoff:
+            return None
+        r_w = self._params["r_w"]
+        return float(r_w) if r_w.ndim == 0 else r_w
 
     def _cutoff(self, s, p):
         """``c(s) = (1 − s/r_w)₊`` and ``c′(s)`` (``1, 0`` without a cut-off)."""

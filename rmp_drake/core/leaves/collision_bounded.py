@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates, take_parameters
 from rmp_drake.core.leaves.collision import log_series_tail
 from rmp_drake.core.leaves.generic import (
     check_instance,
@@ -234,6 +234,24 @@ class CollisionRmp(LeafRmp):
         dPhi = -k["ea"] * w * reach
         f = -dPhi - p["damping"] * gamma * m * sd - xi
         return Rmp._trusted(f[:, None], m[:, None, None])
+
+    def vanishes_beyond(self) -> float | np.ndarray:
+        """``r_w``: at ``s ≥ r_w`` the weight, its slope and the repulsion's ramp are 0, so
+        ``f = 0`` and ``M = 0`` exactly (:meth:`LeafRmp.vanishes_beyond`)."""
+        r_w = self._params["r_w"]
+        return float(r_w) if r_w.ndim == 0 else r_w
+
+    def take(self, indices: np.ndarray) -> CollisionRmp:
+        """The leaf on instances ``indices`` (:meth:`LeafRmp.take`); parameters unchecked
+        (they were checked here)."""
+        if self.batch_size is None:
+            return self
+        leaf = object.__new__(type(self))
+        leaf.__dict__.update(self.__dict__)
+        leaf._params = take_parameters(self._params, indices)
+        leaf._k = take_parameters(self._k, indices)
+        leaf.batch_size = len(indices)
+        return leaf
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """The Lyapunov function ``V = ½ g(s, ṡ) ṡ² + Φ(s)`` (Proposition 1), shape ``(K,)``.
