@@ -32,10 +32,11 @@ overflows: every output is finite for every finite input whose offset
 Pure numpy: pydrake is imported only inside :func:`from_drake_shape`, so this module is
 cheap to import. Everything is vectorized over ``K`` (no Python loop over points).
 
-Many obstacles at once: :class:`ObstacleSet` evaluates every (point, obstacle) pair of
-the obstacles of one shape type in one call (the per-call overhead dominates for a few
-dozen points), and :meth:`ObstacleSet.distance_and_curvature` gives what a distance task
-map needs, ``phi``, ``grad`` and ``ṗᵀ hess ṗ``, without forming the Hessians.
+Many obstacles at once: :class:`~rmp_drake.drake.obstacle_set.ObstacleSet` (its own
+module; importable from here too) evaluates every (point, obstacle) pair of the
+obstacles of one shape type in one call, bounds the distances from below, and evaluates
+chosen pairs only. Each shape gives it the batching hooks ``_local``/``_rates`` and its
+bounding rounded boxes (:meth:`Obstacle._bounding_boxes`).
 """
 
 from __future__ import annotations
@@ -230,6 +231,13 @@ class Obstacle(ABC):
     _local: Any = None
     _rates: Any = None
 
+    def _bounding_boxes(self) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
+        """Rounded boxes containing the solid, in ``O``: ``(lo (3,), hi (3,), ρ)`` each, the
+        points within ``ρ`` of the box ``[lo, hi]`` (entries may be ±inf). A point outside
+        one of them is outside the solid, at least its distance to it away. Empty: no
+        bound is known (the shape is never pruned; the default for a user shape)."""
+        return ()
+
     def _parameters(self) -> tuple:
         """The shape parameters ``_local`` takes, as scalars (or ``(3,)`` arrays)."""
         return ()
@@ -266,6 +274,10 @@ class SphereObstacle(Obstacle):
 
     def _parameters(self) -> tuple:
         return (self.radius,)
+
+    def _bounding_boxes(self) -> tuple:
+        """The sphere itself: the point ``O`` rounded by the radius (exact outside)."""
+        return ((np.zeros(3), np.zeros(3), self.radius),)
 
     @staticmethod
     def _local(p_OQ: np.ndarray, radius: np.ndarray) -> ObstacleDistance:
@@ -323,6 +335,11 @@ class CapsuleObstacle(Obstacle):
 
     def _parameters(self) -> tuple:
         return (self.radius, self.length)
+
+    def _bounding_boxes(self) -> tuple:
+        """The capsule itself: its core segment rounded by the radius (exact outside)."""
+        core = np.array([0.0, 0.0, 0.5 * self.length])
+        return ((-core, core, self.radius),)
 
     @staticmethod
     def _local(p_OQ: np.ndarray, radius: np.ndarray, length: np.ndarray) -> ObstacleDistance:
@@ -452,6 +469,13 @@ class CylinderObstacle(Obstacle):
     def _rate_parameters(self) -> tuple:
         return (self.radius, 0.5 * self.length)
 
+    def _bounding_boxes(self) -> tuple:
+        """The box around it (exact at the caps) and the capsule of its axis segment rounded
+        by the radius (exact at the curved wall): together exact except near the rims."""
+        half = np.array([self.radius, self.radius, 0.5 * self.length])
+        core = np.array([0.0, 0.0, 0.5 * self.length])
+        return ((-half, half, 0.0), (-core, core, self.radius))
+
     @staticmethod
     def _rates(q, v, radius, half):
         """See :meth:`Obstacle._rates`; the regions and values of :meth:`_local`.
@@ -545,6 +569,11 @@ class BoxObstacle(Obstacle):
     def _rate_parameters(self) -> tuple:
         return (np.asarray(self.size),)
 
+    def _bounding_boxes(self) -> tuple:
+        """The box itself (exact outside)."""
+        half = 0.5 * np.asarray(self.size)
+        return ((-half, half, 0.0),)
+
     @staticmethod
     def _local(p_OQ: np.ndarray, size: np.ndarray) -> ObstacleDistance:
         half = 0.5 * size  # (3,), or (K, 3): one box per point
@@ -625,6 +654,10 @@ class HalfSpaceObstacle(Obstacle):
         """See :meth:`Obstacle.distance_local`."""
         return self._local(p_OQ)
 
+    def _bounding_boxes(self) -> tuple:
+        """The half-space itself, ``z ≤ 0`` (exact outside)."""
+        return ((np.full(3, -np.inf), np.array([np.inf, np.inf, 0.0]), 0.0),)
+
     @staticmethod
     def _local(p_OQ: np.ndarray) -> ObstacleDistance:
         K = p_OQ.shape[0]
@@ -636,250 +669,6 @@ class HalfSpaceObstacle(Obstacle):
         g = np.zeros(np.shape(q))
         g[2] = 1.0
         return q[2].copy(), g, np.zeros(np.shape(q[2]))
-
-
-# ---------------------------------------------------------------------------------------
-# Several obstacles at once.
-
-
-def _poses(R_WO: Any, p_WO: Any, count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Validates ``count`` obstacle poses at once (the checks of :func:`_pose`)."""
-    R = np.asarray(R_WO, dtype=float)
-    p = np.asarray(p_WO, dtype=float)
-    if R.shape != (count, 3, 3):
-        raise ValueError(f"R_WO must have shape ({count}, 3, 3); got {np.shape(R_WO)}")
-    if p.shape != (count, 3):
-        raise ValueError(f"p_WO must have shape ({count}, 3); got {np.shape(p_WO)}")
-    if not np.isfinite(R).all():
-        raise ValueError("R_WO must be finite")
-    if not np.isfinite(p).all():
-        raise ValueError("p_WO must be finite")
-    orthonormal = np.abs(np.matmul(np.swapaxes(R, 1, 2), R) - _EYE).max(initial=0.0)
-    if orthonormal > ROTATION_TOLERANCE or (count and np.linalg.det(R).min() <= 0.0):
-        raise ValueError("R_WO must be rotation matrices (orthonormal, det = +1)")
-    return R, p
-
-
-class ObstacleSet:
-    """Several obstacles evaluated together: one vectorized call per shape type.
-
-    Gives what each obstacle's :meth:`Obstacle.distance` gives (equal up to rounding),
-    but the ``K × O`` (point, obstacle) pairs of all the obstacles of one type (e.g.
-    every cylinder) go through that type's closed form in one call, with the shape
-    parameters repeated per pair. That removes the per-call overhead, which dominates
-    for a few dozen points. Obstacles of a type without the batching hooks (a user
-    subclass) are evaluated one by one through their ``distance_local``.
-
-    Args:
-        obstacles: The obstacles, in the order of the pose arrays and of the outputs.
-        R_WO: Default rotations in world, ``(O, 3, 3)`` (default: identities); used
-            when a method gets ``R_WO=None``. Validated once, here.
-        p_WO: Default origins in world, ``(O, 3)`` (default: zeros).
-
-    Raises:
-        ValueError: naming ``R_WO`` or ``p_WO`` if a default pose is invalid.
-    """
-
-    def __init__(
-        self,
-        obstacles: list[Obstacle],
-        R_WO: np.ndarray | None = None,
-        p_WO: np.ndarray | None = None,
-    ) -> None:
-        self.obstacles = tuple(obstacles)
-        O = len(self.obstacles)
-        R = np.tile(_EYE, (O, 1, 1)) if R_WO is None else R_WO
-        p = np.zeros((O, 3)) if p_WO is None else p_WO
-        R, p = (np.array(a) for a in _poses(R, p, O))
-        R.flags.writeable = p.flags.writeable = False
-        self._default_poses = (R, p)
-        self._default_transforms = (R, *self._transforms(R, p))
-        by_type: dict[object, list[int]] = {}
-        for o, obstacle in enumerate(self.obstacles):
-            batched = type(obstacle)._local is not None and type(obstacle)._rates is not None
-            by_type.setdefault(type(obstacle) if batched else id(obstacle), []).append(o)
-        # Per group: members (a slice when contiguous), their number, the shape class
-        # (None: a user shape), the parameters of _local and _rates (one row per
-        # obstacle), and the first obstacle.
-        self._groups: list[tuple] = []
-        for members in by_type.values():
-            first = self.obstacles[members[0]]
-            index = np.array(members)
-            if members == list(range(members[0], members[-1] + 1)):
-                index = slice(members[0], members[-1] + 1)
-            if type(first)._local is None or type(first)._rates is None:
-                self._groups.append((index, 1, None, (), (), first))
-                continue
-            local = [self.obstacles[o]._parameters() for o in members]
-            rates = [self.obstacles[o]._rate_parameters() for o in members]
-            self._groups.append(
-                (
-                    index,
-                    len(members),
-                    type(first),
-                    tuple(np.array(c, dtype=float) for c in zip(*local, strict=True)),
-                    tuple(np.array(c, dtype=float) for c in zip(*rates, strict=True)),
-                    first,
-                )
-            )
-        self._per_point: dict[int, tuple[list, list]] = {}
-
-    def _params_for(self, K: int) -> tuple[list, list]:
-        """The groups' parameters repeated for ``K`` points, cached per ``K``: point major
-        for ``_local`` (pair ``k·n + o``), obstacle major for ``_rates`` (pair ``o·K + k``)."""
-        cached = self._per_point.get(K)
-        if cached is None:
-            local = [
-                tuple(np.tile(q, (K,) + (1,) * (q.ndim - 1)) for q in group[3])
-                for group in self._groups
-            ]
-            rates = [
-                tuple(np.repeat(q, K, axis=0).T.copy() for q in group[4])  # (M,) or (3, M)
-                for group in self._groups
-            ]
-            cached = self._per_point[K] = (local, rates)
-        return cached
-
-    @staticmethod
-    def _transforms(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``R_rows`` ``(3O, 3)`` and ``offset`` ``(3, O, 1)`` with, component-major,
-        ``(R_rows pᵀ)[i·O + o, k] − offset[i, o] = (R_WO[o]ᵀ (p_k − p_WO[o]))_i``: row
-        ``i·O + o`` of ``R_rows`` is ``(R_WO[o] e_i)ᵀ``, ``offset[:, o] = R_WO[o]ᵀ p_WO[o]``."""
-        O = R.shape[0]
-        R_rows = np.swapaxes(R, 1, 2).transpose(1, 0, 2).reshape(3 * O, 3)
-        offset = np.matmul(p[:, None, :], R)[:, 0, :].T[:, :, None]
-        return R_rows, offset
-
-    def _poses_or_default(self, R_WO, p_WO) -> tuple[np.ndarray, np.ndarray]:
-        if R_WO is None and p_WO is None:
-            return self._default_poses
-        return _poses(R_WO, p_WO, len(self.obstacles))
-
-    def distance(
-        self, p_WQ: np.ndarray, R_WO: np.ndarray | None = None, p_WO: np.ndarray | None = None
-    ) -> ObstacleDistance:
-        """Signed distances of ``K`` world points to each of the ``O`` obstacles.
-
-        Args:
-            p_WQ: Query points in world, shape ``(K, 3)``.
-            R_WO: The obstacles' rotations in world, shape ``(O, 3, 3)`` (None with
-                ``p_WO`` None: the default poses).
-            p_WO: The obstacles' origins in world, shape ``(O, 3)``.
-
-        Returns:
-            ``ObstacleDistance(phi (K, O), grad (K, O, 3), hess (K, O, 3, 3))`` in world:
-            entry ``[k, o]`` is what ``obstacles[o].distance`` gives for point ``k``.
-
-        Raises:
-            ValueError: naming ``p_WQ``, ``R_WO`` or ``p_WO`` (as :meth:`Obstacle.distance`).
-        """
-        points = _points(p_WQ)
-        R, p = self._poses_or_default(R_WO, p_WO)
-        K, O = points.shape[0], len(self.obstacles)
-        p_OQ = np.matmul((points[:, None, :] - p[None])[:, :, None, :], R)[:, :, 0, :]
-        phi, grad_O, hess_O = np.empty((K, O)), np.empty((K, O, 3)), np.empty((K, O, 3, 3))
-        for (members, n, shape, *_, first), params in zip(
-            self._groups, self._params_for(K)[0], strict=True
-        ):
-            local = shape._local if shape is not None else first.distance_local
-            result = local(p_OQ[:, members].reshape(K * n, 3), *params)
-            phi[:, members] = result.phi.reshape(K, n)
-            grad_O[:, members] = result.grad.reshape(K, n, 3)
-            hess_O[:, members] = result.hess.reshape(K, n, 3, 3)
-        # Back to world: grad_W = R_WO grad_O, hess_W = R_WO hess_O R_WOᵀ (symmetrized).
-        grad = np.matmul(R, grad_O[..., None])[..., 0]
-        hess = np.matmul(np.matmul(R, hess_O), np.swapaxes(R, 1, 2))
-        return ObstacleDistance(phi, grad, 0.5 * (hess + np.swapaxes(hess, -1, -2)))
-
-    @property
-    def default_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """The default ``(R_WO (O, 3, 3), p_WO (O, 3))``, read-only."""
-        return self._default_poses
-
-    def distance_and_curvature(
-        self,
-        p_WQ: np.ndarray,
-        v_WQ: np.ndarray,
-        R_WO: np.ndarray | None = None,
-        p_WO: np.ndarray | None = None,
-        w_WO: np.ndarray | None = None,
-        v_WO: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``phi``, ``grad`` (in world) and the curvature term ``uᵀ hess u`` per pair.
-
-        ``u`` is the point's velocity relative to the obstacle-fixed point at Q:
-        ``u = v_WQ − v_WO − w_WO × (p_WQ − p_WO)`` for obstacles moving with angular
-        velocity ``w_WO`` and origin velocity ``v_WO``, ``u = v_WQ`` for static ones.
-        What a distance task map needs (``s̈ = gradᵀ u̇ + uᵀ hess u``), without forming
-        the Hessians: ``uᵀ hess_W u = u_Oᵀ hess_O u_O`` with ``u_O = R_WOᵀ u``, and each
-        shape evaluates ``u_Oᵀ hess_O u_O`` from its region expressions directly.
-        Evaluated component-major (an array per coordinate, contiguous over the pairs).
-
-        Args:
-            p_WQ: Query points in world, shape ``(K, 3)``.
-            v_WQ: Their velocities in world, shape ``(K, 3)``.
-            R_WO: The obstacles' rotations in world, shape ``(O, 3, 3)`` (None with
-                ``p_WO`` None: the default poses).
-            p_WO: The obstacles' origins in world, shape ``(O, 3)``.
-            w_WO: The obstacles' angular velocities in world, ``(O, 3)`` (None with
-                ``v_WO`` None: static obstacles).
-            v_WO: The velocities of the obstacles' origins in world, ``(O, 3)``.
-
-        Returns:
-            ``(phi (K, O), grad (K, O, 3), curvature (K, O))``.
-
-        Raises:
-            ValueError: naming ``p_WQ``, ``R_WO`` or ``p_WO`` (as :meth:`Obstacle.distance`);
-                ``v_WQ`` if it is not of the shape of ``p_WQ``; ``w_WO`` or ``v_WO`` if
-                one is given without the other or not of shape ``(O, 3)``.
-        """
-        points = _points(p_WQ)
-        velocities = np.asarray(v_WQ, dtype=float)
-        if velocities.shape != points.shape:
-            raise ValueError(f"v_WQ must have shape {points.shape}; got {velocities.shape}")
-        K, O = points.shape[0], len(self.obstacles)
-        if R_WO is None and p_WO is None:
-            R, R_rows, offset = self._default_transforms
-        else:
-            R, p = _poses(R_WO, p_WO, O)
-            R_rows, offset = self._transforms(R, p)
-        q_O = (R_rows @ points.T).reshape(3, O, K) - offset
-        v_O = (R_rows @ velocities.T).reshape(3, O, K)
-        if w_WO is not None or v_WO is not None:
-            if w_WO is None or v_WO is None:
-                raise ValueError("w_WO and v_WO must be given together")
-            w, v = np.asarray(w_WO, dtype=float), np.asarray(v_WO, dtype=float)
-            if w.shape != (O, 3) or v.shape != (O, 3):
-                raise ValueError(
-                    f"w_WO and v_WO must have shape ({O}, 3); got {w.shape} and {v.shape}"
-                )
-            # In the obstacle frame: u_O = R_WOᵀ(v_WQ − v_WO) − (R_WOᵀ w_WO) × q_O.
-            w_O = np.einsum("oji,oj->io", R, w)[:, :, None]  # (3, O, 1)
-            v_O = v_O - np.einsum("oji,oj->io", R, v)[:, :, None]
-            v_O = v_O - np.stack(
-                [
-                    w_O[1] * q_O[2] - w_O[2] * q_O[1],
-                    w_O[2] * q_O[0] - w_O[0] * q_O[2],
-                    w_O[0] * q_O[1] - w_O[1] * q_O[0],
-                ]
-            )
-        phi, grad_O, curvature = np.empty((O, K)), np.empty((3, O, K)), np.empty((O, K))
-        for (members, n, shape, *_, first), params in zip(
-            self._groups, self._params_for(K)[1], strict=True
-        ):
-            q = q_O[:, members].reshape(3, n * K)  # pair o·K + k (a view for a slice)
-            v = v_O[:, members].reshape(3, n * K)
-            if shape is not None:
-                phi_g, g, curvature_g = shape._rates(q, v, *params)
-            else:  # a user shape: from its Hessians
-                result = first.distance_local(q.T)
-                phi_g, g = result.phi, result.grad.T
-                curvature_g = np.einsum("ki,kij,kj->k", v.T, result.hess, v.T)
-            phi[members] = phi_g.reshape(n, K)
-            grad_O[:, members] = g.reshape(3, n, K)
-            curvature[members] = curvature_g.reshape(n, K)
-        grad = np.einsum("oij,jok->koi", R, grad_O)  # grad_W = R_WO grad_O
-        return phi.T, grad, curvature.T
 
 
 def from_drake_shape(shape: Any) -> Obstacle:
@@ -919,6 +708,16 @@ def from_drake_shape(shape: Any) -> Obstacle:
     )
 
 
+def __getattr__(name: str):
+    """``ObstacleSet`` from :mod:`rmp_drake.drake.obstacle_set` (imported on first use:
+    that module builds on this one)."""
+    if name == "ObstacleSet":
+        from rmp_drake.drake.obstacle_set import ObstacleSet
+
+        return ObstacleSet
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "DEGENERATE_DISTANCE",
     "ROTATION_TOLERANCE",
@@ -929,7 +728,6 @@ __all__ = [
     "HalfSpaceObstacle",
     "Obstacle",
     "ObstacleDistance",
-    "ObstacleSet",
     "SphereObstacle",
     "from_drake_shape",
 ]
