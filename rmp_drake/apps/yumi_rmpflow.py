@@ -199,6 +199,7 @@ def build_yumi_rmpflow(
     params: YumiRmpParams | None = None,
     builder: DiagramBuilder | None = None,
     moving_obstacles: Sequence[Obstacle] = (),
+    active_sets: bool = True,
 ) -> tuple[RmpFlowBuilder, Diagram]:
     """Builds the RMPflow controller for the YuMi in its scene.
 
@@ -213,6 +214,9 @@ def build_yumi_rmpflow(
         moving_obstacles: Obstacles whose poses and velocities come from the controller's
             ``obstacle_poses``/``obstacle_velocities`` inputs (e.g. the scenario's moving
             spheres), registered after the scene's.
+        active_sets: Evaluate only the distances within the collision RMPs' radius of
+            influence (:meth:`RmpFlowBuilder.build`; ``False``: all of them, the same
+            ``q̈`` to rounding).
 
     Returns:
         The RMP builder (for its task maps; with ``per_arm_trees`` the right arm's — both
@@ -229,12 +233,12 @@ def build_yumi_rmpflow(
     q0 = np.asarray(q0, dtype=float)
     if not p.per_arm_trees:
         rmp = _yumi_tree(plant, scene_graph, targets, q0, p, moving_obstacles, None)
-        return rmp, rmp.build(builder)
+        return rmp, rmp.build(builder, active_sets=active_sets)
     subtrees = {}
     for arm in ARMS:
         mine = [t for t in targets if t.arm == arm]
         rmp = _yumi_tree(plant, scene_graph, mine, q0, p, moving_obstacles, arm)
-        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}"))
+        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}", active_sets=active_sets))
     controller = combine_subtree_controllers(subtrees, builder, name="rmpflow_per_arm")
     return subtrees[ARMS[0]][0], controller
 

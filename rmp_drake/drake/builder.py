@@ -41,6 +41,7 @@ from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
+from rmp_drake.drake.active_sets import instance_cutoffs
 from rmp_drake.drake.control_point import ControlPoint as ValidatedControlPoint
 from rmp_drake.drake.defaults import (
     DAMPING,
@@ -658,12 +659,40 @@ class RmpFlowBuilder:
             )
         return LeafGroup("collision", "distance", indices, leaf)
 
-    def build(self, builder: DiagramBuilder | None = None, name: str = "rmpflow") -> Diagram:
+    def _set_active_cutoffs(
+        self, groups: dict[str, list[LeafGroup]], sizes: dict[str, int]
+    ) -> None:
+        """Each distance instance's cut-off for the active sets, from the leaves reading it."""
+        for space in ("distance", "pair_distance"):
+            readers = [
+                (group.indices, group.leaf)
+                for kind_groups in groups.values()
+                for group in kind_groups
+                if group.space == space
+            ]
+            if sizes[space]:
+                self.task_maps.set_active_cutoffs(space, instance_cutoffs(sizes[space], readers))
+
+    def build(
+        self,
+        builder: DiagramBuilder | None = None,
+        name: str = "rmpflow",
+        active_sets: bool = True,
+    ) -> Diagram:
         """Builds the controller Diagram, adding it to ``builder`` when given. Once only.
 
         Every goal input (``p_WT_<name>``, ``X_WT_<name>``) must be fixed or connected
         before the controller is evaluated; ``obstacle_poses`` may stay unconnected (the
         obstacles then stay at their registered poses).
+
+        Args:
+            builder: The diagram builder to add the controller to (optional).
+            name: The controller Diagram's name.
+            active_sets: Evaluate only the distances some leaf can be nonzero at
+                (:mod:`rmp_drake.drake.active_sets`): the leaves that vanish beyond a
+                distance (``vanishes_beyond``, e.g. the collision RMPs beyond their radius
+                of influence) are not evaluated there. The same ``q̈`` to rounding;
+                ``False`` evaluates every distance (a reference).
 
         Raises:
             RuntimeError: if called a second time.
@@ -696,8 +725,10 @@ class RmpFlowBuilder:
             groups[JOINT_SPACE] = joint_space
             goal_ports[JOINT_SPACE] = {}
         self._built = True
+        if active_sets:
+            self._set_active_cutoffs(groups, sizes)
         inner = DiagramBuilder()
-        kinematics = inner.AddNamedSystem("kinematics", RmpKinematics(tm))
+        kinematics = inner.AddNamedSystem("kinematics", RmpKinematics(tm, active_sets))
         nr = tm.nr
         combiner = inner.AddNamedSystem(
             "combiner", PullbackCombiner(nr, nr, list(groups), self.rcond)

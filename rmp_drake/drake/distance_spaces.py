@@ -3,7 +3,8 @@ from the control points' positions, velocities, Jacobians and bias accelerations
 
 - :func:`obstacle_distance_space`: ``s = φ_O(p_WC) − r_C`` for every (control point,
   obstacle) pair, the obstacles static or moving with a spatial velocity
-  (docs/math.md §1.6);
+  (docs/math.md §1.6); :func:`obstacle_distance_space_at` for chosen pairs (active sets,
+  :mod:`rmp_drake.drake.active_sets`);
 - :func:`pair_distance_space`: ``s = ‖p_WA − p_WB‖ − r_a − r_b`` between pairs of control
   points on moving bodies, robot against robot (docs/math.md §1.7).
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.drake.obstacle_distance import ObstacleSet
+from rmp_drake.drake.obstacle_set import ObstacleSet
 
 #: Pair distances with centres closer than this (m) take ``n̂ = x`` (see pair_distance_space).
 COINCIDENT = 1e-12
@@ -74,6 +75,53 @@ def obstacle_distance_space(
         # The obstacle frame's rate terms: d/dt of ∇φ_W·u beyond ∇φ·p̈ and uᵀ∇²φ u.
         bias -= np.sum(grad * np.cross(w, relative + u), axis=2).reshape(C * O, 1)
     return (phi - radii[:, None]).reshape(C * O, 1), rate, J_s, bias
+
+
+def obstacle_distance_space_at(
+    y: np.ndarray,
+    yd: np.ndarray,
+    J: np.ndarray,
+    Jdot_v: np.ndarray,
+    radii: np.ndarray,
+    point: np.ndarray,
+    obstacle: np.ndarray,
+    phi: np.ndarray,
+    grad: np.ndarray,
+    curvature: np.ndarray,
+    p_WO: np.ndarray | None = None,
+    w_WO: np.ndarray | None = None,
+    v_WO: np.ndarray | None = None,
+) -> Space:
+    """:func:`obstacle_distance_space` of ``M`` chosen (control point, obstacle) pairs.
+
+    The same formulas, from the pairs' ``phi``, ``grad`` and curvature
+    (:meth:`~rmp_drake.drake.obstacle_set.ObstacleSet.distance_and_curvature_at`).
+
+    Args:
+        y, yd, J, Jdot_v: The control points' quantities (module docstring).
+        radii: Their radii ``r_C``, ``(C,)``.
+        point, obstacle: Each pair's control point and obstacle, ``(M,)`` each.
+        phi, grad, curvature: ``φ_O``, ``∇φ_O`` in world ``(M, 3)`` and ``uᵀ∇²φ u`` per pair.
+        p_WO, w_WO, v_WO: The obstacles' origins and velocities, ``(O, 3)`` each
+            (``w_WO`` ``None``: static).
+
+    Returns:
+        ``(y, ẏ, J, J̇v)`` of the ``M`` distances, in the order of the pairs.
+    """
+    J_s = np.einsum("mi,mij->mj", grad, J[point])[:, None, :]
+    bias = np.einsum("mi,mi->m", grad, Jdot_v[point])
+    bias += curvature
+    if w_WO is None:
+        rate = np.einsum("mi,mi->m", grad, yd[point])
+    else:
+        r = y[point] - p_WO[obstacle]
+        relative = yd[point] - v_WO[obstacle]  # ṗ_WC − v_O
+        w = w_WO[obstacle]
+        u = relative - np.cross(w, r)
+        rate = np.einsum("mi,mi->m", grad, u)
+        # The obstacle frame's rate terms (as obstacle_distance_space).
+        bias -= np.einsum("mi,mi->m", grad, np.cross(w, relative + u))
+    return (phi - radii[point])[:, None], rate[:, None], J_s, bias[:, None]
 
 
 def pair_distance_space(

@@ -65,7 +65,7 @@ bodies' bias accelerations from one ``CalcSpatialAccelerationsFromVdot(v̇ = 0)`
 paths then share the vectorized evaluation above; both agree with Drake's
 ``CalcJacobianTranslationalVelocity`` / ``CalcBiasTranslationalAcceleration`` to ~1e-15
 (tested). Obstacle distances are one call per shape type for all (point, obstacle)
-pairs (:class:`~rmp_drake.drake.obstacle_distance.ObstacleSet`).
+pairs (:class:`~rmp_drake.drake.obstacle_set.ObstacleSet`).
 """
 
 from __future__ import annotations
@@ -78,8 +78,10 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, Frame, FrameIndex, JacobianWrtVariable
 
+from rmp_drake.drake.active_sets import ActiveDistances
 from rmp_drake.drake.distance_spaces import obstacle_distance_space, pair_distance_space
-from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
+from rmp_drake.drake.obstacle_distance import from_drake_shape
+from rmp_drake.drake.obstacle_set import ObstacleSet
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -189,12 +191,16 @@ class TaskSpaceBatch:
         yd: Velocities ``J v``, ``(K, m)``.
         J: Jacobians with respect to ``v``, ``(K, m, nv)``.
         Jdot_v: Bias accelerations ``J̇v``, ``(K, m)``.
+        instances: ``None`` when the rows are every instance of the kind, in order; else
+            which instances the rows are, ``(K,)`` increasing (an active set:
+            :meth:`PlantTaskMaps.compute` with ``active_only``).
     """
 
     y: np.ndarray
     yd: np.ndarray
     J: np.ndarray
     Jdot_v: np.ndarray
+    instances: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -263,6 +269,10 @@ class PlantTaskMaps:
         self.point_pairs: list[tuple[int, int]] = []  # (a, b) control-point indices
         self._distance_fns: list = []
         self._plan: _Plan | None = None
+        #: Per distance kind, the cut-off of each instance (set_active_cutoffs), and the
+        #: ActiveDistances built from them for the current plan.
+        self._cutoffs: dict[str, np.ndarray] = {}
+        self._active: tuple[tuple, ActiveDistances] | None = None
         #: Root velocity indices (increasing), or ``None``: every velocity.
         self.root: np.ndarray | None = None
         if root_joints is not None:
@@ -433,6 +443,70 @@ class PlantTaskMaps:
         if self.root is not None:
             masks = masks[:, self.root]
         return np.any(masks > 0, axis=1)
+
+    def set_active_cutoffs(self, kind: str, cutoffs: np.ndarray) -> None:
+        """Declares where the instances of a distance kind stop mattering, for active sets.
+
+        :meth:`compute` with ``active_only=True`` then evaluates instance ``i`` of ``kind``
+        only when a lower bound cannot place its distance at or beyond ``cutoffs[i]``
+        (:mod:`rmp_drake.drake.active_sets`): ``+inf`` keeps it always, ``−inf`` never
+        (no leaf reads it). :class:`~rmp_drake.drake.builder.RmpFlowBuilder` sets them from
+        its leaves' :meth:`~rmp_drake.core.leaves.base.LeafRmp.vanishes_beyond`.
+
+        Args:
+            kind: ``"distance"`` or ``"pair_distance"``.
+            cutoffs: One value per instance of the kind (m), no NaN.
+
+        Raises:
+            ValueError: for another kind, a wrong number of values, or a NaN.
+        """
+        sizes = {
+            "distance": len(self.control_points) * len(self.obstacles),
+            "pair_distance": len(self.point_pairs),
+        }
+        if kind not in sizes:
+            raise ValueError(f"active sets are for the kinds {list(sizes)}; got {kind!r}")
+        cutoffs = np.array(cutoffs, dtype=float)
+        if cutoffs.shape != (sizes[kind],) or np.isnan(cutoffs).any():
+            raise ValueError(
+                f"{kind}: cutoffs must be {sizes[kind]} values (one per instance), no NaN; "
+                f"got shape {cutoffs.shape}"
+            )
+        self._cutoffs[kind] = cutoffs
+        self._active = None
+
+    def active_cutoffs(self, kind: str) -> np.ndarray | None:
+        """The cut-offs :meth:`set_active_cutoffs` gave ``kind`` (read-only), or ``None``."""
+        cutoffs = self._cutoffs.get(kind)
+        return None if cutoffs is None else _read_only(cutoffs.copy())
+
+    def _active_distances(self, plan: _Plan) -> ActiveDistances:
+        """The :class:`ActiveDistances` of the current registrations and cut-offs
+        (instances without a declared cut-off are always active)."""
+        cached = self._active
+        if cached is not None and cached[0] == plan.key:
+            return cached[1]
+        sizes = (plan.radii.size * len(self.obstacles), plan.pair_a.size)
+        cutoffs = [
+            self._cutoffs.get(kind, np.full(size, np.inf))
+            for kind, size in zip(("distance", "pair_distance"), sizes, strict=True)
+        ]
+        if any(c.size != size for c, size in zip(cutoffs, sizes, strict=True)):
+            raise RuntimeError(
+                "PlantTaskMaps: instances were registered after set_active_cutoffs; set the "
+                "cut-offs again"
+            )
+        active = ActiveDistances(
+            plan.radii,
+            len(self.obstacles),
+            cutoffs[0],
+            plan.pair_a,
+            plan.pair_b,
+            plan.pair_radii,
+            cutoffs[1],
+        )
+        self._active = (plan.key, active)
+        return active
 
     # ---- evaluation ---------------------------------------------------------------------
     def _plan_key(self) -> tuple:
@@ -714,6 +788,8 @@ class PlantTaskMaps:
         context,
         X_WO: list[RigidTransform] | None = None,
         V_WO: list[SpatialVelocity] | None = None,
+        *,
+        active_only: bool = False,
     ) -> dict[str, TaskSpaceBatch]:
         """Evaluates every registered space at the plant context's state.
 
@@ -722,6 +798,9 @@ class PlantTaskMaps:
             X_WO: Obstacle poses in registration order (default: their default poses).
             V_WO: Obstacle spatial velocities in world (angular velocity and the velocity
                 of the obstacle frame's origin), in registration order (default: static).
+            active_only: Give the distance kinds (``"distance"``, ``"pair_distance"``) as
+                active sets: only the instances a lower bound cannot place beyond their
+                cut-offs (:meth:`set_active_cutoffs`), with their ``instances``.
 
         Returns:
             A dict with keys ``"origin"``, ``"axis"``, ``"point"`` (control-point
@@ -736,11 +815,16 @@ class PlantTaskMaps:
         """
         plant = self.plant
         return self._compute(
-            context, plant.GetPositions(context), plant.GetVelocities(context), X_WO, V_WO
+            context,
+            plant.GetPositions(context),
+            plant.GetVelocities(context),
+            X_WO,
+            V_WO,
+            active_only=active_only,
         )
 
     def _compute(
-        self, context, q: np.ndarray, v: np.ndarray, X_WO, V_WO=None
+        self, context, q: np.ndarray, v: np.ndarray, X_WO, V_WO=None, active_only: bool = False
     ) -> dict[str, TaskSpaceBatch]:
         """:meth:`compute` with the context's (full) ``q`` and ``v`` given."""
         plan = self._current_plan()
@@ -758,10 +842,11 @@ class PlantTaskMaps:
                 out["axis"] = rows(slice(P, None))
             if C:
                 out["point"] = rows(slice(0, C))
+            active = self._active_distances(plan) if active_only else None
             if C and self.obstacles:
-                out["distance"] = self._distances(plan, out["point"], X_WO, V_WO)
+                out["distance"] = self._distances(plan, out["point"], X_WO, V_WO, active)
             if self.point_pairs:
-                out["pair_distance"] = self._pair_distances(plan, out["point"])
+                out["pair_distance"] = self._pair_distances(plan, out["point"], active)
         if self.joints:
             idx = plan.joint_index
             out["joint"] = TaskSpaceBatch(
@@ -809,10 +894,23 @@ class PlantTaskMaps:
                     R_WO, p_WO = self._current_plan().obstacle_set.default_poses
         return R_WO, p_WO, w_WO, v_WO
 
-    def _distances(self, plan: _Plan, points: TaskSpaceBatch, X_WO, V_WO=None) -> TaskSpaceBatch:
+    def _distances(
+        self, plan: _Plan, points: TaskSpaceBatch, X_WO, V_WO=None, active=None
+    ) -> TaskSpaceBatch:
         """``s = φ_O(p_WC) − r_C`` for every (control point, obstacle) pair
-        (:func:`~rmp_drake.drake.distance_spaces.obstacle_distance_space`)."""
+        (:func:`~rmp_drake.drake.distance_spaces.obstacle_distance_space`), or the active
+        ones (``active``: :class:`~rmp_drake.drake.active_sets.ActiveDistances`)."""
         poses_and_velocities = self._obstacle_arrays(X_WO, V_WO)
+        if active is not None:
+            space, instances = active.obstacle_space(
+                points.y,
+                points.yd,
+                points.J,
+                points.Jdot_v,
+                plan.obstacle_set,
+                *poses_and_velocities,
+            )
+            return TaskSpaceBatch(*space, instances)
         return TaskSpaceBatch(
             *obstacle_distance_space(
                 points.y,
@@ -825,9 +923,12 @@ class PlantTaskMaps:
             )
         )
 
-    def _pair_distances(self, plan: _Plan, points: TaskSpaceBatch) -> TaskSpaceBatch:
+    def _pair_distances(self, plan: _Plan, points: TaskSpaceBatch, active=None) -> TaskSpaceBatch:
         """``s = ‖p_WA − p_WB‖ − r_a − r_b`` for every registered control-point pair
-        (:func:`~rmp_drake.drake.distance_spaces.pair_distance_space`)."""
+        (:func:`~rmp_drake.drake.distance_spaces.pair_distance_space`), or the active ones."""
+        if active is not None:
+            space, instances = active.pair_space(points.y, points.yd, points.J, points.Jdot_v)
+            return TaskSpaceBatch(*space, instances)
         return TaskSpaceBatch(
             *pair_distance_space(
                 points.y,

@@ -140,11 +140,16 @@ class RmpKinematics(LeafSystem):
 
     Args:
         task_maps: The registered task maps.
+        active_sets: Give the distance kinds as active sets (``compute(active_only=True)``:
+            only the instances within their leaves' cut-offs, with their ``instances``;
+            :mod:`rmp_drake.drake.active_sets`). The leaf systems and the combiner then
+            evaluate and pull back only those rows; the others would add exact zeros.
     """
 
-    def __init__(self, task_maps: PlantTaskMaps) -> None:
+    def __init__(self, task_maps: PlantTaskMaps, active_sets: bool = False) -> None:
         super().__init__()
         self.task_maps = task_maps
+        self.active_sets = bool(active_sets)
         plant = task_maps.plant
         self._plant_context = plant.CreateDefaultContext()
         nv = task_maps.nv
@@ -213,7 +218,16 @@ class RmpKinematics(LeafSystem):
             velocities = self._obstacle_input(self._velocities, "obstacle_velocities", context)
         # compute() with q and v taken from the state (q̇ = v: nq = nv), not re-read.
         nq = task_maps.nv
-        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses, velocities))
+        output.set_value(
+            task_maps._compute(
+                self._plant_context,
+                x[:nq],
+                x[nq:],
+                poses,
+                velocities,
+                active_only=self.active_sets,
+            )
+        )
 
 
 @dataclass
@@ -266,6 +280,37 @@ class _Batch:
     rows: slice | np.ndarray
     goal_rows: np.ndarray | None = None
     evaluate: object = None  # the leaf's unchecked evaluation (rmp_drake.core.leaves.base)
+    # Active sets (a space with `instances`): the batch's instances sorted, and where each
+    # sorted one is among the batch's (None: already sorted).
+    sorted_rows: np.ndarray | None = None
+    sort_order: np.ndarray | None = None
+
+    def positions(self, instances: np.ndarray) -> tuple[slice | np.ndarray, np.ndarray]:
+        """Which of a space's active ``instances`` (increasing) this batch reads, and where.
+
+        Returns:
+            ``(selected, positions)``: the rows of the active set that are the batch's
+            instances (a slice when all of them are), and their positions among the
+            batch's instances (the leaf's instances, its goal rows).
+        """
+        sorted_rows = self.sorted_rows
+        if sorted_rows is None:
+            rows = (
+                np.arange(self.rows.start, self.rows.stop)
+                if type(self.rows) is slice
+                else self.rows
+            )
+            order = np.argsort(rows, kind="stable")
+            self.sorted_rows = sorted_rows = rows[order]
+            self.sort_order = None if np.array_equal(order, np.arange(order.size)) else order
+        at = np.searchsorted(sorted_rows, instances)
+        np.minimum(at, sorted_rows.size - 1, out=at)
+        hit = sorted_rows[at] == instances
+        selected: slice | np.ndarray = slice(None)
+        if not hit.all():
+            selected = np.flatnonzero(hit)
+            at = at[selected]
+        return selected, at if self.sort_order is None else self.sort_order[at]
 
 
 class RmpLeafSystem(LeafSystem):
@@ -447,6 +492,11 @@ class RmpLeafSystem(LeafSystem):
         parts = []
         for b, batch in enumerate(self._batches):
             space = spaces[batch.space]
+            if space.instances is not None:  # an active set
+                part = self._active_part(batch, space, None if goals is None else goals[b])
+                if part is not None:
+                    parts.append(part)
+                continue
             rows = batch.rows
             if type(rows) is slice and rows.start == 0 and rows.stop == space.y.shape[0]:
                 y, yd, J, Jdot_v = space.y, space.yd, space.J, space.Jdot_v  # all of them
@@ -459,6 +509,35 @@ class RmpLeafSystem(LeafSystem):
                 _raise_if_non_finite(self.kind, "task_spaces", f=rmp.f, M=rmp.M)
             parts.append(TaskSpaceRmp(rmp.f, rmp.M, J, Jdot_v, self._identity))
         output.set_value(parts[0] if len(parts) == 1 else parts)
+
+    def _active_part(
+        self, batch: _Batch, space: TaskSpaceBatch, goals: np.ndarray | None
+    ) -> TaskSpaceRmp | None:
+        """The batch's RMPs on the active rows of ``space`` (``None``: it has none).
+
+        The other instances are beyond their leaves' cut-offs, where the leaves are exactly
+        zero (:mod:`rmp_drake.drake.active_sets`); a leaf with per-instance parameters is
+        restricted to the active ones (:meth:`~rmp_drake.core.leaves.base.LeafRmp.take`).
+        """
+        if space.instances.size == 0:
+            return None
+        selected, positions = batch.positions(space.instances)
+        if type(selected) is slice:
+            y, yd, J, Jdot_v = space.y, space.yd, space.J, space.Jdot_v
+        else:
+            if selected.size == 0:
+                return None
+            y, yd = space.y[selected], space.yd[selected]
+            J, Jdot_v = space.J[selected], space.Jdot_v[selected]
+        if goals is not None:
+            y = y - goals[positions]
+        evaluate = batch.evaluate
+        if getattr(batch.leaf, "batch_size", None) is not None:
+            evaluate = evaluator(batch.leaf.take(positions))
+        rmp: Rmp = evaluate(y, yd)
+        if not _all_finite(rmp.f, rmp.M):
+            _raise_if_non_finite(self.kind, "task_spaces", f=rmp.f, M=rmp.M)
+        return TaskSpaceRmp(rmp.f, rmp.M, J, Jdot_v, self._identity)
 
     def _summed(self, spaces: dict[str, TaskSpaceBatch]) -> TaskSpaceRmp:
         """Every group pulled back to the configuration space (``sum_to_configuration``)."""
