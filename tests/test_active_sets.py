@@ -4,7 +4,9 @@
   positive (every shape, random poses, points inside, near and far), exactly outside
   spheres, capsules, boxes and half-spaces, within ``(√2 − 1) r`` of a cylinder;
 - ``ObstacleSet.distance_and_curvature_at`` gives ``distance_and_curvature``'s values pair
-  for pair, for the shipped shapes and a user shape;
+  for pair, for the shipped shapes and a user shape, one at a time in floats
+  (``obstacle_scalar``, checked against each shape's ``_rates`` on random and degenerate
+  points) or vectorized;
 - the collision leaves are exactly zero (``f = 0``, ``M = 0``) at and beyond
   ``vanishes_beyond`` for every velocity, and ``take(indices)`` gives their rows;
 - ``compute(active_only=True)``: every distance below its cut-off is in the active set
@@ -44,6 +46,7 @@ from rmp_drake.drake.obstacle_distance import (
     Obstacle,
     SphereObstacle,
 )
+from rmp_drake.drake.obstacle_scalar import SCALAR_RATES
 from rmp_drake.drake.obstacle_set import ObstacleSet
 from rmp_drake.scenario import load_scenario, targets_by_phase
 from rmp_drake.yumi import add_yumi_with_scene
@@ -112,6 +115,14 @@ def test_lower_bounds_are_lower_bounds_and_exact_where_promised(seed):
         else:
             np.testing.assert_allclose(bound[rows, o], phi[rows, o], rtol=0, atol=ROUNDING)
     assert positive.sum() > positive.size // 2  # most pairs are outside, and bounded
+    # below() is the comparison with a limit on squared distances: the same answer except
+    # within rounding of the limit.
+    limit = rng.choice([-np.inf, np.inf, 0.0, 0.1], bound.T.shape) + rng.uniform(
+        -0.2, 0.5, bound.T.shape
+    )
+    below = oset.below(q_O, oset.bound_limits(limit))
+    clear = np.abs(bound.T - limit) > ROUNDING
+    np.testing.assert_array_equal(below[clear], (bound.T < limit)[clear])
 
 
 @SETTINGS
@@ -137,6 +148,59 @@ def test_chosen_pairs_give_the_full_evaluation(seed, moving):
     np.testing.assert_allclose(phi_at, phi[point, obstacle], rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(curvature_at, curvature[point, obstacle], rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(grad_at, grad[point, obstacle], rtol=0, atol=1e-15)
+
+
+def _degenerate_points(rng, obstacle) -> np.ndarray:
+    """Points on the shape's region boundaries and degenerate sets, in its frame: the
+    centre, the axis, faces, edges, corners, rims, exact inside ties, denormal offsets."""
+    tiny = 1e-310  # a denormal offset, below DEGENERATE_DISTANCE
+    if isinstance(obstacle, BoxObstacle):
+        h = 0.5 * np.array(obstacle.size)
+        signs = rng.choice([-1.0, 1.0], (30, 3))
+        corner = signs * h
+        face = corner * np.array([1.0, 0.3, -0.2])
+        tie = np.full((10, 3), 0.5 * h.min()) * signs[:10]  # equidistant to faces?
+        tie[:, :2] = signs[:10, :2] * (h[:2] - h.min() * 0.5)  # two faces equally near
+        return np.concatenate([corner, face, tie, corner + tiny, np.zeros((1, 3))])
+    if isinstance(obstacle, HalfSpaceObstacle):
+        return np.array([[0.0, 0.0, 0.0], [1.0, 2.0, tiny], [0.3, -0.1, -tiny]])
+    r = obstacle.radius
+    half = 0.5 * getattr(obstacle, "length", 0.0)
+    angle = rng.uniform(0.0, 2.0 * np.pi, 20)
+    ring = np.stack([np.cos(angle), np.sin(angle), np.zeros(20)], axis=1)
+    z = rng.choice([-1.0, 1.0], (20, 1)) * half
+    axis = np.stack([np.zeros(20), np.zeros(20), rng.uniform(-2, 2, 20) * half], axis=1)
+    return np.concatenate(
+        [np.zeros((1, 3)), axis, ring * r + z, ring * r, ring * (r + tiny) + z, [[tiny, 0, 0]]]
+    )
+
+
+@SETTINGS
+@given(seeds)
+def test_scalar_rates_are_the_vectorized_rates(seed):
+    """obstacle_scalar's one-pair forms against each shape's _rates, point for point."""
+    rng = np.random.default_rng(seed)
+    obstacles, *_ = _random_set(rng)
+    for obstacle in obstacles:
+        form = SCALAR_RATES[type(obstacle)]
+        q = np.concatenate([rng.uniform(-0.6, 0.6, (60, 3)), _degenerate_points(rng, obstacle)])
+        v = rng.normal(size=q.shape) * rng.choice([0.0, 1.0, 10.0], (q.shape[0], 1))
+        M = q.shape[0]
+        params = obstacle._rate_parameters()
+        vector_params = tuple(
+            np.repeat(np.asarray(a, float)[None], M, axis=0).T.copy() for a in params
+        )
+        phi, g, curvature = type(obstacle)._rates(q.T.copy(), v.T.copy(), *vector_params)
+        floats = tuple(tuple(float(c) for c in a) if np.ndim(a) else float(a) for a in params)
+        pairs = zip(q.tolist(), v.tolist(), strict=True)  # floats, as ObstacleSet passes
+        scalar = np.array([form(*q_k, *v_k, *floats) for q_k, v_k in pairs])
+        name = type(obstacle).__name__
+        # The same expressions in the same order; only hypot and sqrt (libm against
+        # numpy's vectorized loops) may round differently, by an ulp.
+        np.testing.assert_allclose(scalar[:, 0], phi, rtol=1e-15, atol=1e-16, err_msg=name)
+        np.testing.assert_allclose(scalar[:, 1:4], g.T, rtol=0, atol=1e-15, err_msg=name)
+        scale = np.maximum(1.0, np.abs(curvature))
+        assert np.all(np.abs(scalar[:, 4] - curvature) <= 1e-13 * scale), name
 
 
 def _collision_leaves(rng, K: int) -> list[LeafRmp]:

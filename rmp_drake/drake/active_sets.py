@@ -123,6 +123,7 @@ class ActiveDistances:
         T = np.where(limit > 0.0, limit, np.inf)  # a bound ≤ 0 says nothing
         T[cut == -np.inf] = -np.inf  # read by no leaf
         self._obstacle_limit = T
+        self._obstacle_limits: tuple | None = None  # (ObstacleSet, its bound_limits(T))
         # Pairs: active iff ‖d‖² < T·|T| with T = c + MARGIN + r_a + r_b (the norm is exact;
         # T ≤ 0: s ≥ −(r_a + r_b) ≥ c + MARGIN, never active).
         self.pair_a, self.pair_b, self.pair_radii = pair_a, pair_b, pair_radii
@@ -154,8 +155,14 @@ class ActiveDistances:
             ``instances`` (increasing; ``c·O + o``).
         """
         R, q_O, u_O = obstacles.local_coordinates(y, yd, R_WO, p_WO, w_WO, v_WO)
-        bound = obstacles.lower_bounds(q_O)  # (O, C)
-        instances = np.flatnonzero((bound < self._obstacle_limit).T)
+        limits = self._obstacle_limits
+        if limits is None or limits[0] is not obstacles:
+            limits = self._obstacle_limits = (
+                obstacles,
+                obstacles.bound_limits(self._obstacle_limit),
+            )
+        # lower_bounds(q_O) < T, pair by pair (O, C): the instances c·O + o, increasing.
+        instances = np.flatnonzero(obstacles.below(q_O, limits[1]).T)
         if instances.size == 0:
             return _empty_space(J.shape[2]), instances
         point, obstacle = np.divmod(instances, self.num_obstacles)

@@ -29,6 +29,13 @@ from rmp_drake.drake.obstacle_distance import (
     ObstacleDistance,
     _points,
 )
+from rmp_drake.drake.obstacle_scalar import SCALAR_RATES
+
+#: Up to this many chosen pairs, :meth:`ObstacleSet.distance_and_curvature_at` evaluates
+#: them one at a time in floats (:mod:`rmp_drake.drake.obstacle_scalar`): below it that is
+#: faster than one vectorized call per shape type (measured crossover ~60 pairs on two
+#: shape types; ~6 against ~70 µs for a few pairs).
+SCALAR_MAX_PAIRS = 48
 
 
 def _poses(R_WO: Any, p_WO: Any, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -125,12 +132,26 @@ class ObstacleSet:
             rates = self._groups[g][4]
             self._rate_columns.append(tuple(r if r.ndim == 1 else r.T.copy() for r in rates))
         self._bounds = self._bounding_arrays()
+        # The scalar form and float parameters of each obstacle (None: some obstacle is a
+        # user shape, for which there is none).
+        self._scalar_forms: list | None = []
+        for obstacle in self.obstacles:
+            form = SCALAR_RATES.get(type(obstacle))
+            if form is None:
+                self._scalar_forms = None
+                break
+            params = tuple(
+                tuple(float(c) for c in a) if np.ndim(a) else float(a)
+                for a in obstacle._rate_parameters()
+            )
+            self._scalar_forms.append((form, params))
 
     def _bounding_arrays(self) -> tuple:
         """The obstacles' bounding rounded boxes (:meth:`Obstacle._bounding_boxes`) as
-        arrays: ``lo``, ``hi`` ``(3, F, 1)``, ``ρ`` ``(F, 1)`` of the first box of every
-        obstacle (``F = O``; no box: the whole space), and the same of the second boxes
-        with the obstacle each belongs to (``None`` when no obstacle has two)."""
+        arrays ``lo``, ``hi`` ``(3, F, 1)`` and ``ρ`` ``(F, 1)``: the first box of every
+        obstacle in order (an obstacle without boxes gets the whole space), then the
+        second boxes; ``owner`` ``(F − O,)``, the obstacle of each second box, and the
+        obstacle of every box ``(F,)``."""
         first, second, owner = [], [], []
         unbounded = (np.full(3, -np.inf), np.full(3, np.inf), 0.0)
         for o, obstacle in enumerate(self.obstacles):
@@ -141,14 +162,12 @@ class ObstacleSet:
             if len(boxes) == 2:
                 second.append(boxes[1])
                 owner.append(o)
-
-        def arrays(boxes):
-            lo = np.array([b[0] for b in boxes], dtype=float).reshape(-1, 3).T[:, :, None]
-            hi = np.array([b[1] for b in boxes], dtype=float).reshape(-1, 3).T[:, :, None]
-            rho = np.array([b[2] for b in boxes], dtype=float)[:, None]
-            return lo, hi, rho
-
-        return arrays(first), (arrays(second) + (np.array(owner),) if second else None)
+        boxes = first + second
+        lo = np.array([b[0] for b in boxes], dtype=float).reshape(-1, 3).T[:, :, None]
+        hi = np.array([b[1] for b in boxes], dtype=float).reshape(-1, 3).T[:, :, None]
+        rho = np.array([b[2] for b in boxes], dtype=float).reshape(-1, 1)
+        owner = np.array(owner, dtype=int)
+        return lo, hi, rho, owner, np.concatenate([np.arange(len(self.obstacles)), owner])
 
     def _params_for(self, K: int) -> tuple[list, list]:
         """The groups' parameters repeated for ``K`` points, cached per ``K``: point major
@@ -347,12 +366,46 @@ class ObstacleSet:
         Returns:
             ``b`` of shape ``(O, K)``.
         """
-        (lo, hi, rho), second = self._bounds
-        bound = _box_distance(q_O, lo, hi) - rho
-        if second is not None:
-            lo, hi, rho, owner = second
-            bound[owner] = np.maximum(bound[owner], _box_distance(q_O[:, owner], lo, hi) - rho)
-        return bound
+        lo, hi, rho, owner, box_of = self._bounds
+        O = len(self.obstacles)
+        q = q_O if owner.size == 0 else q_O[:, box_of]
+        e = np.maximum(lo - q, q - hi)
+        np.maximum(e, 0.0, out=e)
+        bound = np.sqrt(np.einsum("ifk,ifk->fk", e, e)) - rho
+        out = bound[:O]
+        out[owner] = np.maximum(out[owner], bound[O:])
+        return out
+
+    def bound_limits(self, limit: np.ndarray) -> np.ndarray:
+        """``limit`` ``(O, K)`` prepared for :meth:`below`: per bounding box, the square of
+        ``limit + ρ`` with its sign, ``(F, K)``."""
+        _, _, rho, owner, box_of = self._bounds
+        limit = np.asarray(limit, dtype=float)
+        shifted = (limit if owner.size == 0 else limit[box_of]) + rho  # ±inf stay ±inf
+        return shifted * np.abs(shifted)
+
+    def below(self, q_O: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        """Whether :meth:`lower_bounds` is below ``limit``, per pair: ``(O, K)`` booleans.
+
+        The same test as ``lower_bounds(q_O) < limit`` with ``limits =
+        bound_limits(limit)``, on squared distances: ``‖max(lo − q, q − hi, 0)‖ − ρ < L``
+        iff ``‖·‖² < (L + ρ)·|L + ρ|``, and ``max(b₁, b₂) < L`` iff both are (the two
+        boxes of a cylinder). It can differ from it only by rounding at the limit.
+
+        Args:
+            q_O: The points in the obstacles' frames, ``(3, O, K)``.
+            limits: :meth:`bound_limits` of the limits.
+        """
+        lo, hi, _, owner, box_of = self._bounds
+        O = len(self.obstacles)
+        q = q_O if owner.size == 0 else q_O[:, box_of]
+        e = np.maximum(lo - q, q - hi)
+        np.maximum(e, 0.0, out=e)
+        inside = np.einsum("ifk,ifk->fk", e, e) < limits
+        out = inside[:O]
+        if owner.size:
+            out[owner] &= inside[O:]
+        return out
 
     def distance_and_curvature_at(
         self, q: np.ndarray, u: np.ndarray, obstacle: np.ndarray, R: np.ndarray
@@ -373,6 +426,18 @@ class ObstacleSet:
             ``(phi (M,), grad (M, 3) in world, curvature (M,))``.
         """
         M = obstacle.size
+        forms = self._scalar_forms
+        if forms is not None and M <= SCALAR_MAX_PAIRS:  # a few pairs: one at a time
+            rates = np.array(
+                [
+                    forms[o][0](*q_k, *u_k, *forms[o][1])
+                    for o, q_k, u_k in zip(
+                        obstacle.tolist(), q.T.tolist(), u.T.tolist(), strict=True
+                    )
+                ]
+            ).reshape(M, 5)
+            grad = np.einsum("mij,mj->mi", R[obstacle], rates[:, 1:4])
+            return rates[:, 0], grad, rates[:, 4]
         groups = self._group_of[obstacle]
         phi, grad_O, curvature = np.empty(M), np.empty((3, M)), np.empty(M)
         for g, (_members, _n, shape, *_, first) in enumerate(self._groups):
