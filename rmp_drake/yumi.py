@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pydrake.common.yaml import yaml_load
+import yaml
 from pydrake.geometry import Box as DrakeBox
 from pydrake.geometry import Cylinder as DrakeCylinder
 from pydrake.geometry import GeometryId, SceneGraph, SceneGraphInspector
@@ -330,6 +330,29 @@ class ControlPoint:
     arm: str
 
 
+#: Parsed YAML files by path, with the (modification time, size) they were read at.
+_YAML_CACHE: dict[str, tuple[tuple[int, int], object]] = {}
+
+
+def _read_yaml(path: Path) -> object:
+    """The plain YAML data of ``path`` (PyYAML's safe loader), parsed once per version.
+
+    libyaml's loader when PyYAML has it: ~2.5 ms for the control-point file against
+    ~20 ms for the pure-Python loaders (``pydrake.common.yaml.yaml_load`` included, which
+    gives the same data for it). Every simulated phase builds its controller anew; a file
+    changed since (another modification time or size) is read again. Callers only read
+    the returned data.
+    """
+    stat = path.stat()
+    key, version = str(path.resolve()), (stat.st_mtime_ns, stat.st_size)
+    cached = _YAML_CACHE.get(key)
+    if cached is None or cached[0] != version:
+        with open(path, encoding="utf-8") as stream:
+            data = yaml.load(stream, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+        cached = _YAML_CACHE[key] = (version, data)
+    return cached[1]
+
+
 def load_control_points(
     path: Path | str | None = None, arm: str | None = None
 ) -> list[ControlPoint]:
@@ -348,7 +371,7 @@ def load_control_points(
     if arm is not None:
         _suffix(arm)
     path = Path(path) if path is not None else control_points_path()
-    data = yaml_load(filename=str(path))
+    data = _read_yaml(path)
     if not isinstance(data, dict) or not isinstance(data.get("control_points"), list):
         raise ValueError(f"{path}: expected a mapping with a 'control_points' list")
     points: list[ControlPoint] = []

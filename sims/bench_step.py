@@ -22,7 +22,8 @@ see the same machine load):
   evaluation overhead, and the rows add up to about the step time (the joint-space
   kinds, joint limits, velocity limits, posture and damping, are one system,
   ``joint_space``). The indented "of which" rows time, inside those systems, the
-  obstacle distances (``ObstacleSet.distance_and_curvature``) and each system's leaf
+  obstacle and pair distances (``PlantTaskMaps._distances`` and ``_pair_distances``,
+  the active sets' or every instance's) and each system's leaf
   evaluations (the leaves' ``_evaluate``, what the system calls); they are measured by
   wrapping those calls during the breakdown only (the wrapper adds ~1 µs per call).
 
@@ -233,10 +234,10 @@ def breakdown(args) -> None:
     ports = [port for _, port, _ in rows]
     sub_contexts = [controller.GetSubsystemContext(system, context) for _, _, system in rows]
 
-    # "Of which" timers, installed during the breakdown only: the obstacle distances in
-    # the kinematics and the leaf calls of each kind.
-    obstacle_set = tm._current_plan().obstacle_set
-    hooks = [(obstacle_set, "distance_and_curvature", 0)]  # (owner, attribute, row)
+    # "Of which" timers, installed during the breakdown only: the obstacle and pair
+    # distances in the kinematics (the task maps' methods, full or active sets) and the
+    # leaf calls of each kind.
+    hooks = [(tm, "_distances", 0), (tm, "_pair_distances", 0)]  # (owner, attribute, row)
     for r, (_, _, system) in enumerate(rows[1:-1], start=1):
         hooks += [(batch, "evaluate", r) for batch in system._batches]
     originals = [getattr(owner, name) for owner, name, _ in hooks]
@@ -244,7 +245,12 @@ def breakdown(args) -> None:
 
     def install(on: bool) -> None:
         for (owner, name, _), fn, timer in zip(hooks, originals, timers, strict=True):
-            setattr(owner, name, timer if on else fn)
+            if on:
+                setattr(owner, name, timer)
+            elif owner is tm:  # back to the class's method
+                delattr(owner, name)
+            else:
+                setattr(owner, name, fn)
 
     step = []  # (wall, cpu) per repetition
     samples: list[list[tuple[float, float]]] = [[] for _ in range(len(rows) + 1)]
@@ -286,7 +292,7 @@ def breakdown(args) -> None:
     print("-" * (width + 22))
     medians = [(_median_us([t[0] for t in s]), _median_us([t[1] for t in s])) for s in samples]
     labels = ["input (FixValue)"] + [name for name, _, _ in rows]
-    inner_names = ["obstacle distances (ObstacleSet)"] + ["leaf calls"] * (len(rows) - 2)
+    inner_names = ["obstacle + pair distances"] + ["leaf calls"] * (len(rows) - 2)
     for r, (name, (wall, cpu)) in enumerate(zip(labels, medians, strict=True)):
         print(f"{name:<{width}} {wall:10.1f} {cpu:10.1f}")
         if 1 <= r <= len(rows) - 1 and r - 1 < len(inner_names):

@@ -199,7 +199,10 @@ def test_scalar_rates_are_the_vectorized_rates(seed):
         # numpy's vectorized loops) may round differently, by an ulp.
         np.testing.assert_allclose(scalar[:, 0], phi, rtol=1e-15, atol=1e-16, err_msg=name)
         np.testing.assert_allclose(scalar[:, 1:4], g.T, rtol=0, atol=1e-15, err_msg=name)
-        scale = np.maximum(1.0, np.abs(curvature))
+        # The curvature is a sum of terms of size ~‖v‖²/distance that may cancel (a box
+        # point with ‖v‖ ≈ 20 m/s: terms ~400, sum 0.03), so its rounding is relative to
+        # ‖v‖² as well as to its own size.
+        scale = np.maximum(np.maximum(1.0, np.abs(curvature)), np.sum(v * v, axis=1))
         assert np.all(np.abs(scalar[:, 4] - curvature) <= 1e-13 * scale), name
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from drake_models import add_arm
+from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
@@ -25,7 +26,7 @@ from pydrake.multibody.tree import (
 )
 
 import rmp_drake.drake.kinematics as kinematics
-from rmp_drake.drake.kinematics import ControlPoint, PlantTaskMaps
+from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
 from rmp_drake.yumi import add_yumi, load_control_points, tcp_frame_name
 
 KV = JacobianWrtVariable.kV
@@ -205,3 +206,51 @@ def test_analytic_and_general_paths_agree(monkeypatch):
             np.testing.assert_allclose(
                 getattr(analytic[key], field), getattr(other[key], field), rtol=0, atol=TOL
             )
+
+
+def test_item_products_agree_with_per_item_products(monkeypatch):
+    """The items in world from one all-bodies product (the YuMi's plan) equal the per-item
+    products (the plan beyond ITEM_PRODUCT_MAX_ENTRIES) to rounding, and so the spaces."""
+    plant, points, frames = yumi()
+
+    def spaces():
+        maps = PlantTaskMaps(plant)
+        maps.add_control_points(points)
+        maps.add_frame_origin(frames[0])
+        maps.add_frame_axis(frames[1], "z")
+        return maps, maps.compute(context)
+
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(8)
+    plant.SetPositions(context, rng.uniform(-1, 1, 14))
+    plant.SetVelocities(context, rng.normal(size=14))
+    maps, fast = spaces()
+    assert maps._plan.item_entries is not None
+    monkeypatch.setattr(kinematics, "ITEM_PRODUCT_MAX_ENTRIES", 0)
+    maps, slow = spaces()
+    assert maps._plan.item_entries is None
+    for key in ("point", "origin", "axis"):
+        for field in ("y", "yd", "J", "Jdot_v"):
+            # 4-term dot products summed in another order: a few ulps of ~1 m, 1/s.
+            np.testing.assert_allclose(
+                getattr(fast[key], field), getattr(slow[key], field), rtol=0, atol=1e-14
+            )
+
+
+def test_point_positions_and_distances_are_computes_values():
+    """The sampler's query gives compute()'s point positions and obstacle distances, bit for
+    bit, at any velocity (distances do not depend on it)."""
+    plant, points, _ = yumi()
+    maps = PlantTaskMaps(plant)
+    maps.add_control_points(points)
+    maps.add_obstacle(Obstacle("box", Box(0.2, 0.3, 0.1), RigidTransform([0.4, 0.1, 0.2])))
+    maps.add_obstacle(Obstacle("can", Cylinder(0.05, 0.3), RigidTransform([0.3, -0.2, 0.3])))
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        plant.SetPositions(context, rng.uniform(-1, 1, 14))
+        plant.SetVelocities(context, rng.normal(size=14))
+        spaces = maps.compute(context)
+        p_W, s = maps.point_positions_and_distances(context)
+        np.testing.assert_array_equal(p_W, spaces["point"].y)
+        np.testing.assert_array_equal(s, spaces["distance"].y.reshape(len(points), 2))

@@ -5,6 +5,7 @@ generator (models/yumi/generate_model.py), so that a generator bug shows here.
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -441,6 +442,30 @@ def test_load_control_points_rejects_bad_entries(tmp_path):
     bad.write_text("control_points:\n  - {body: yumi_link_1_r, p_BC: [0, 0, 0], radius: 0.1}\n")
     with pytest.raises(ValueError, match=r"control_points\[0\]"):
         load_control_points(bad)
+
+
+def test_control_point_file_reads_as_with_drakes_yaml_loader():
+    from pydrake.common.yaml import yaml_load
+
+    from rmp_drake.yumi import _read_yaml, control_points_path
+
+    path = control_points_path()
+    assert _read_yaml(path) == yaml_load(filename=str(path))
+
+
+def test_load_control_points_parses_once_and_rereads_a_changed_file(tmp_path):
+    path = tmp_path / "cp.yaml"
+    line = "control_points:\n  - {body: yumi_link_1_r, p_BC: [0, 0, %d], radius: 0.1, arm: right}\n"
+    path.write_text(line % 1)
+    first = load_control_points(path)
+    again = load_control_points(path)
+    assert first[0].p_BC is not again[0].p_BC  # new objects from the cached parse
+    again[0].p_BC[2] = 7.0  # so a caller's changes do not leak into the next load
+    assert load_control_points(path)[0].p_BC[2] == 1.0
+    path.write_text(line % 2)  # the same size: the modification time tells the change
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    assert load_control_points(path)[0].p_BC[2] == 2.0
 
 
 # ----------------------------------------------------------------------------

@@ -211,6 +211,10 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     frames = {t.name: plant.GetFrameByName(tcp_frame_name(t.arm)) for t in targets}
     poses = {t.name: target_pose(t) for t in targets}
     last = [t0]
+    # Looked up once: the monitor runs after every control step.
+    state_port = integrator.GetOutputPort("state")
+    checks = [(frames[t.name], poses[t.name], t, bool(t.rpy_WT)) for t in targets]
+    succeeded = EventStatus.Succeeded()
 
     def monitor(root_context):
         t = root_context.get_time()
@@ -218,19 +222,18 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
             progress.update(t - last[0])
             last[0] = t
         if t - t0 < 0.2:
-            return EventStatus.Succeeded()
-        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
+            return succeeded
+        x = state_port.Eval(integrator.GetMyContextFromRoot(root_context))
         plant.SetPositionsAndVelocities(plant_context, x)
-        for target in targets:
-            frame = frames[target.name]
+        for frame, X_WT, target, oriented in checks:
             V_WF = frame.CalcSpatialVelocityInWorld(plant_context)
             if np.linalg.norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
-                target.rpy_WT and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
+                oriented and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
             ):
-                return EventStatus.Succeeded()
-            p_err, a_err = _errors(frame, plant_context, poses[target.name], target)
+                return succeeded
+            p_err, a_err = _errors(frame, plant_context, X_WT, target)
             if p_err > POSITION_TOLERANCE or a_err > ANGLE_TOLERANCE:
-                return EventStatus.Succeeded()
+                return succeeded
         return EventStatus.ReachedTermination(diagram, "all targets reached")
 
     simulator.set_monitor(monitor)

@@ -135,6 +135,28 @@ def _read_only(array: np.ndarray) -> np.ndarray:
     return array
 
 
+#: Most entries of the products of every posed body's pose with every item that
+#: :meth:`PlantTaskMaps._items` forms in one 2-D product (beyond: one small product per item).
+#: One 2-D product and a gather cost ~2 µs against ~10 µs for the YuMi's 78 stacked 3×4
+#: by 4×1 products (measured); the all-pairs product grows as bodies × items.
+ITEM_PRODUCT_MAX_ENTRIES = 1 << 16
+
+
+def _item_products(item_body: np.ndarray, offsets: np.ndarray, num_bodies: int) -> dict:
+    """``item_columns`` and ``item_entries`` of :class:`_Plan` (both ``None`` beyond
+    :data:`ITEM_PRODUCT_MAX_ENTRIES`).
+
+    Item ``k`` in world is rows ``3b..3b+2`` of column ``k`` of ``X (3U, 4) @ offsets.T``
+    with ``b`` its body's slot: the flat indices ``(3b + c)·Nt + k`` for ``c = 0, 1, 2``.
+    """
+    Nt = item_body.size
+    if 3 * num_bodies * Nt > ITEM_PRODUCT_MAX_ENTRIES:
+        return dict(item_columns=None, item_entries=None)
+    rows = 3 * item_body[:, None] + np.arange(3)[None, :]  # (Nt, 3)
+    entries = rows * Nt + np.arange(Nt)[:, None]
+    return dict(item_columns=np.ascontiguousarray(offsets.T), item_entries=entries)
+
+
 @dataclass
 class _Plan:
     """What :meth:`PlantTaskMaps.compute` evaluates, precomputed from the registrations.
@@ -152,6 +174,10 @@ class _Plan:
     num_vectors: int  # N
     item_body: np.ndarray  # (Nt,): body slot of each item
     item_offsets: np.ndarray  # (Nt, 4, 1): [offset in the body frame; 1 point / 0 direction]
+    # (4, Nt) offsets and, per item coordinate, its entry in the (3U, Nt) products of
+    # every body's [R_WB | p_WB] with every item (None: the items one by one, see _items).
+    item_columns: np.ndarray | None
+    item_entries: np.ndarray | None
     is_point: np.ndarray  # (N, 1): 1.0 for points, 0.0 for directions
     vector_masks: np.ndarray  # (N, nv): m_Bi of each vector's body
     vector_masks3: np.ndarray  # (N, 1, nv): the same, to scale J
@@ -662,6 +688,9 @@ class PlantTaskMaps:
             num_vectors=N,
             item_body=item_body,
             item_offsets=np.array(item_offsets, dtype=float).reshape(-1, 4, 1),
+            **_item_products(
+                item_body, np.array(item_offsets, dtype=float).reshape(-1, 4), len(bodies)
+            ),
             is_point=np.array([[1.0]] * P + [[0.0]] * (N - P)).reshape(N, 1),
             vector_masks=vector_masks,
             vector_masks3=vector_masks[:, None, :].copy(),
@@ -701,6 +730,9 @@ class PlantTaskMaps:
         """
         plant = self.plant
         X = np.array([plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in plan.bodies])
+        if plan.item_entries is not None:  # one 2-D product, then each item's own entries
+            products = X.reshape(-1, 4) @ plan.item_columns
+            return X, products.ravel()[plan.item_entries]
         return X, np.matmul(X[plan.item_body], plan.item_offsets)[:, :, 0]
 
     def _analytic_twists(self, items: np.ndarray, plan: _Plan, v: np.ndarray):
@@ -856,6 +888,22 @@ class PlantTaskMaps:
             q, v = q[plan.root], v[plan.root]
         out["configuration"] = TaskSpaceBatch(q[None], v[None], plan.eye, plan.configuration_bias)
         return out
+
+    def point_positions_and_distances(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """The control points' positions and obstacle distances only, at the registered
+        obstacle poses: :meth:`compute`'s ``"point"`` ``y`` ``(C, 3)`` and ``"distance"``
+        ``y`` as ``(C, O)``, the same values, without Jacobians, velocities or biases (a
+        configuration sampler's query: a fraction of :meth:`compute`'s cost)."""
+        plan = self._current_plan()
+        C, O = len(self.control_points), len(self.obstacles)
+        if C == 0:
+            return np.zeros((0, 3)), np.zeros((0, O))
+        y = self._items(context, plan)[1][:C]
+        if O == 0:
+            return y, np.zeros((C, 0))
+        # The distance values do not depend on the velocity (zero here).
+        phi, _, _ = plan.obstacle_set.distance_and_curvature(y, np.zeros_like(y))
+        return y, phi - plan.radii[:, None]
 
     def control_point_kinematics(self, context) -> TaskSpaceBatch:
         """Positions, velocities, Jacobians (root columns) and bias accelerations of every

@@ -241,13 +241,11 @@ def select_self_collision_pairs(
     part_max = np.full((C, Pn), -np.inf)
     for q in _samples(plant, q0, samples, seed):
         plant.SetPositions(context, q)
-        spaces = probe.compute(context)
-        p_W = spaces["point"].y
+        p_W, part_s = probe.point_positions_and_distances(context)  # compute()'s values
         s = np.linalg.norm(p_W[:, None] - p_W[None], axis=2) - radii[:, None] - radii[None]
         point_min, point_max = np.minimum(point_min, s), np.maximum(point_max, s)
         if Pn:
-            s = spaces["distance"].y.reshape(C, Pn)
-            part_min, part_max = np.minimum(part_min, s), np.maximum(part_max, s)
+            part_min, part_max = np.minimum(part_min, part_s), np.maximum(part_max, part_s)
 
     excluded: dict[str, list[tuple[str, int, int]]] = {r: [] for r in REASONS}
     pairs, point_parts = [], []
