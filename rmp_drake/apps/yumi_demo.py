@@ -227,8 +227,8 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
         plant.SetPositionsAndVelocities(plant_context, x)
         for frame, X_WT, target, oriented in checks:
             V_WF = frame.CalcSpatialVelocityInWorld(plant_context)
-            if np.linalg.norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
-                oriented and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
+            if _norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
+                oriented and _norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
             ):
                 return succeeded
             p_err, a_err = _errors(frame, plant_context, X_WT, target)
@@ -240,6 +240,12 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     simulator.AdvanceTo(t0 + scenario.duration)
     log = logger.FindLog(context)
     return log.sample_times(), log.data().T
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a float vector (its ``sqrt(v·v)``, the same value) without
+    its per-call overhead: the monitor takes two per target and control step."""
+    return math.sqrt(float(v @ v))
 
 
 def _errors(frame, plant_context, X_WT: RigidTransform, target: Target) -> tuple[float, float]:
