@@ -496,3 +496,44 @@ def test_set_active_cutoffs_errors():
     tm.set_active_cutoffs("distance", np.full(size, 0.05))
     np.testing.assert_array_equal(tm.active_cutoffs("distance"), np.full(size, 0.05))
     assert tm.active_cutoffs("pair_distance") is None
+
+
+def test_demo_closed_loop_is_the_same_with_and_without_active_sets():
+    """The demo's first phase at its 4 ms fixed rate for 1.2 s (300 control steps, through
+    the approach of cylinder_0): the trajectories with and without active sets agree to
+    rounding, so the pruning changes nothing the demo reports."""
+    from pydrake.systems.analysis import Simulator
+
+    from rmp_drake.drake.drive import add_kinematic_drive
+
+    scenario = load_scenario(default_scenario_path())
+    targets = targets_by_phase(scenario)[0]
+    q0 = np.asarray(scenario.q0, dtype=float)
+    finals = []
+    for active_sets in (True, False):
+        builder = DiagramBuilder()
+        plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
+        _, controller = build_yumi_rmpflow(
+            plant, scene_graph, targets, q0, YumiRmpParams(), builder, active_sets=active_sets
+        )
+        period = scenario.controller.control_period
+        integrator = add_kinematic_drive(builder, plant, scene_graph, controller, period)
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        integrator.set_state(integrator.GetMyContextFromRoot(context), q0)
+        controller_context = controller.GetMyContextFromRoot(context)
+        for target in targets:
+            if target.rpy_WT:
+                port = controller.GetInputPort(f"X_WT_{target.arm}")
+                port.FixValue(controller_context, target_pose(target))
+            else:
+                port = controller.GetInputPort(f"p_WT_{target.arm}")
+                port.FixValue(controller_context, np.asarray(target.p_WT, dtype=float))
+        simulator.AdvanceTo(1.2)
+        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(context))
+        finals.append(np.array(x))
+    assert np.linalg.norm(finals[1][14:]) > 1e-3  # still moving: a trajectory, not a rest
+    # Per step the controllers' q̈ differ by rounding (~1e-15 relative); 300 steps of a
+    # contracting closed loop keep that far below 1e-9 rad and rad/s.
+    np.testing.assert_allclose(finals[0], finals[1], rtol=0, atol=1e-9)
