@@ -197,9 +197,7 @@ def test_joint_space_system_is_the_explicit_pullback():
 
 @settings(max_examples=200, deadline=None)
 @given(
-    st.lists(
-        st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=False), min_size=3, max_size=3
-    )
+    st.lists(st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=False), min_size=3, max_size=3)
 )
 def test_demo_monitor_norm_is_numpys(v):
     """The demo's settle test takes its speeds with numpy's norm formula, the same value."""
