@@ -76,6 +76,28 @@ from rmp_drake.core.rmp import Rmp
 #: more in numpy: numpy's per-call cost dominates below ~24 joints (measured with the
 #: barrier on: 28 against 40 µs at 14 joints, 53 against 40 at 28).
 SCALAR_MAX_INSTANCES = 20
+#: The per-joint parameters and constants :meth:`JointLimitRmp._evaluate_per_joint` reads,
+#: in the order it unpacks them.
+_SCALAR_KEYS = (
+    "lower",
+    "span",
+    "inv_span",
+    "upper",
+    "eps",
+    "one_eps",
+    "sigma2",
+    "half_lam",
+    "lam",
+    "eta_p",
+    "q0",
+    "eta_d",
+    "lam_eta_p",
+    "barrier_length",
+    "barrier_force",
+    "barrier_damping",
+    "two_mu_over_ell",
+    "barrier_metric",
+)
 
 
 def _unit_interval(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -258,16 +280,36 @@ class JointLimitRmp(LeafRmp):
         numpy's per-call cost dominates for a few joints; the one transcendental function
         (the gates' ``exp``) is numpy's, for all joints at once, as in the vectorized path.
         """
-        rows = self._scalar_rows()
+        rows = self._scalar_tuples()
         shared = len(rows) == 1
         es = np.exp(-(qd**2) / self._constants()["two_sigma2"]).tolist()
         barrier, barrier_damping = self._has_barrier, self._has_barrier_damping
+        literal = self.literal_eq39
         fs, ms = [], []
         for j, (qj, qdj, e) in enumerate(zip(q.tolist(), qd.tolist(), es, strict=True)):
-            r = rows[0] if shared else rows[j]
-            lower = r["lower"]
-            s = min(max((qj - lower) / r["span"], 0.0), 1.0)
-            ds_dq = r["inv_span"] if lower <= qj <= r["upper"] else 0.0
+            # The parameters as locals (a tuple unpacked: ~15 % faster than dict lookups).
+            (
+                lower,
+                span,
+                inv_span,
+                upper,
+                eps,
+                one_eps,
+                sigma2,
+                half_lam,
+                lam,
+                eta_p,
+                q0,
+                eta_d,
+                lam_eta_p,
+                ell,
+                barrier_force,
+                barrier_damping_j,
+                two_mu_over_ell,
+                barrier_metric,
+            ) = rows[0] if shared else rows[j]
+            s = min(max((qj - lower) / span, 0.0), 1.0)
+            ds_dq = inv_span if lower <= qj <= upper else 0.0
             up, down = qdj > 0, qdj < 0
             e_u, e_l = (e if up else 1.0), (e if down else 1.0)
             one_s = 1.0 - s
@@ -275,34 +317,42 @@ class JointLimitRmp(LeafRmp):
             c2 = c * c
             s_eu, s_el = s * e_u, one_s * e_l
             b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
-            b_eps = b + r["eps"]
-            ratio = r["one_eps"] / b_eps
+            b_eps = b + eps
+            ratio = one_eps / b_eps
             a = ratio * ratio
             da_db = -2.0 * a / b_eps
-            de = -qdj / r["sigma2"] * e
+            de = -qdj / sigma2 * e
             db_dqd = c2 * (s * (de if up else 0.0) + one_s * (de if down else 0.0))
             db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
             qd2 = qdj * qdj
-            Xi = r["half_lam"] * qdj * da_db * db_dqd
-            xi = r["half_lam"] * qd2 * da_db * db_ds * ds_dq
-            A = r["lam"] * a
-            if self.literal_eq39:
-                f = A * (r["eta_p"] * (r["q0"] - qj) - r["eta_d"] * qdj) - xi
+            Xi = half_lam * qdj * da_db * db_dqd
+            xi = half_lam * qd2 * da_db * db_ds * ds_dq
+            A = lam * a
+            if literal:
+                f = A * (eta_p * (q0 - qj) - eta_d * qdj) - xi
             else:
-                f = r["lam_eta_p"] * (r["q0"] - qj) - r["eta_d"] * A * qdj - xi
+                f = lam_eta_p * (q0 - qj) - eta_d * A * qdj - xi
             if barrier:
-                ell = r["barrier_length"]
                 c_l = max(1.0 - (qj - lower) / ell, 0.0)
-                c_u = max(1.0 - (r["upper"] - qj) / ell, 0.0)
+                c_u = max(1.0 - (upper - qj) / ell, 0.0)
                 c_l2, c_u2 = c_l * c_l, c_u * c_u
-                f = f + r["barrier_force"] * (c_l2 - c_u2)
+                f = f + barrier_force * (c_l2 - c_u2)
                 if barrier_damping:
-                    f = f - r["barrier_damping"] * (c_l + c_u) * qdj
-                f = f - 0.5 * (r["two_mu_over_ell"] * (c_u - c_l)) * qd2
-                A = A + r["barrier_metric"] * (c_l2 + c_u2)
+                    f = f - barrier_damping_j * (c_l + c_u) * qdj
+                f = f - 0.5 * (two_mu_over_ell * (c_u - c_l)) * qd2
+                A = A + barrier_metric * (c_l2 + c_u2)
             fs.append(f)
             ms.append(A + Xi)
         return Rmp._trusted(np.array(fs)[:, None], np.array(ms)[:, None, None])
+
+    def _scalar_tuples(self) -> list[tuple[float, ...]]:
+        """:meth:`_scalar_rows` as tuples in :data:`_SCALAR_KEYS` order (cached)."""
+        cached = self.__dict__.get("_scalar_tuple_cache")
+        if cached is None:
+            cached = self._scalar_tuple_cache = [
+                tuple(row[k] for k in _SCALAR_KEYS) for row in self._scalar_rows()
+            ]
+        return cached
 
     def _scalar_rows(self) -> list[dict[str, float]]:
         """Per joint, the parameters and :meth:`_constants` as floats (one row when shared)."""
