@@ -13,7 +13,9 @@ Example::
 
 The controller's ports: inputs ``state`` (plant ``[q; v]``), ``p_WT_<name>`` (3-vector)
 or ``X_WT_<name>`` (RigidTransform) per target, ``obstacle_poses`` (list of
-RigidTransform) when there are obstacles; outputs ``desired_acceleration`` (``q̈``,
+RigidTransform) when there are obstacles, ``perceived_obstacles`` (a distance
+representation, e.g. a :class:`~rmp_drake.drake.perception.VoxelMapper`'s output) with
+:meth:`RmpFlowBuilder.add_perceived_obstacles`; outputs ``desired_acceleration`` (``q̈``,
 ``nv``) and ``root_rmp`` (:class:`~rmp_drake.drake.systems.RootRmp`).
 """
 
@@ -210,6 +212,22 @@ class RmpFlowBuilder:
             )
         return added
 
+    def add_perceived_obstacles(self) -> None:
+        """Adds collision avoidance against a world seen by cameras.
+
+        Every control point gets one distance ``s = φ(p_WC) − r_C`` to the perceived world
+        (the ``"perceived_distance"`` space), with the same collision RMP as the known
+        obstacles (:meth:`add_control_points`' ``leaf``, or
+        :func:`~rmp_drake.drake.defaults.default_collision`). The controller gets the input
+        ``perceived_obstacles``: connect it to a
+        :class:`~rmp_drake.drake.perception.VoxelMapper`'s output of that name.
+
+        Raises:
+            ValueError: at :meth:`build` when there are no control points, or when the
+                collision leaf has per-instance parameters for another number of instances.
+        """
+        self.task_maps.add_perceived_obstacles()
+
     # ---- joint space --------------------------------------------------------------------
     def add_joint_limits(self, joints: list[str] | None = None, **params) -> None:
         """Adds the joint-limit RMP (eqs. 33, 39) on joints, limits read from the plant.
@@ -332,6 +350,22 @@ class RmpFlowBuilder:
             leaf = self._collision_leaf or default_collision(radii, O)
             groups["collision"] = [LeafGroup("collision", "distance", np.arange(C * O), leaf)]
             goal_ports["collision"] = {}
+        if tm.perceived_obstacles:
+            if not tm.control_points:
+                raise ValueError("add_perceived_obstacles: the tree has no control points")
+            C = len(tm.control_points)
+            radii = np.array([p.radius for p in tm.control_points])
+            leaf = self._collision_leaf or default_collision(radii, 1)
+            size = getattr(leaf, "batch_size", None)
+            if size is not None and size != C:
+                raise ValueError(
+                    f"add_perceived_obstacles: the collision leaf has per-instance parameters "
+                    f"for {size} instances; the perceived distances need {C} (one per "
+                    f"control point) or shared parameters"
+                )
+            group = LeafGroup("perceived", "perceived_distance", np.arange(C), leaf)
+            groups.setdefault("collision", []).append(group)
+            goal_ports["collision"] = {}
         if not groups:
             raise ValueError("the RMP-tree has no leaves: add targets, obstacles or joint RMPs")
         self._built = True
@@ -346,6 +380,8 @@ class RmpFlowBuilder:
         inner.ConnectInput("state", state_ports[1])
         if tm.obstacles:
             inner.ExportInput(kinematics.GetInputPort("obstacle_poses"), "obstacle_poses")
+        if tm.perceived_obstacles:
+            inner.ExportInput(kinematics.GetInputPort("perceived_obstacles"), "perceived_obstacles")
         for kind, kind_groups in groups.items():
             system = inner.AddNamedSystem(kind, RmpLeafSystem(kind, kind_groups, goal_ports[kind]))
             inner.Connect(

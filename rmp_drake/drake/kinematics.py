@@ -19,6 +19,10 @@ Spaces (each a :class:`TaskSpaceBatch` of ``K`` instances, ``J`` of shape ``(K, 
   pose (their velocity does not enter ṡ);
 - control-point position ``p_WC`` (m = 3): ``J = J_WC``, ``J̇v`` its bias acceleration
   (the spaces of the operational-space baselines' obstacle controllers);
+- perceived distance ``s = φ(p_WC) − r_C`` (m = 1, one per control point) to a world seen
+  by cameras, ``φ`` from a distance representation given at evaluation
+  (:mod:`rmp_drake.drake.distance_field`; :meth:`PlantTaskMaps.perceived_distances`), static
+  between camera frames: the same ``J`` and ``J̇v`` as an obstacle distance;
 - joint coordinate ``q_i`` (m = 1): ``J = e_iᵀ``, ``J̇v = 0``;
 - configuration ``q`` itself (m = nv, one instance): ``J = I``.
 
@@ -62,6 +66,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, Frame, FrameIndex, JacobianWrtVariable
 
+from rmp_drake.drake.distance_field import perceived_distance_space
 from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -236,6 +241,9 @@ class PlantTaskMaps:
         self.joints: list[tuple[str, int]] = []  # (name, velocity index)
         self._distance_fns: list = []
         self._plan: _Plan | None = None
+        #: Whether the control points have perceived-distance spaces
+        #: (:meth:`add_perceived_obstacles`).
+        self.perceived_obstacles = False
 
     # ---- registration -------------------------------------------------------------------
     def frame(self, name: str) -> Frame:
@@ -326,6 +334,29 @@ class PlantTaskMaps:
                 )
             self.joints.append((name, one_dof[name].velocity_start()))
         return names
+
+    def add_perceived_obstacles(self) -> None:
+        """Adds one perceived-distance space per control point (module docstring).
+
+        The distances are evaluated by :meth:`perceived_distances` with the representation
+        of the current camera frame (:class:`~rmp_drake.drake.systems.RmpKinematics` reads
+        it from its ``perceived_obstacles`` input, as ``"perceived_distance"``).
+        """
+        self.perceived_obstacles = True
+
+    def perceived_distances(self, points: TaskSpaceBatch, field) -> TaskSpaceBatch:
+        """``s = φ(p_WC) − r_C`` of every control point to a perceived world.
+
+        Args:
+            points: The control points' space (``compute(...)["point"]``).
+            field: A distance representation
+                (:class:`~rmp_drake.drake.distance_field.PointSetDistance` or
+                :class:`~rmp_drake.drake.distance_field.GridDistance`).
+        """
+        radii = self._current_plan().radii
+        return TaskSpaceBatch(
+            *perceived_distance_space(points.y, points.yd, points.J, points.Jdot_v, radii, field)
+        )
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Position limits ``(lower, upper)`` of the registered joints, from the plant."""

@@ -98,13 +98,18 @@ class RmpKinematics(LeafSystem):
         input_ports:
         - state
         - obstacle_poses (when the tree has obstacles)
+        - perceived_obstacles (when the tree has perceived obstacles)
         output_ports:
         - task_spaces
 
     ``state`` is the plant state ``[q; v]``. ``obstacle_poses`` is an abstract
     ``list[RigidTransform]`` in the obstacles' registration order; left unconnected,
-    the obstacles stay at their registered poses. ``task_spaces`` is a
-    ``dict[str, TaskSpaceBatch]`` (see :meth:`PlantTaskMaps.compute`).
+    the obstacles stay at their registered poses. ``perceived_obstacles`` is a distance
+    representation of the world seen by cameras (e.g. a
+    :class:`~rmp_drake.drake.perception.VoxelMapper`'s output); it must be connected or
+    fixed. ``task_spaces`` is a ``dict[str, TaskSpaceBatch]`` (see
+    :meth:`PlantTaskMaps.compute`), with ``"perceived_distance"`` added
+    (:meth:`PlantTaskMaps.perceived_distances`).
 
     Args:
         task_maps: The registered task maps.
@@ -125,6 +130,12 @@ class RmpKinematics(LeafSystem):
                 "obstacle_poses", AbstractValue.Make(default)
             )
             prerequisites.add(self.input_port_ticket(self._obstacles.get_index()))
+        self._perceived = None
+        if task_maps.perceived_obstacles:
+            self._perceived = self.DeclareAbstractInputPort(
+                "perceived_obstacles", AbstractValue.Make(None)
+            )
+            prerequisites.add(self.input_port_ticket(self._perceived.get_index()))
         self.DeclareAbstractOutputPort(
             "task_spaces",
             lambda: AbstractValue.Make({}),
@@ -149,7 +160,22 @@ class RmpKinematics(LeafSystem):
                 )
         # compute() with q and v taken from the state (q̇ = v: nq = nv), not re-read.
         nq = task_maps.nv
-        output.set_value(task_maps._compute(self._plant_context, x[:nq], x[nq:], poses))
+        spaces = task_maps._compute(self._plant_context, x[:nq], x[nq:], poses)
+        if self._perceived is not None:
+            spaces["perceived_distance"] = task_maps.perceived_distances(
+                spaces["point"], self._perceived_field(context)
+            )
+        output.set_value(spaces)
+
+    def _perceived_field(self, context):
+        field = self._perceived.Eval(context) if self._perceived.HasValue(context) else None
+        if field is None:
+            raise RuntimeError(
+                "RmpKinematics: input port 'perceived_obstacles' has no value; connect a "
+                "VoxelMapper's 'perceived_obstacles' output (or fix a distance "
+                "representation, e.g. an empty PointSetDistance for no obstacles)"
+            )
+        return field
 
 
 @dataclass
