@@ -1,4 +1,5 @@
-"""Scenario files: the table, the cylindrical obstacles, the targets and the controller.
+"""Scenario files: the table, the cylindrical obstacles, the targets, the controller and,
+optionally, the depth cameras the obstacles are seen through.
 
 A scenario is a YAML file read into the dataclasses below with pydrake's typed
 YAML (:func:`pydrake.common.yaml.yaml_load_typed`), and written with
@@ -30,7 +31,9 @@ types, not strings.
 
 Every dataclass field has a Python default (pydrake's loader default-constructs
 the classes), but fields marked *required* (see :func:`required_fields`) must be
-present in a file; the others may be omitted.
+present in a file; the others may be omitted. ``Scenario.perception`` is optional
+(``None`` when absent): pydrake's writer leaves a ``None`` field out, so the files
+stored before it existed load and are written back unchanged.
 
 World frame conventions: z up, the table top at z = 0, the robot at the origin
 facing +x, its right arm on the y < 0 side.
@@ -38,6 +41,7 @@ facing +x, its right arm on the y < 0 side.
 
 import dataclasses
 import math
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,12 +70,16 @@ __all__ = [
     "CONTROLLER_KINDS",
     "ControllerConfig",
     "Cylinder",
+    "DepthCamera",
     "MAX_QUOTED_CHARS",
     "MAX_SCENARIO_BYTES",
     "MAX_YAML_DEPTH",
     "MAX_YAML_NODES",
     "MODES",
     "NUM_POSITIONS",
+    "PERCEPTION_REPRESENTATIONS",
+    "PERCEPTION_TABLE_MODES",
+    "Perception",
     "SCALINGS",
     "Scenario",
     "ScenarioError",
@@ -101,6 +109,16 @@ MAX_CONTROL_PERIOD = 0.05
 #: started from ``q0`` (the benchmark); ``"sequence"``: the phases are pursued one
 #: after another in one run (the demo).
 MODES: tuple[str, ...] = ("trials", "sequence")
+#: Valid ``Perception.table`` values: ``"known"``: the controller is given the table and
+#: its points are removed from the camera data; ``"seen"``: the table is perceived too.
+PERCEPTION_TABLE_MODES: tuple[str, ...] = ("known", "seen")
+#: Valid ``Perception.representation`` values (rmp_drake.drake.perception.REPRESENTATIONS).
+PERCEPTION_REPRESENTATIONS: tuple[str, ...] = ("points", "grid")
+#: Largest camera image edge (pixels) and rate (Hz): rendering costs ~30 ms per image.
+MAX_IMAGE_SIZE = 1280
+MAX_CAMERA_RATE = 100.0
+#: Range of ``Perception.voxel_size`` (m).
+VOXEL_SIZE_RANGE = (0.004, 0.1)
 #: Length of ``Scenario.q0`` (the YuMi's 14 arm joints).
 NUM_POSITIONS = 14
 #: Joints per arm.
@@ -196,6 +214,62 @@ class ControllerConfig:
 
 
 @dataclass
+class DepthCamera:
+    """A depth camera fixed in the world (rendered, headless, by Drake's VTK engine).
+
+    Attributes:
+        name: unique camera name. Required.
+        p_WC: camera position in world (m), 3 values. Required.
+        look_at: a point on its optical axis (m), 3 values; the image's horizontal
+            axis is horizontal in the world, so the axis must not be vertical. Required.
+        width: image width (pixels), 1 to :data:`MAX_IMAGE_SIZE`.
+        height: image height (pixels), 1 to :data:`MAX_IMAGE_SIZE`.
+        fov_y: vertical field of view (rad), in (0, π).
+        rate: frames per second (Hz), in (0, :data:`MAX_CAMERA_RATE`].
+        depth_range: nearest and farthest measured depth (m), 2 values,
+            0.02 <= min < max <= 20.
+    """
+
+    name: str = _required(default="")
+    p_WC: list[float] = _required(default_factory=list)
+    look_at: list[float] = _required(default_factory=list)
+    width: int = 320
+    height: int = 240
+    fov_y: float = 1.0
+    rate: float = 10.0
+    depth_range: list[float] = field(default_factory=lambda: [0.1, 3.0])
+
+
+@dataclass
+class Perception:
+    """Obstacles seen through depth cameras instead of given to the controller.
+
+    The cylinders are rendered, fused into a voxel map and avoided through the distances
+    to it (docs/perception.md); points on the robot are removed by their render labels.
+
+    Attributes:
+        cameras: the cameras (at least one). Required.
+        table: ``"known"`` (the controller is given the table; its points are dropped)
+            or ``"seen"`` (perceived like the cylinders), see
+            :data:`PERCEPTION_TABLE_MODES`.
+        voxel_size: voxel edge of the map (m), in :data:`VOXEL_SIZE_RANGE`.
+        clear_after: a voxel not seen again is removed after the cameras have seen
+            through it this many times (an integer >= 1).
+        max_age: voxels not seen for this long are removed (s); 0: never by age.
+        representation: distances from the map, ``"points"`` (closest points, the
+            default) or ``"grid"`` (distance transform), see
+            :data:`PERCEPTION_REPRESENTATIONS`.
+    """
+
+    cameras: list[DepthCamera] = _required(default_factory=list)
+    table: str = "known"
+    voxel_size: float = 0.01
+    clear_after: int = 2
+    max_age: float = 0.0
+    representation: str = "points"
+
+
+@dataclass
 class Scenario:
     """A complete scene + task description.
 
@@ -213,6 +287,9 @@ class Scenario:
         time_step: logging (and checking) period (s) of the continuous drive,
             0 < time_step <= duration; with a fixed ``controller.control_period`` the
             log has one sample per control step instead.
+        perception: ``None`` (the controller is given every obstacle), or the cameras
+            the obstacles are seen through (:class:`Perception`). Optional; written
+            only when set.
         description: free text.
     """
 
@@ -226,6 +303,7 @@ class Scenario:
     mode: str = "trials"
     duration: float = 5.0
     time_step: float = 0.002
+    perception: Perception | None = None
     description: str = ""
 
 
@@ -234,7 +312,8 @@ def required_fields(cls: type) -> list[str]:
 
     Args:
         cls: one of :class:`Scenario`, :class:`Box`, :class:`Cylinder`,
-            :class:`Target`, :class:`ControllerConfig`.
+            :class:`Target`, :class:`ControllerConfig`, :class:`Perception`,
+            :class:`DepthCamera`.
     """
     return [f.name for f in dataclasses.fields(cls) if f.metadata.get("required", False)]
 
@@ -275,6 +354,11 @@ def _check_tree(value: Any, schema: Any, path: str) -> None:
             )
         return
     origin = typing.get_origin(schema)
+    if origin in (typing.Union, types.UnionType):  # X | None: absent or null, else an X
+        (item,) = [a for a in typing.get_args(schema) if a is not type(None)]
+        if value is not None:
+            _check_tree(value, item, path)
+        return
     if origin is list:
         (item,) = typing.get_args(schema)
         if not isinstance(value, list):
@@ -344,7 +428,11 @@ def validate_scenario(scenario: Scenario) -> None:
     finite numbers;
     radius, length, sizes, duration and time_step > 0 and time_step <= duration;
     arm, controller kind, scaling and mode among their valid values; phase >= 0;
-    at most one target per arm and phase; at least one target.
+    at most one target per arm and phase; at least one target; and, with
+    ``perception``, the rmpflow controller, at least one camera, unique camera names,
+    cameras not looking straight up or down, image sizes, rates, fields of view, depth
+    ranges, voxel size, ``clear_after`` and ``max_age`` in range, ``table`` and
+    ``representation`` among their valid values.
 
     Args:
         scenario: the scenario.
@@ -424,6 +512,69 @@ def validate_scenario(scenario: Scenario) -> None:
     _positive(scenario.time_step, "time_step")
     if scenario.time_step > scenario.duration:
         _fail("time_step", f"must be <= duration ({scenario.duration}), got {scenario.time_step}")
+    if scenario.perception is not None:
+        if scenario.controller.kind != "rmpflow":
+            _fail(
+                "perception",
+                f"only the rmpflow controller reads perceived obstacles; controller.kind is"
+                f" {quote_value(scenario.controller.kind)}",
+            )
+        _validate_perception(scenario.perception, "perception")
+
+
+def _integer(value: Any, low: int, high: float, path: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        _fail(path, f"must be an integer in [{low}, {high:g}], got {quote_value(value)}")
+
+
+def _validate_perception(perception: Perception, path: str) -> None:
+    if not perception.cameras:
+        _fail(f"{path}.cameras", "at least one camera is required")
+    names: dict[str, str] = {}
+    for k, camera in enumerate(perception.cameras):
+        p = f"{path}.cameras[{k}]"
+        if not camera.name or "::" in camera.name:
+            _fail(
+                f"{p}.name",
+                f"must be a non-empty string without '::', got {quote_value(camera.name)}",
+            )
+        if camera.name in names:
+            _fail(
+                f"{p}.name",
+                f"duplicate camera name {quote_value(camera.name)} (also {names[camera.name]})",
+            )
+        names[camera.name] = p
+        _finite_vector(camera.p_WC, 3, f"{p}.p_WC")
+        _finite_vector(camera.look_at, 3, f"{p}.look_at")
+        axis = [b - a for a, b in zip(camera.p_WC, camera.look_at, strict=True)]
+        length = math.sqrt(sum(c * c for c in axis))
+        if length == 0.0:
+            _fail(f"{p}.look_at", "equals p_WC; it must be a point the camera looks at")
+        if math.hypot(axis[0], axis[1]) < 1e-3 * length:
+            _fail(f"{p}.look_at", "is straight above or below p_WC; tilt the optical axis")
+        _integer(camera.width, 1, MAX_IMAGE_SIZE, f"{p}.width")
+        _integer(camera.height, 1, MAX_IMAGE_SIZE, f"{p}.height")
+        if not (math.isfinite(camera.fov_y) and 0.0 < camera.fov_y < math.pi):
+            _fail(f"{p}.fov_y", f"must be in (0, pi) rad, got {camera.fov_y}")
+        if not (math.isfinite(camera.rate) and 0.0 < camera.rate <= MAX_CAMERA_RATE):
+            _fail(f"{p}.rate", f"must be in (0, {MAX_CAMERA_RATE:g}] Hz, got {camera.rate}")
+        _finite_vector(camera.depth_range, 2, f"{p}.depth_range")
+        near, far = camera.depth_range
+        if not (0.02 <= near < far <= 20.0):
+            _fail(
+                f"{p}.depth_range",
+                f"must satisfy 0.02 <= min < max <= 20 m, got {quote_value(camera.depth_range)}",
+            )
+    _choice(perception.table, PERCEPTION_TABLE_MODES, f"{path}.table")
+    low, high = VOXEL_SIZE_RANGE
+    if not (math.isfinite(perception.voxel_size) and low <= perception.voxel_size <= high):
+        _fail(f"{path}.voxel_size", f"must be in [{low}, {high}] m, got {perception.voxel_size}")
+    _integer(perception.clear_after, 1, 1000, f"{path}.clear_after")
+    if not (math.isfinite(perception.max_age) and perception.max_age >= 0.0):
+        _fail(
+            f"{path}.max_age", f"must be a finite number >= 0 (0: never), got {perception.max_age}"
+        )
+    _choice(perception.representation, PERCEPTION_REPRESENTATIONS, f"{path}.representation")
 
 
 def targets_by_phase(scenario: Scenario) -> dict[int, list[Target]]:
