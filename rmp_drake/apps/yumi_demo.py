@@ -30,6 +30,14 @@ from rmp_drake.apps.clearance_report import (
     summarize_clearance,
     yumi_clearance_checker,
 )
+from rmp_drake.apps.yumi_perception import (
+    PerceptionLog,
+    add_yumi_perception,
+    camera_specs,
+    known_obstacle_prefix,
+    perception_lines,
+    show_voxel_history,
+)
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.clearance import CLEARANCE_MARGIN
@@ -112,6 +120,8 @@ class DemoResult:
         clearance: The exact clearance of every logged step: robot–obstacle and
             robot–robot minima, the approaches below the margin, the SceneGraph
             cross-check (see :class:`~rmp_drake.apps.clearance_report.ClearanceSummary`).
+        perception: With ``scenario.perception``: the maps the cameras built and the
+            timing of their updates (:class:`~rmp_drake.apps.yumi_perception.PerceptionLog`).
     """
 
     times: np.ndarray
@@ -125,6 +135,7 @@ class DemoResult:
     html: Path | None = None
     plots: list[Path] = field(default_factory=list)
     clearance: ClearanceSummary | None = None
+    perception: PerceptionLog | None = None
 
     @property
     def collision_free(self) -> bool:
@@ -141,13 +152,34 @@ def target_pose(target: Target) -> RigidTransform:
     return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
 
 
-def _simulate_phase(scenario, targets, x0, t0, params, progress):
-    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states)."""
+def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None):
+    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states).
+
+    With ``scenario.perception``, the obstacles are seen through its cameras and
+    ``perception`` (a :class:`PerceptionLog`) collects the maps; a sequence's phase
+    starts from the previous phase's map.
+    """
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
-    if kind == "rmpflow":
+    mapper = None
+    if kind == "rmpflow" and scenario.perception is not None:
+        _, controller = build_yumi_rmpflow(
+            plant,
+            scene_graph,
+            targets,
+            q0,
+            params,
+            builder,
+            perceived=True,
+            known_prefix=known_obstacle_prefix(scenario),
+        )
+        initial = perception.last_map if scenario.mode == "sequence" else None
+        mapper = add_yumi_perception(
+            builder, plant, scene_graph, scenario, controller, initial_map=initial
+        )
+    elif kind == "rmpflow":
         _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
     else:
         from rmp_drake.apps.baselines import build_baseline
@@ -209,6 +241,8 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     simulator.set_monitor(monitor)
     simulator.AdvanceTo(t0 + scenario.duration)
     log = logger.FindLog(context)
+    if mapper is not None:
+        perception.add(mapper, mapper.voxel_map(mapper.GetMyContextFromRoot(context)))
     return log.sample_times(), log.data().T
 
 
@@ -305,10 +339,11 @@ def run_scenario(
     all_t, all_x, phase_of = [], [], []
     start = time.perf_counter()
     start_state = x.copy()
+    perception = PerceptionLog() if scenario.perception is not None else None
     for phase, targets in phases.items():
         if scenario.mode == "trials":
             x = start_state  # every trial starts from q0 at rest; time runs on
-        times, states = _simulate_phase(scenario, targets, x, t, params, progress)
+        times, states = _simulate_phase(scenario, targets, x, t, params, progress, perception)
         all_t.append(times)
         all_x.append(states)
         phase_of.append(np.full(times.size, phase))
@@ -362,6 +397,7 @@ def run_scenario(
         errors,
         wall,
         clearance=clearance,
+        perception=perception,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -396,6 +432,10 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
             meshcat.SetObject(f"control_points/{i}/bin{b}", Sphere(p.radius), rgba)
     rmp_task_maps = _control_point_distances(plant, scene_graph)
     visualizer.StartRecording(False)
+    if result.perception is not None:  # the perceived voxels, and the cameras as triads
+        show_voxel_history(meshcat, result.perception, scenario.perception.voxel_size)
+        for spec in camera_specs(scenario.perception):
+            _triad(meshcat, f"perception/cameras/{spec.name}", spec.X_WC)
     stride = max(1, int(round((1 / 30) / scenario.time_step)))  # ~30 frames per second
     for k in range(0, result.times.size, stride):
         t = float(result.times[k])
@@ -476,6 +516,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
             f"{1000 * r.position_error:11.2f} {angle:>12s}"
         )
+    if result.perception is not None:
+        for line in perception_lines(result.perception, scenario):
+            print(line)
     if result.clearance is not None:
         for line in clearance_lines(result.clearance, verbose=verbose):
             print(line)

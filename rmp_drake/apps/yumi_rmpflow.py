@@ -174,6 +174,9 @@ def build_yumi_rmpflow(
     q0: np.ndarray,
     params: YumiRmpParams | None = None,
     builder: DiagramBuilder | None = None,
+    *,
+    perceived: bool = False,
+    known_prefix: str | None = OBSTACLE_PREFIX,
 ) -> tuple[RmpFlowBuilder, Diagram]:
     """Builds the RMPflow controller for the YuMi in its scene.
 
@@ -184,6 +187,10 @@ def build_yumi_rmpflow(
         q0: The posture (14 values).
         params: Leaf parameters (default :class:`YumiRmpParams`).
         builder: Add the controller to this builder when given.
+        perceived: Also avoid a perceived world (input ``perceived_obstacles``, with the
+            same collision leaf; :meth:`RmpFlowBuilder.add_perceived_obstacles`).
+        known_prefix: The obstacles the controller is given: the geometries whose names
+            start with it (``None``: none, e.g. every obstacle is perceived).
 
     Returns:
         The RMP builder (for its task maps) and the controller Diagram, whose goal
@@ -208,6 +215,9 @@ def build_yumi_rmpflow(
     axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     add_tcp_targets(rmp, targets, attractor, axis)
     rmp.add_control_points(yumi_control_points(), leaf=p.collision_leaf())
-    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    if known_prefix is not None:
+        rmp.add_obstacles_from_scene_graph(scene_graph, prefix=known_prefix)
+    if perceived:
+        rmp.add_perceived_obstacles()
     add_joint_space_leaves(rmp, p, q0)
     return rmp, rmp.build(builder)
