@@ -1,7 +1,8 @@
 """The ``rmp-drake`` command line.
 
 Subcommands:
-    demo: the dual-arm YuMi reaching through clutter (the main job).
+    demo: the dual-arm YuMi reaching through clutter (the main job); ``--perception``:
+        the same scene seen only through depth cameras.
     sim: run any scenario file the same way.
     demo2d: the Section 5.1 1-D and 2-D demonstrations (figures into docs/figures).
 
@@ -226,6 +227,10 @@ def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.perception:
+        from rmp_drake.apps.yumi_demo import perception_scenario_path
+
+        return _run(perception_scenario_path(), args)
     return _run(None, args)
 
 
@@ -274,6 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     demo = sub.add_parser("demo", help="the YuMi reaching through clutter, with Meshcat playback")
+    demo.add_argument(
+        "--perception",
+        action="store_true",
+        help="the obstacles seen only through depth cameras (sims/scenarios/perception.yaml)",
+    )
     _add_run_options(demo, "out/demo")
     demo.set_defaults(func=_demo)
     sim = sub.add_parser("sim", help="run a scenario file (YAML) the same way as the demo")

@@ -170,3 +170,26 @@ def test_perceived_distance_space_second_derivative_is_J_a_plus_bias():
     s_dd = (s_of(h) - 2 * s_of(0.0) + s_of(-h)) / h**2
     # s̈ = J p̈ + J̇v: second differences at h = 1e-4 are accurate to ~1e-6 here.
     assert (J[0] @ a[0])[0] + bias[0, 0] == pytest.approx(s_dd, abs=1e-4)
+
+
+def test_grid_hessian_is_the_symmetrized_derivative_of_the_interpolated_gradient():
+    rng = np.random.default_rng(5)
+    empty = VoxelMap([0.2, -0.3, -0.1], [0.8, 0.3, 0.5], 0.01)
+    keys = np.unique(empty.voxel_index(_sphere_points(3000)))
+    sphere = empty._like()
+    sphere.keys, sphere.points = keys, empty.centers(keys)
+    grid = GridDistance(sphere)
+    p = _queries(40, seed=6, lo=0.02, hi=0.06)
+    p += 1e-4 * rng.normal(size=p.shape)  # (off the cell faces, where ∇ is not smooth)
+    _, grad, hess = grid.distance(p)
+    h = 1e-7
+    fd = np.stack(
+        [(grid.distance(p + h * e)[1] - grid.distance(p - h * e)[1]) / (2 * h) for e in np.eye(3)],
+        axis=1,
+    )  # fd[k, a, b] = ∂g_b/∂x_a, exact for a trilinear field up to rounding/h
+    np.testing.assert_allclose(hess, 0.5 * (fd + np.swapaxes(fd, 1, 2)), atol=1e-6)
+    # φ and ∇φ are continuous across cell faces (trilinear in both).
+    x = np.array([[0.575, 0.003, 0.2]])  # x = 0.575: a face of the interpolation cells
+    below, above = grid.distance(x - [1e-9, 0, 0]), grid.distance(x + [1e-9, 0, 0])
+    np.testing.assert_allclose(below[0], above[0], atol=1e-8)
+    np.testing.assert_allclose(below[1], above[1], atol=1e-6)

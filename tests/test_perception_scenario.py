@@ -166,3 +166,13 @@ def test_stored_perception_scenario_is_the_demo_seen_through_cameras():
     stored = (SCENARIOS / "perception.yaml").read_text()
     body = "".join(line + "\n" for line in stored.splitlines() if not line.startswith("#"))
     assert body == scenario_to_yaml(s)
+
+
+def test_demo_perception_flag_runs_the_perception_scenario(monkeypatch):
+    from rmp_drake import cli
+
+    seen = []
+    monkeypatch.setattr(cli, "_run", lambda path, args: seen.append(path) or 0)
+    assert cli.main(["demo", "--perception"]) == 0
+    assert cli.main(["demo"]) == 0
+    assert seen == [SCENARIOS / "perception.yaml", None]

@@ -76,6 +76,11 @@ def default_scenario_path() -> Path:
     return Path(__file__).resolve().parents[2] / "sims" / "scenarios" / "demo.yaml"
 
 
+def perception_scenario_path() -> Path:
+    """The demo scene seen only through cameras: ``sims/scenarios/perception.yaml``."""
+    return default_scenario_path().with_name("perception.yaml")
+
+
 @dataclass
 class TargetReport:
     """How one target was reached.

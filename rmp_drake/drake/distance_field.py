@@ -48,9 +48,10 @@ DEFAULT_QUERY_RADIUS = 0.15
 DEFAULT_NEIGHBOURS = 16
 #: Default soft-minimum length τ (m) of :class:`PointSetDistance`.
 DEFAULT_SOFTMIN = 0.002
-#: Distances below this (m) count as zero: the direction falls back to ``+x``.
+#: The 8 corners of a grid cell, ``(8, 3)`` offsets in {0, 1}.
+_CORNERS = np.array([[(c >> 2) & 1, (c >> 1) & 1, c & 1] for c in range(8)])
+#: Distances below this (m) count as this: a map point at a query contributes no direction.
 _TINY = 1e-12
-_E_X = np.array([1.0, 0.0, 0.0])
 
 
 def _query_points(p: np.ndarray) -> np.ndarray:
@@ -102,6 +103,8 @@ class PointSetDistance:
         self.neighbours = min(int(neighbours), max(1, points.shape[0]))
         self.softmin = float(softmin)
         self._tree = cKDTree(points) if points.shape[0] else None
+        # The points and one padding row: the index the tree gives absent neighbours.
+        self._padded = np.concatenate([points, np.zeros((1, 3))])
 
     @classmethod
     def from_map(cls, voxel_map: VoxelMap, **kwargs) -> PointSetDistance:
@@ -115,47 +118,52 @@ class PointSetDistance:
         return self  # immutable
 
     def _neighbours(self, p: np.ndarray):
-        """``(d, n, w, near, m, total)`` of the queries: distances ``(K, k)`` (``inf`` where
-        absent), unit directions ``(K, k, 3)``, softmax weights ``(K, k)``, which rows have
-        points, the nearest distance and the sum of ``exp(−(dᵢ − m)/τ)``."""
-        K, k = p.shape[0], self.neighbours
+        """The rows with points within reach and, for those, ``(m, d, n, w, S)``: the
+        nearest distance ``(K',)``, the distances ``(K', k)`` (``inf`` where fewer than
+        ``k`` points are within reach), unit directions ``(K', k, 3)`` (0 where absent),
+        softmax weights ``(K', k)`` and ``S = Σ exp(−(dᵢ − m)/τ)``.
+
+        Absent neighbours need no masks: their distance is ``inf``, so their weight
+        ``exp(−inf) = 0`` and their direction ``diff/inf = 0``; their index (``N``) reads a
+        padding row.
+        """
         if self._tree is None:
-            zero = np.zeros(K)
-            return (
-                np.full((K, k), np.inf),
-                np.zeros((K, k, 3)),
-                np.zeros((K, k)),
-                np.zeros(K, bool),
-                zero,
-                zero,
-            )
-        d, idx = self._tree.query(p, k=k, distance_upper_bound=self.query_radius)
-        d, idx = d.reshape(K, k), idx.reshape(K, k)
-        present = np.isfinite(d)
-        near = present[:, 0]
-        x = self.points[np.where(present, idx, 0)]
-        diff = p[:, None, :] - x
-        safe = np.where(present & (d > _TINY), d, 1.0)
-        n = np.where((present & (d > _TINY))[:, :, None], diff / safe[:, :, None], _E_X)
-        n[~present] = 0.0
-        m = np.where(near, d[:, 0], 0.0)
-        e = np.where(present, np.exp(-(np.where(present, d, 0.0) - m[:, None]) / self.softmin), 0.0)
+            return np.zeros(0, dtype=np.int64), None
+        d, idx = self._tree.query(p, k=self.neighbours, distance_upper_bound=self.query_radius)
+        d, idx = d.reshape(p.shape[0], -1), idx.reshape(p.shape[0], -1)
+        rows = np.flatnonzero(d[:, 0] < np.inf)
+        if rows.size < p.shape[0]:
+            d, idx, p = d[rows], idx[rows], p[rows]
+        m = d[:, 0]
+        diff = p[:, None, :] - self._padded[idx]
+        n = diff / np.maximum(d, _TINY)[:, :, None]  # (a coincident point: n = 0)
+        e = np.exp((m[:, None] - d) * (1.0 / self.softmin))
         total = e.sum(axis=1)
-        w = e / np.where(near, total, 1.0)[:, None]
-        return d, n, w, near, m, total
+        w = e / total[:, None]
+        return rows, (m, d, n, w, total)
+
+    def _value(self, K: int, rows: np.ndarray, parts) -> tuple[np.ndarray, np.ndarray]:
+        phi, grad = np.full(K, self.query_radius), np.zeros((K, 3))
+        if rows.size:
+            m, _, n, w, total = parts
+            phi[rows] = m - self.softmin * np.log(total)
+            grad[rows] = np.einsum("kj,kjc->kc", w, n)
+        return phi, grad
 
     def distance(self, p_WQ: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(φ (K,), ∇φ (K, 3), ∇²φ (K, 3, 3))`` at the query points."""
         p = _query_points(p_WQ)
-        d, n, w, near, m, total = self._neighbours(p)
-        phi, grad = self._value(near, m, total, n, w)
-        inv = np.where(np.isfinite(d) & (d > _TINY), 1.0 / np.where(np.isfinite(d), d, 1.0), 0.0)
-        nn = n[:, :, :, None] * n[:, :, None, :]
-        hess = np.einsum("kj,kjab->kab", w * inv, np.eye(3) - nn)
-        hess -= (np.einsum("kj,kjab->kab", w, nn) - grad[:, :, None] * grad[:, None, :]) / (
-            self.softmin
-        )
-        hess[~near] = 0.0
+        rows, parts = self._neighbours(p)
+        phi, grad = self._value(p.shape[0], rows, parts)
+        hess = np.zeros((p.shape[0], 3, 3))
+        if rows.size:
+            _, d, n, w, _ = parts
+            g = grad[rows]
+            inv = 1.0 / np.maximum(d, _TINY)
+            nn = n[:, :, :, None] * n[:, :, None, :]
+            h = np.einsum("kj,kjab->kab", w * inv, np.eye(3) - nn)
+            h -= (np.einsum("kj,kjab->kab", w, nn) - g[:, :, None] * g[:, None, :]) / self.softmin
+            hess[rows] = h
         return phi, grad, hess
 
     def distance_and_curvature(
@@ -164,22 +172,20 @@ class PointSetDistance:
         """``(φ (K,), ∇φ (K, 3), ṗᵀ∇²φṗ (K,))`` without forming the Hessians."""
         p = _query_points(p_WQ)
         v = np.asarray(pdot_WQ, dtype=float).reshape(p.shape)
-        d, n, w, near, m, total = self._neighbours(p)
-        phi, grad = self._value(near, m, total, n, w)
-        a = np.einsum("kjc,kc->kj", n, v)  # nᵢ·ṗ
-        inv = np.where(np.isfinite(d) & (d > _TINY), 1.0 / np.where(np.isfinite(d), d, 1.0), 0.0)
-        speed2 = np.einsum("kc,kc->k", v, v)
-        g_v = np.einsum("kc,kc->k", grad, v)
-        curvature = np.einsum("kj,kj->k", w * inv, speed2[:, None] - a * a)
-        curvature -= (np.einsum("kj,kj->k", w, a * a) - g_v * g_v) / self.softmin
-        curvature[~near] = 0.0
+        rows, parts = self._neighbours(p)
+        phi, grad = self._value(p.shape[0], rows, parts)
+        curvature = np.zeros(p.shape[0])
+        if rows.size:
+            _, d, n, w, _ = parts
+            v = v[rows]
+            a = np.einsum("kjc,kc->kj", n, v)  # nᵢ·ṗ
+            a2 = a * a
+            speed2 = np.einsum("kc,kc->k", v, v)
+            g_v = np.einsum("kc,kc->k", grad[rows], v)
+            wa2 = np.einsum("kj,kj->k", w, a2)
+            curvature[rows] = np.einsum("kj,kj->k", w / np.maximum(d, _TINY), speed2[:, None] - a2)
+            curvature[rows] -= (wa2 - g_v * g_v) / self.softmin
         return phi, grad, curvature
-
-    def _value(self, near, m, total, n, w):
-        phi = np.where(near, m - self.softmin * np.log(np.where(near, total, 1.0)), 0.0)
-        phi = np.where(near, phi, self.query_radius)
-        grad = np.einsum("kj,kjc->kc", w, n)
-        return phi, grad
 
 
 class GridDistance:
@@ -198,7 +204,7 @@ class GridDistance:
         self.voxel_size = v = voxel_map.voxel_size
         self.num_voxels = len(voxel_map)
         if not len(voxel_map):
-            self._phi = None
+            self._cells = None
             return
         shape = np.array(voxel_map.shape)
         keys = voxel_map.keys
@@ -211,10 +217,14 @@ class GridDistance:
         occupied = np.zeros(tuple(hi - lo), dtype=bool)
         occupied[tuple((ijk - lo).T)] = True
         phi = distance_transform_edt(~occupied, sampling=v) - 0.5 * v
-        self._phi = phi
-        self._grad = np.stack(np.gradient(phi, v), axis=-1)
+        grad = np.stack(np.gradient(phi, v), axis=-1)
+        # φ and ∇φ per cell, one row per cell: a query gathers its 8 corners at once.
+        self._cells = np.concatenate([phi[..., None], grad], axis=-1).reshape(-1, 4)
         self._origin = voxel_map.lower + (lo + 0.5) * v  # centre of cell (0, 0, 0)
         self._size = np.array(phi.shape)
+        strides = np.array([phi.shape[1] * phi.shape[2], phi.shape[2], 1])
+        self._corners = (_CORNERS @ strides).astype(np.int64)  # (8,) offsets
+        self._strides = strides
 
     def __deepcopy__(self, memo) -> GridDistance:
         return self  # immutable
@@ -222,42 +232,30 @@ class GridDistance:
     def __len__(self) -> int:
         return self.num_voxels
 
-    def _corners(self, p: np.ndarray):
-        """Cell indices, local coordinates and which queries are inside the grid."""
-        x = (p - self._origin) / self.voxel_size
-        i = np.floor(x).astype(np.int64)
-        inside = np.all((i >= 0) & (i < self._size - 1), axis=1)
-        i = np.where(inside[:, None], i, 0)
-        return i, np.where(inside[:, None], x - i, 0.0), inside
-
-    def _interpolate(self, grid: np.ndarray, i: np.ndarray, f: np.ndarray):
-        """Trilinear value ``(K, ...)`` and derivative ``(K, 3, ...)`` of ``grid``."""
-        value, deriv = 0.0, [0.0, 0.0, 0.0]
-        for corner in range(8):
-            o = np.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
-            c = grid[i[:, 0] + o[0], i[:, 1] + o[1], i[:, 2] + o[2]]
-            wts = np.where(o == 1, f, 1.0 - f)  # (K, 3)
-            sgn = np.where(o == 1, 1.0, -1.0)
-            shape = (-1,) + (1,) * (c.ndim - 1)
-            value = value + (wts[:, 0] * wts[:, 1] * wts[:, 2]).reshape(shape) * c
-            for a in range(3):
-                others = np.prod(np.delete(wts, a, axis=1), axis=1)
-                deriv[a] = deriv[a] + (sgn[a] * others).reshape(shape) * c
-        return value, np.stack(deriv, axis=1) / self.voxel_size
-
     def distance(self, p_WQ: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(φ (K,), ∇φ (K, 3), ∇²φ (K, 3, 3))`` at the query points."""
         p = _query_points(p_WQ)
         K = p.shape[0]
         phi, grad, hess = np.full(K, self.query_radius), np.zeros((K, 3)), np.zeros((K, 3, 3))
-        if self._phi is None:
+        if self._cells is None:
             return phi, grad, hess
-        i, f, inside = self._corners(p)
-        value, _ = self._interpolate(self._phi, i, f)
-        g, dg = self._interpolate(self._grad, i, f)  # dg[k, a, b] = ∂g_b/∂x_a
-        phi = np.where(inside, value, self.query_radius)
-        grad = np.where(inside[:, None], g, 0.0)
-        hess = np.where(inside[:, None, None], 0.5 * (dg + dg.transpose(0, 2, 1)), 0.0)
+        x = (p - self._origin) * (1.0 / self.voxel_size)
+        i = np.floor(x).astype(np.int64)
+        inside = np.flatnonzero(np.all((i >= 0) & (i < self._size - 1), axis=1))
+        if not inside.size:
+            return phi, grad, hess
+        i, f = i[inside], x[inside] - i[inside]
+        values = self._cells[(i @ self._strides)[:, None] + self._corners]  # (K', 8, 4)
+        # Trilinear weights of the corners and their derivatives along x, y, z.
+        lo_hi = np.stack([1.0 - f, f], axis=2)  # (K', 3, 2)
+        wx, wy, wz = (lo_hi[:, a, _CORNERS[:, a]] for a in range(3))  # (K', 8) each
+        sign = np.where(_CORNERS == 1, 1.0, -1.0)  # (8, 3)
+        weights = wx * wy * wz
+        dweights = np.stack([sign[:, 0] * wy * wz, sign[:, 1] * wx * wz, sign[:, 2] * wx * wy], 1)
+        value = np.einsum("kj,kjc->kc", weights, values)
+        dg = np.einsum("kaj,kjc->kac", dweights, values[:, :, 1:]) / self.voxel_size
+        phi[inside], grad[inside] = value[:, 0], value[:, 1:]
+        hess[inside] = 0.5 * (dg + np.swapaxes(dg, 1, 2))
         return phi, grad, hess
 
     def distance_and_curvature(

@@ -111,8 +111,11 @@ class PinholeCamera:
         keep = self.valid(depth)
         if mask is not None:
             keep &= mask
-        keep = keep.ravel()
-        return self.p_WC + depth.ravel()[keep, None] * self.rays_W[keep]
+        index = np.flatnonzero(keep)
+        points = self.rays_W.take(index, axis=0)
+        points *= depth.ravel().take(index)[:, None]
+        points += self.p_WC
+        return points
 
     def project(self, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels of world points: ``(row, column, z)``; row/column are ``−1`` outside the
@@ -248,9 +251,10 @@ class VoxelMap:
 
     def voxel_index(self, points: np.ndarray) -> np.ndarray:
         """Linear voxel index of world points ``(N,)`` (``−1`` outside the workspace)."""
-        ijk = np.floor((np.asarray(points, dtype=float) - self.lower) / self.voxel_size)
-        inside = np.all((ijk >= 0) & (ijk < np.array(self.shape)), axis=1)
-        i, j, k = ijk.astype(np.int64).T
+        scaled = (np.asarray(points, dtype=float) - self.lower) * (1.0 / self.voxel_size)
+        i, j, k = np.floor(scaled, out=scaled).astype(np.int64).T
+        nx, ny, nz = self.shape
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny) & (k >= 0) & (k < nz)
         return np.where(inside, i * self._strides[0] + j * self._strides[1] + k, -1)
 
     def centers(self, keys: np.ndarray | None = None) -> np.ndarray:
