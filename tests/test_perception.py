@@ -281,3 +281,28 @@ def test_an_arm_seen_only_through_a_camera_reaches_past_an_obstacle_without_touc
     assert clearance > 0.0
     # Frames at t = 0, 0.1, ..., 2.9 (the one at 3.0 would come with the next step).
     assert [round(t.time, 9) for t in mapper.times] == [round(0.1 * k, 9) for k in range(30)]
+
+
+def test_voxel_maps_are_shown_in_the_recording_when_they_change():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from rmp_drake.apps.yumi_perception import PerceptionLog, show_voxel_history
+    from rmp_drake.drake.voxel_map import VoxelMap
+
+    empty = VoxelMap([0, 0, 0], [1, 1, 1], 0.01)
+
+    def with_keys(keys):
+        m = empty._like()
+        m.keys = np.asarray(keys, dtype=np.int64)
+        m.points = m.centers(m.keys)
+        return m
+
+    maps = [empty, with_keys(range(100)), with_keys(range(105)), with_keys(range(150))]
+    log = PerceptionLog(history=[(0.1 * k, m) for k, m in enumerate(maps)])
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    meshcat.StartRecording()
+    # 100 new voxels: shown; 5 more: not (< 20); 45 more than the last shown: shown.
+    assert show_voxel_history(meshcat, log, 0.01) == [0.0, 0.1, 0.30000000000000004]
+    meshcat.StopRecording()
+    assert all(meshcat.HasPath(f"perception/voxels/{k}") for k in range(3))
+    assert not meshcat.HasPath("perception/voxels/3")
