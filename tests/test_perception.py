@@ -306,3 +306,12 @@ def test_voxel_maps_are_shown_in_the_recording_when_they_change():
     meshcat.StopRecording()
     assert all(meshcat.HasPath(f"perception/voxels/{k}") for k in range(3))
     assert not meshcat.HasPath("perception/voxels/3")
+
+
+def test_table_distance_is_the_box_signed_distance():
+    from rmp_drake.apps.yumi_perception import table_distance
+
+    scenario = load_scenario(SCENARIOS / "demo.yaml")
+    table = _truth([(Box(*scenario.table.size), scenario.table.p_WB)])
+    p = np.random.default_rng(0).uniform([-0.6, -0.9, -0.2], [1.1, 0.9, 0.2], (5000, 3))
+    np.testing.assert_allclose(table_distance(scenario)(p), table.distance(p).phi[:, 0], atol=1e-12)

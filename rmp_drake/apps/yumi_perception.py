@@ -13,14 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import Box as DrakeBox
 from pydrake.geometry import Meshcat, Rgba, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
 from rmp_drake.drake.perception import (
     DepthCameraSpec,
     MapperConfig,
@@ -76,13 +74,22 @@ def known_obstacle_prefix(scenario: Scenario) -> str | None:
 
 
 def table_distance(scenario: Scenario):
-    """``points (N, 3) -> (N,)``: signed distance to the scenario's table (exact)."""
-    table = ObstacleSet(
-        [from_drake_shape(DrakeBox(*scenario.table.size))],
-        np.eye(3)[None],
-        np.asarray(scenario.table.p_WB, dtype=float)[None],
-    )
-    return lambda points: table.distance(points).phi[:, 0]
+    """``points (N, 3) -> (N,)``: signed distance to the scenario's table (exact).
+
+    The table is an axis-aligned box (``scenario.Box``): with ``q = |p − c| − h`` (``h``
+    the half sizes), ``φ = ‖max(q, 0)‖ + min(max_i q_i, 0)`` — the value of
+    :class:`~rmp_drake.drake.obstacle_distance.BoxObstacle` without its derivatives, for
+    the ~10⁵ points of a camera update.
+    """
+    centre = np.asarray(scenario.table.p_WB, dtype=float)
+    half = 0.5 * np.asarray(scenario.table.size, dtype=float)
+
+    def distance(points: np.ndarray) -> np.ndarray:
+        q = np.abs(np.asarray(points, dtype=float) - centre) - half
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+        return outside + np.minimum(q.max(axis=1), 0.0)
+
+    return distance
 
 
 @dataclass

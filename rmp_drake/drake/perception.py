@@ -355,6 +355,8 @@ class VoxelMapper(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 period, 0.0, lambda ctx, state, group=group: self._update(ctx, state, group)
             )
+        # Instrumentation, not state: appended by the update events of every context of
+        # this system (a run uses one), for reports and playback.
         #: Timing of every update (:class:`MapperTimes`).
         self.times: list[MapperTimes] = []
         #: ``(time, map)`` of every update, when ``record``.
