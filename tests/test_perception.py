@@ -235,7 +235,7 @@ def test_a_collision_leaf_for_another_number_of_instances_is_refused():
     points = arm_control_points()
     rmp.add_control_points(points, leaf=default_collision(np.full(len(points), 0.04), 3))
     rmp.add_perceived_obstacles()
-    with pytest.raises(ValueError, match=rf"for {3 * len(points)} instances.*need {len(points)}"):
+    with pytest.raises(ValueError, match=rf"for {3 * len(points)} instances.*are {len(points)}"):
         rmp.build()
 
 

@@ -30,6 +30,11 @@ from rmp_drake.apps.clearance_report import (
     summarize_clearance,
     yumi_clearance_checker,
 )
+from rmp_drake.apps.moving_spheres import (
+    add_moving_spheres,
+    moving_sphere_clearance,
+    moving_sphere_obstacles,
+)
 from rmp_drake.apps.yumi_perception import (
     PerceptionLog,
     add_yumi_perception,
@@ -38,7 +43,12 @@ from rmp_drake.apps.yumi_perception import (
     perception_lines,
     show_voxel_history,
 )
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
+from rmp_drake.apps.yumi_rmpflow import (
+    YumiRmpParams,
+    arm_obstructions,
+    build_yumi_rmpflow,
+    yumi_control_points,
+)
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.clearance import CLEARANCE_MARGIN
 from rmp_drake.drake.drive import add_kinematic_drive
@@ -95,6 +105,10 @@ class TargetReport:
             ``nan`` when never reached.
         position_error: Final TCP position error (m).
         angle_error: Final orientation error (rad), ``nan`` for a position target.
+        obstructions: What holds the arm away from an exact convergence at the end of
+            the phase (:func:`~rmp_drake.apps.yumi_rmpflow.arm_obstructions`); empty
+            when unobstructed (then the target converges to :data:`ACCURACY_POSITION`
+            and :data:`ACCURACY_ANGLE`).
     """
 
     name: str
@@ -104,6 +118,13 @@ class TargetReport:
     time_to_reach: float
     position_error: float
     angle_error: float
+    obstructions: list[str] = field(default_factory=list)
+
+    @property
+    def accurate(self) -> bool:
+        """Within the accuracy tolerances (1 mm, 0.5°) at the end of its phase."""
+        angle_ok = math.isnan(self.angle_error) or self.angle_error <= ACCURACY_ANGLE
+        return self.position_error <= ACCURACY_POSITION and angle_ok
 
 
 @dataclass
@@ -144,11 +165,12 @@ class DemoResult:
 
     @property
     def collision_free(self) -> bool:
-        """Whether every exact signed distance (robot–obstacle and robot–robot) stayed > 0
-        at every logged step."""
+        """Whether every exact signed distance (robot–obstacle and robot–robot) and every
+        distance to a moving sphere stayed > 0 at every logged step."""
+        free = bool(np.all(self.min_distance > 0.0))
         if self.clearance is not None:
-            return self.clearance.collision_free
-        return bool(np.all(self.min_distance > 0.0))
+            free &= self.clearance.collision_free
+        return free
 
 
 def target_pose(target: Target) -> RigidTransform:
@@ -170,6 +192,8 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
     kind = scenario.controller.kind
     mapper = None
     if kind == "rmpflow" and scenario.perception is not None:
+        # Seen, not given: the controller knows at most the table; the moving spheres'
+        # geometry is posed (rendered) but not fed to the controller.
         _, controller = build_yumi_rmpflow(
             plant,
             scene_graph,
@@ -180,12 +204,18 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
             perceived=True,
             known_prefix=known_obstacle_prefix(scenario),
         )
+        add_moving_spheres(builder, scene_graph, scenario)
         initial = perception.last_map if scenario.mode == "sequence" else None
         mapper = add_yumi_perception(
             builder, plant, scene_graph, scenario, controller, initial_map=initial
         )
     elif kind == "rmpflow":
-        _, controller = build_yumi_rmpflow(plant, scene_graph, targets, q0, params, builder)
+        rmp, controller = build_yumi_rmpflow(
+            plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
+        )
+        # The moving spheres' poses and velocities (time-parameterized) feed the
+        # controller's obstacle inputs and pose their SceneGraph geometry.
+        add_moving_spheres(builder, scene_graph, scenario, rmp.task_maps.obstacles, controller)
     else:
         from rmp_drake.apps.baselines import build_baseline
 
@@ -380,6 +410,7 @@ def run_scenario(
     for phase, targets in phases.items():
         in_phase = phase_of == phase
         t_phase = times[in_phase]
+        blocked = arm_obstructions(plant, checker.scene_graph, q[in_phase][-1], params)
         for target in targets:
             e = errors[target.name][in_phase]
             ok = (e[:, 0] <= POSITION_TOLERANCE) & (e[:, 1] <= ANGLE_TOLERANCE)
@@ -390,13 +421,26 @@ def run_scenario(
             ttr = float(t_phase[first_ok] - t_phase[0]) if reached else math.nan
             angle = float(e[-1, 1]) if target.rpy_WT else math.nan
             reports.append(
-                TargetReport(target.name, target.arm, phase, reached, ttr, float(e[-1, 0]), angle)
+                TargetReport(
+                    target.name,
+                    target.arm,
+                    phase,
+                    reached,
+                    ttr,
+                    float(e[-1, 0]),
+                    angle,
+                    blocked[target.arm],
+                )
             )
+    min_distance = clearance.series("robot–obstacle")
+    if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
+        # (SceneGraph's sphere distances are exact; the exact checker sees static geometry).
+        min_distance = np.minimum(min_distance, moving_sphere_clearance(scenario, times, q))
     result = DemoResult(
         times,
         q,
         states[:, 14:],
-        clearance.series("robot–obstacle"),
+        min_distance,
         reports,
         tcp,
         errors,
@@ -419,6 +463,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     frame_camera(meshcat)
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario)
+    add_moving_spheres(builder, scene_graph, scenario)  # posed by the context's time
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -512,14 +557,19 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
     )
     print(
         f"{'target':12s} {'arm':5s} {'ph':>2s} {'reached':7s} {'t_reach[s]':>10s} "
-        f"{'pos err[mm]':>11s} {'ang err[deg]':>12s}"
+        f"{'pos err[mm]':>11s} {'ang err[deg]':>12s}  accuracy"
     )
     for r in result.targets:
         angle = "-" if math.isnan(r.angle_error) else f"{math.degrees(r.angle_error):.2f}"
         ttr = "-" if math.isnan(r.time_to_reach) else f"{r.time_to_reach:.2f}"
+        if r.obstructions:
+            accuracy = "obstructed: " + "; ".join(r.obstructions)
+        else:
+            accuracy = "unobstructed, " + ("within" if r.accurate else "NOT within")
+            accuracy += f" {1000 * ACCURACY_POSITION:g} mm / {math.degrees(ACCURACY_ANGLE):g} deg"
         print(
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
-            f"{1000 * r.position_error:11.2f} {angle:>12s}"
+            f"{1000 * r.position_error:11.2f} {angle:>12s}  {accuracy}"
         )
     if result.perception is not None:
         for line in perception_lines(result.perception, scenario):

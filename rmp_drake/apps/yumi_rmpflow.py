@@ -3,14 +3,20 @@
 :func:`build_yumi_rmpflow` declares, through :class:`~rmp_drake.drake.builder.RmpFlowBuilder`,
 one target per arm that has one (a pose target when the scenario gives ``rpy_WT``,
 else a position target on the TCP), collision avoidance between every control point
-and every scene obstacle (table and cylinders), joint and velocity limits, posture and
-damping.
+and every scene obstacle (table, cylinders and moving spheres), self-collision
+avoidance (left arm against right arm and either arm against the torso, the pairs
+chosen from the model by :mod:`rmp_drake.drake.self_collision`), joint and velocity
+limits, posture and damping — as one 14-D tree, or (``per_arm_trees``) as one 7-D tree
+per arm, each receiving the other arm's state and treating its control points as
+moving obstacles (seed Appendix F).
 Its parameters are :class:`YumiRmpParams`' fields, in SI units.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from pydrake.geometry import SceneGraph
@@ -20,11 +26,22 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
-from rmp_drake.core.leaves.collision_bounded import BoundedCollisionRmp
+from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.kinematics import ControlPoint
+from rmp_drake.drake.control_point import ControlPoint
+from rmp_drake.drake.kinematics import Obstacle
+from rmp_drake.drake.self_collision import SelfCollisionPairs
+from rmp_drake.drake.subtrees import combine_subtree_controllers
 from rmp_drake.scenario import Target
-from rmp_drake.yumi import OBSTACLE_PREFIX, load_control_points, tcp_frame_name
+from rmp_drake.yumi import (
+    ARMS,
+    OBSTACLE_PREFIX,
+    add_yumi,
+    arm_joint_names,
+    arm_position_indices,
+    load_control_points,
+    tcp_frame_name,
+)
 
 
 @dataclass(frozen=True)
@@ -66,6 +83,9 @@ class YumiRmpParams:
         pf_alpha: repulsion gain of the potential-field baselines' obstacle controllers.
         pf_approach_damping: approach damping gain of the baselines' obstacle controllers.
         pf_r_w: activation distance of the baselines' obstacle controllers (m).
+        self_collision: collision RMPs between the arms and between each arm and the
+            torso (the obstacles' collision leaf, on the pairs the model gives).
+        per_arm_trees: one tree per arm (7-D roots) instead of one 14-D tree.
     """
 
     attractor_gain: float = 15.0
@@ -92,7 +112,7 @@ class YumiRmpParams:
     velocity_limit_onset: float = 0.8
     velocity_limit_lam: float = 10.0
     velocity_limit_damping: float = 50.0
-    posture_gain: float = 5.0
+    posture_gain: float = 1.0
     posture_damping: float = 15.0
     posture_lam: float = 0.1
     damping_gamma: float = 1.0
@@ -100,16 +120,18 @@ class YumiRmpParams:
     pf_alpha: float = 10.0
     pf_approach_damping: float = 2.0
     pf_r_w: float = 0.12
+    self_collision: bool = True
+    per_arm_trees: bool = False
 
-    def collision_leaf(self) -> BoundedCollisionRmp:
+    def collision_leaf(self) -> CollisionRmp:
         """The collision RMP these parameters describe (every control point, obstacle)."""
-        return BoundedCollisionRmp(
-            r_w=self.collision_r_w,
-            ell=self.collision_ell,
-            kappa=self.collision_kappa,
-            epsilon=self.collision_epsilon,
-            sigma=self.collision_sigma,
-            alpha=self.collision_alpha,
+        return CollisionRmp(
+            influence_radius=self.collision_r_w,
+            contact_length=self.collision_ell,
+            weight=self.collision_kappa,
+            rest_fraction=self.collision_epsilon,
+            speed_scale=self.collision_sigma,
+            repulsion=self.collision_alpha,
             damping=self.collision_damping,
         )
 
@@ -148,23 +170,25 @@ def add_joint_space_leaves(
     """Adds joint limits, velocity limits, the C-space posture (metric
     ``posture_scale · λ_C``) and damping."""
     rmp.add_joint_limits(
-        sigma=p.joint_limit_sigma,
-        lam=p.joint_limit_lam,
+        speed_scale=p.joint_limit_sigma,
+        weight=p.joint_limit_lam,
         barrier_length=p.joint_limit_barrier_length,
         barrier_force=p.joint_limit_barrier_force,
-        barrier_metric=p.joint_limit_barrier_metric,
+        barrier_weight=p.joint_limit_barrier_metric,
         barrier_damping=p.joint_limit_barrier_damping,
     )
     rmp.add_velocity_limits(
-        onset=p.velocity_limit_onset, lam=p.velocity_limit_lam, damping=p.velocity_limit_damping
+        onset=p.velocity_limit_onset,
+        weight=p.velocity_limit_lam,
+        damping=p.velocity_limit_damping,
     )
     rmp.add_posture(
         np.asarray(q0, dtype=float),
-        gamma_p=p.posture_gain,
-        gamma_d=p.posture_damping,
-        lam=posture_scale * p.posture_lam,
+        gain=p.posture_gain,
+        damping=p.posture_damping,
+        weight=posture_scale * p.posture_lam,
     )
-    rmp.add_damping(p.damping_gamma, p.damping_weight)
+    rmp.add_damping(damping=p.damping_gamma, weight=p.damping_weight)
 
 
 def build_yumi_rmpflow(
@@ -174,6 +198,7 @@ def build_yumi_rmpflow(
     q0: np.ndarray,
     params: YumiRmpParams | None = None,
     builder: DiagramBuilder | None = None,
+    moving_obstacles: Sequence[Obstacle] = (),
     *,
     perceived: bool = False,
     known_prefix: str | None = OBSTACLE_PREFIX,
@@ -182,42 +207,159 @@ def build_yumi_rmpflow(
 
     Args:
         plant: The finalized plant with the YuMi and the scene (``add_yumi``, ``add_scene``).
-        scene_graph: Its SceneGraph; every geometry named ``obstacle::*`` is an obstacle.
+        scene_graph: Its SceneGraph; every anchored geometry named ``obstacle::*`` is an
+            obstacle, and the torso's geometry is watched by the self-collision RMPs.
         targets: At most one target per arm (the arms pursued now).
-        q0: The posture (14 values).
+        q0: The posture (14 values); also the reference of the self-collision pair rule.
         params: Leaf parameters (default :class:`YumiRmpParams`).
         builder: Add the controller to this builder when given.
+        moving_obstacles: Obstacles whose poses and velocities come from the controller's
+            ``obstacle_poses``/``obstacle_velocities`` inputs (e.g. the scenario's moving
+            spheres), registered after the scene's.
         perceived: Also avoid a perceived world (input ``perceived_obstacles``, with the
             same collision leaf; :meth:`RmpFlowBuilder.add_perceived_obstacles`).
-        known_prefix: The obstacles the controller is given: the geometries whose names
-            start with it (``None``: none, e.g. every obstacle is perceived).
+        known_prefix: The scene obstacles the controller is given: the anchored
+            geometries whose names start with it (``None``: none, e.g. every obstacle is
+            perceived).
 
     Returns:
-        The RMP builder (for its task maps) and the controller Diagram, whose goal
-        inputs are ``X_WT_<arm>`` (pose targets) or ``p_WT_<arm>`` (position targets).
+        The RMP builder (for its task maps; with ``per_arm_trees`` the right arm's — both
+        register the same obstacles in the same order) and the controller Diagram, whose
+        inputs are ``state``, ``X_WT_<arm>`` (pose targets) or ``p_WT_<arm>`` (position
+        targets), ``obstacle_poses`` and ``obstacle_velocities`` (obstacles in
+        ``task_maps.obstacles`` order).
 
     Raises:
         ValueError: if an arm has two targets.
     """
     p = params or YumiRmpParams()
     check_one_target_per_arm(targets)
-    rmp = RmpFlowBuilder(plant)
+    q0 = np.asarray(q0, dtype=float)
+    if not p.per_arm_trees:
+        rmp = _yumi_tree(
+            plant, scene_graph, targets, q0, p, moving_obstacles, None, perceived, known_prefix
+        )
+        return rmp, rmp.build(builder)
+    subtrees = {}
+    for arm in ARMS:
+        mine = [t for t in targets if t.arm == arm]
+        rmp = _yumi_tree(
+            plant, scene_graph, mine, q0, p, moving_obstacles, arm, perceived, known_prefix
+        )
+        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}"))
+    controller = combine_subtree_controllers(subtrees, builder, name="rmpflow_per_arm")
+    return subtrees[ARMS[0]][0], controller
+
+
+def _yumi_tree(
+    plant,
+    scene_graph,
+    targets,
+    q0,
+    p: YumiRmpParams,
+    moving_obstacles,
+    arm: str | None,
+    perceived: bool = False,
+    known_prefix: str | None = OBSTACLE_PREFIX,
+) -> RmpFlowBuilder:
+    """The YuMi tree's declarations, on both arms (``arm`` None) or one arm's root."""
+    rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
     attractor = AttractorRmp(
         3,
         gain=p.attractor_gain,
         damping=p.attractor_damping,
-        eta=p.attractor_eta,
-        w_u=p.attractor_w_u,
-        w_l=p.attractor_w_l,
-        sigma=p.attractor_sigma,
-        sigma_alpha=p.attractor_sigma,
+        sharpness=p.attractor_eta,
+        weight_goal=p.attractor_w_u,
+        weight_far=p.attractor_w_l,
+        blend_length=p.attractor_sigma,
+        isotropy_length=p.attractor_sigma,
     )
     axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
     add_tcp_targets(rmp, targets, attractor, axis)
-    rmp.add_control_points(yumi_control_points(), leaf=p.collision_leaf())
+    collision = p.collision_leaf()
+    rmp.add_control_points(yumi_control_points(), leaf=collision)
     if known_prefix is not None:
         rmp.add_obstacles_from_scene_graph(scene_graph, prefix=known_prefix)
     if perceived:
         rmp.add_perceived_obstacles()
-    add_joint_space_leaves(rmp, p, q0)
-    return rmp, rmp.build(builder)
+    for obstacle in moving_obstacles:
+        rmp.add_obstacle(obstacle.name, obstacle.shape, obstacle.X_WO)
+    if p.self_collision:
+        rmp.add_self_collision(
+            scene_graph, q0, leaf=collision, selection=yumi_self_collision_pairs(q0, arm)
+        )
+    root = rmp.task_maps.root
+    add_joint_space_leaves(rmp, p, q0 if root is None else q0[root])
+    return rmp
+
+
+@lru_cache(maxsize=8)
+def _cached_pairs(q0: tuple[float, ...], arm: str | None) -> SelfCollisionPairs:
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_yumi(plant)
+    plant.Finalize()
+    rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
+    rmp.add_control_points(yumi_control_points())
+    return rmp.add_self_collision(scene_graph, np.asarray(q0))
+
+
+def yumi_self_collision_pairs(q0: np.ndarray, arm: str | None = None) -> SelfCollisionPairs:
+    """The YuMi's self-collision pairs for posture ``q0`` (both arms, or ``arm``'s root).
+
+    The rule of :mod:`rmp_drake.drake.self_collision` on the robot alone (its control
+    points and torso), computed once per ``(q0, arm)`` and reused by every controller
+    built for the same posture (the scene does not enter it).
+    """
+    return _cached_pairs(tuple(float(v) for v in q0), arm)
+
+
+def arm_obstructions(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    q: np.ndarray,
+    params: YumiRmpParams | None = None,
+) -> dict[str, list[str]]:
+    """What holds each arm's TCP away from an exact convergence at ``q``.
+
+    An arm is *obstructed* when a leaf other than its attractors exerts a force on it at
+    rest: a control point of the arm within the collision radius of influence ``r_w`` of
+    an obstacle, or a joint of the arm within the joint-limit barrier (``ℓ_b`` of a
+    limit). An unobstructed target converges exactly (up to the posture's small pull in
+    the null space); an obstructed one settles where the forces balance.
+
+    Args:
+        plant: The finalized plant with the YuMi and the scene.
+        scene_graph: Its SceneGraph (obstacles are the ``obstacle::*`` geometries).
+        q: Positions (14).
+        params: The controller's parameters (default :class:`YumiRmpParams`).
+
+    Returns:
+        ``{"right": [...], "left": [...]}``: one short reason per obstruction (empty
+        when unobstructed), e.g. ``"gripper_r_base 12.3 mm from cylinder_1"``.
+    """
+    p = params or YumiRmpParams()
+    points = load_control_points()
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_control_points(yumi_control_points())
+    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    maps = rmp.task_maps
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, np.asarray(q, dtype=float))
+    C, O = len(maps.control_points), len(maps.obstacles)
+    s = maps.compute(context)["distance"].y.reshape(C, O)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    out: dict[str, list[str]] = {"right": [], "left": []}
+    for arm in out:
+        rows = [c for c, point in enumerate(points) if point.arm == arm]
+        c, o = np.unravel_index(np.argmin(s[rows]), (len(rows), O))
+        if s[rows][c, o] < p.collision_r_w:
+            obstacle = maps.obstacles[o].name.removeprefix(OBSTACLE_PREFIX)
+            out[arm].append(f"{points[rows[c]].body} {1000 * s[rows][c, o]:.1f} mm from {obstacle}")
+        for name, i in zip(arm_joint_names(arm), arm_position_indices(plant, arm), strict=True):
+            margin = min(q[i] - lower[i], upper[i] - q[i])
+            if margin < p.joint_limit_barrier_length:
+                out[arm].append(f"{name} {margin:.3f} rad from its limit")
+    return out

@@ -5,7 +5,7 @@ A leaf kind is one object evaluating ``K`` instances of one task space at once
 instances), with closed-form curvature terms. For verification and for users who
 want the underlying system, :meth:`LeafRmp.gds` describes instance ``k`` as a GDS
 ``(G, B, Φ)`` whose functions are complex-safe, so the generic helpers of
-:mod:`rmp_drake.core.gds` reproduce the closed form (spec §2:
+:mod:`rmp_drake.core.gds` reproduce the closed form (docs/math.md §2:
 ``f = −∇Φ − Bẋ − ξ_G``, ``M = G + Ξ_G``).
 """
 
@@ -22,7 +22,7 @@ from rmp_drake.core.rmp import Rmp
 
 @dataclass(frozen=True)
 class GdsSpec:
-    """One leaf instance as a GDS (spec §2).
+    """One leaf instance as a GDS (docs/math.md §2).
 
     Attributes:
         G: Metric ``(x, ẋ) -> (m, m)``, complex-safe.
@@ -35,6 +35,28 @@ class GdsSpec:
     B: Callable[[np.ndarray, np.ndarray], np.ndarray]
     Phi: Callable[[np.ndarray], float] | None = None
     grad_Phi: Callable[[np.ndarray], np.ndarray] | None = None
+
+
+def checks_then_evaluates(call: Callable) -> Callable:
+    """Marks a leaf's ``__call__`` as: validate ``(x, ẋ)``, then ``return self._evaluate(x, ẋ)``.
+
+    A caller whose inputs are valid by construction (float ``(K, dim)`` arrays for the
+    leaf's ``K``, e.g. :class:`~rmp_drake.drake.systems.RmpLeafSystem`, which also checks
+    every output) may then call ``_evaluate`` directly: :func:`evaluator`. A subclass
+    that overrides ``__call__`` without the mark is always called through it.
+    """
+    call.checks_then_evaluates = True  # type: ignore[attr-defined]
+    return call
+
+
+def evaluator(leaf: Callable) -> Callable:
+    """``leaf._evaluate`` when ``leaf``'s ``__call__`` only validates before it, else ``leaf``.
+
+    For validated inputs both give the same RMP; ``_evaluate`` skips the checks.
+    """
+    if getattr(type(leaf).__call__, "checks_then_evaluates", False):
+        return leaf._evaluate  # type: ignore[attr-defined]
+    return leaf
 
 
 class LeafRmp(ABC):

@@ -1,13 +1,13 @@
 """A non-degenerate collision GDS on a distance space ``s`` (docs/math.md §5.6).
 
-Appendix D.3's collision RMP (:class:`~rmp_drake.core.leaves.collision.CollisionAvoidanceRmp`)
+Appendix D.3's collision RMP (:class:`~rmp_drake.core.leaves.collision.D3CollisionRmp`)
 is degenerate as a controller: its weight ``w = (r_w − s)²/s`` and force grow like
 ``1/s``, while its metric ``w (u + ½ṡu′)`` is zero whenever ``ṡ ≥ 0``. A control point
 that dips close and turns away leaves a huge force on a zero metric in the root, and
 the closed loop's spectral radius near contact is far beyond what a fixed control
 period can integrate.
 
-:class:`BoundedCollisionRmp` keeps D.3's structure (a separable velocity-gated metric
+:class:`CollisionRmp` keeps D.3's structure (a separable velocity-gated metric
 ``g = w(s) u(ṡ)`` with exact curvature terms, eqs. 12–16) and removes the degeneracy:
 
     w(s) = κ (1 − s/r_w)₊² / (1 + s/ℓ)              s ≥ 0  (D.3's weight, regularized)
@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
 from rmp_drake.core.leaves.collision import log_series_tail
 from rmp_drake.core.leaves.generic import (
     check_instance,
@@ -50,7 +50,18 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
+from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
 from rmp_drake.core.rmp import Rmp
+
+#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
+__getattr__ = renamed_module_attributes(
+    __name__,
+    {
+        "BoundedCollisionRmp": "CollisionRmp (the default collision leaf)",
+        "CollisionAvoidanceRmp": "D3CollisionRmp from rmp_drake.core.leaves.collision",
+        "CollisionBarrierRmp": "BarrierCollisionRmp from rmp_drake.core.leaves.collision",
+    },
+)
 
 
 def _real_lt(v, bound) -> np.ndarray:
@@ -58,7 +69,7 @@ def _real_lt(v, bound) -> np.ndarray:
     return np.real(v) < bound
 
 
-class BoundedCollisionRmp(LeafRmp):
+class CollisionRmp(LeafRmp):
     """Collision avoidance on a distance space with bounded force and metric (module doc).
 
     The default collision RMP of :class:`~rmp_drake.drake.builder.RmpFlowBuilder`: a GDS
@@ -66,16 +77,18 @@ class BoundedCollisionRmp(LeafRmp):
     contact, with velocity-gated approach braking, so a fixed control period can
     integrate it (see docs/policies.md for the evidence).
 
-    Args:
-        r_w: Radius of influence ``r_w > 0`` [m]: beyond it the leaf is exactly zero.
-        ell: Contact length ``ℓ > 0`` [m] regularizing D.3's ``1/s``: the weight halves
-            (times ``(1 − s/r_w)²``) at ``s = ℓ``.
-        kappa: Metric at contact ``κ = w(0) > 0`` (priority against the other leaves).
-        epsilon: Rest fraction ``ε ∈ (0, 1]`` of the metric (its value for ``ṡ ≥ 0``).
-        sigma: Approach-speed scale ``σ > 0`` [m/s] of the velocity gate ``γ``.
-        alpha: Rest repulsion ``α ≥ 0`` [m/s²]: the leaf alone accelerates away with
+    Args (paper symbol as the module docstring and docs/math.md §5.6 write them, unit):
+        influence_radius: ``r_w > 0``; m: beyond it the leaf is exactly zero.
+        contact_length: ``ℓ > 0``; m: regularizes D.3's ``1/s`` (eq. 17); the weight
+            halves (times ``(1 − s/r_w)²``) at ``s = ℓ``.
+        weight: ``κ = w(0) > 0``, the metric at contact; dimensionless (priority against
+            the other leaves).
+        rest_fraction: ``ε ∈ (0, 1]``, the gate's value at rest (``u = ε`` for ``ṡ ≥ 0``);
+            dimensionless: the metric at rest is ``ε w(s)``.
+        speed_scale: ``σ > 0`` of the velocity gate ``γ`` (eq. 18's gate); m/s.
+        repulsion: ``α ≥ 0``; m/s²: the leaf alone accelerates away with
             ``α (1 − s/r_w)`` at rest.
-        damping: Approach braking rate ``k_d ≥ 0`` [1/s].
+        damping: ``k_d ≥ 0``, the approach braking rate (``B = k_d γ (g + Ξ)``); 1/s.
 
     Every parameter is a scalar (shared) or an array of shape ``(K,)`` (per instance).
 
@@ -85,34 +98,46 @@ class BoundedCollisionRmp(LeafRmp):
 
     dim = 1
 
+    @renamed_parameters(
+        r_w="influence_radius",
+        ell="contact_length",
+        kappa="weight",
+        epsilon="rest_fraction",
+        sigma="speed_scale",
+        alpha="repulsion",
+    )
     def __init__(
         self,
-        r_w: float | np.ndarray = 0.05,
-        ell: float | np.ndarray = 0.01,
-        kappa: float | np.ndarray = 100.0,
-        epsilon: float | np.ndarray = 0.1,
-        sigma: float | np.ndarray = 0.1,
-        alpha: float | np.ndarray = 10.0,
+        *,
+        influence_radius: float | np.ndarray = 0.05,
+        contact_length: float | np.ndarray = 0.01,
+        weight: float | np.ndarray = 100.0,
+        rest_fraction: float | np.ndarray = 0.1,
+        speed_scale: float | np.ndarray = 0.1,
+        repulsion: float | np.ndarray = 10.0,
         damping: float | np.ndarray = 50.0,
     ) -> None:
         name = type(self).__name__
         p = dict(
-            r_w=leaf_parameter(name, "r_w", r_w, minimum=0.0, strict=True),
-            ell=leaf_parameter(name, "ell", ell, minimum=0.0, strict=True),
-            kappa=leaf_parameter(name, "kappa", kappa, minimum=0.0, strict=True),
-            epsilon=leaf_parameter(name, "epsilon", epsilon, minimum=0.0, strict=True),
-            sigma=leaf_parameter(name, "sigma", sigma, minimum=0.0, strict=True),
-            alpha=leaf_parameter(name, "alpha", alpha, minimum=0.0),
+            r_w=leaf_parameter(
+                name, "influence_radius", influence_radius, minimum=0.0, strict=True
+            ),
+            ell=leaf_parameter(name, "contact_length", contact_length, minimum=0.0, strict=True),
+            kappa=leaf_parameter(name, "weight", weight, minimum=0.0, strict=True),
+            epsilon=leaf_parameter(name, "rest_fraction", rest_fraction, minimum=0.0, strict=True),
+            sigma=leaf_parameter(name, "speed_scale", speed_scale, minimum=0.0, strict=True),
+            alpha=leaf_parameter(name, "repulsion", repulsion, minimum=0.0),
             damping=leaf_parameter(name, "damping", damping, minimum=0.0),
         )
         if np.any(p["epsilon"] > 1.0):
-            raise ValueError(f"{name}: epsilon must be in (0, 1]; got {p['epsilon']}")
+            raise ValueError(f"{name}: rest_fraction must be in (0, 1]; got {p['epsilon']}")
         self.batch_size = common_batch_size(name, {}, **p)
         self._params = p
         r_w, ell = p["r_w"], p["ell"]
         # Parameter expressions, computed once (the parameters are fixed).
         self._k = dict(
             w1=-(2.0 / r_w + 1.0 / ell),
+            two_over_r_w=2.0 / r_w,
             two_sigma2=2.0 * p["sigma"] ** 2,
             sigma2=p["sigma"] ** 2,
             one_eps=1.0 - p["epsilon"],
@@ -157,6 +182,7 @@ class BoundedCollisionRmp(LeafRmp):
         return outer + below
 
     # ---- evaluation --------------------------------------------------------------------
+    @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs ``[−∂ₛΦ − Bṡ − ξ, g + Ξ]`` of the instances.
 
@@ -171,16 +197,40 @@ class BoundedCollisionRmp(LeafRmp):
             ValueError: on non-finite or mis-shaped input.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
+        return self._evaluate(x, xd)
+
+    def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
+
+        The real-valued :meth:`_weight` and :meth:`_gate` with their branches written as
+        clamps (the same values): ``s`` clamped to ``[0, r_w]`` gives the weight outside
+        contact and ``1 − s/r_w`` for the repulsion, ``min(ṡ, 0)`` the gate and its slope
+        (both 0 when not approaching); contact (``s < 0``) is patched in only when some
+        instance is in it.
+        """
         p, k = self._params, self._k
         s, sd = x[:, 0], xd[:, 0]
-        w, dw = self._weight(s, p, k)
-        gamma, dgamma = self._gate(sd, p, k)
+        r_w, kappa = p["r_w"], p["kappa"]
+        s_pos = np.minimum(np.maximum(s, 0.0), r_w)  # _weight's s_pos
+        c = 1.0 - s_pos / r_w  # = (1 − s/r_w)₊ outside contact: the repulsion's ramp too
+        den = 1.0 + s_pos / p["ell"]
+        w = kappa * c**2 / den
+        dw = -kappa * c * (k["two_over_r_w"] + c / (p["ell"] * den)) / den
+        reach = c
+        contact = s < 0.0
+        if contact.any():  # the tangent continuation below contact (module docstring)
+            w = np.where(contact, kappa * (1.0 + k["w1"] * s), w)
+            dw = np.where(contact, kappa * k["w1"], dw)
+            reach = np.where(contact, 1.0 - s / r_w, c)
+        approach = np.minimum(sd, 0.0)  # the gate acts only while approaching (ṡ < 0)
+        e = np.exp(-(approach**2) / k["two_sigma2"])
+        gamma = 1.0 - e
+        dgamma = approach / k["sigma2"] * e
         u = p["epsilon"] + k["one_eps"] * gamma
         g = w * u
         Xi = 0.5 * w * sd * k["one_eps"] * dgamma  # eq. 12: ½ w ṡ u′ ≥ 0
         xi = 0.5 * u * dw * sd**2  # eq. 16: ½ u w′ ṡ²
         m = g + Xi
-        reach = np.where(s < p["r_w"], 1.0 - s / p["r_w"], 0.0)
         dPhi = -k["ea"] * w * reach
         f = -dPhi - p["damping"] * gamma * m * sd - xi
         return Rmp._trusted(f[:, None], m[:, None, None])
