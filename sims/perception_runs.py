@@ -19,6 +19,11 @@
   scene with the exact checker, robot against the sphere at its pose of each logged
   time, exact (``convex_distance.signed_distance`` with the sphere as a primitive).
 
+- ``moving_scenario``: issue 14's ``moving_obstacle.yaml`` (a sphere sweeping through
+  both hands at up to 0.8 m/s, another circling at 0.2 m/s) with the spheres given to the
+  controller (poses and velocities) and seen by the cameras only; the spheres' clearance
+  from SceneGraph (sphere pairs are exact there).
+
 Each run is one after another (the machine is shared); the load average is printed.
 
     PYTHONPATH=. .venv/bin/python sims/perception_runs.py [--parts scenes moving] [--out DIR]
@@ -50,6 +55,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from rmp_drake.apps.clearance_report import summarize_clearance, yumi_clearance_checker
+from rmp_drake.apps.moving_spheres import moving_sphere_clearance
 from rmp_drake.apps.yumi_demo import run_scenario, target_pose
 from rmp_drake.apps.yumi_perception import add_yumi_perception
 from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
@@ -283,6 +289,27 @@ def moving(args) -> None:
     print(f"({_load()})")
 
 
+def moving_scenario(args) -> None:
+    """``moving_obstacle.yaml`` (issue 14's two moving spheres, up to 0.8 m/s) with the
+    spheres given to the controller (poses and velocities) and seen by the cameras only."""
+    scenario = load_scenario(SCENARIOS / "moving_obstacle.yaml")
+    print(f"\nmoving_obstacle.yaml, given vs seen; {_load()}")
+    for label, run in (("given", scenario), ("seen", perceived(scenario))):
+        start = time.perf_counter()
+        result = run_scenario(
+            run, Path(args.out) / f"moving_{label}", quiet=True, plots=False, html=False
+        )
+        wall = time.perf_counter() - start
+        spheres = moving_sphere_clearance(run, result.times, result.q)
+        k = int(np.argmin(spheres))
+        print(
+            _row(f"moving_obstacle, {label}", result, wall)
+            + f"; moving spheres: min {1000 * spheres.min():.2f} mm at t = {result.times[k]:.2f}"
+            f" s, {int(np.sum(spheres <= 0))} states in collision",
+            flush=True,
+        )
+
+
 def main() -> None:
     """Runs the chosen parts."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -293,7 +320,7 @@ def main() -> None:
     parser.add_argument("--period", type=float, default=8.0, help="moving sphere's period (s)")
     args = parser.parse_args()
     for part in args.parts:
-        {"scenes": scenes, "moving": moving}[part](args)
+        {"scenes": scenes, "moving": moving, "moving_scenario": moving_scenario}[part](args)
 
 
 if __name__ == "__main__":
