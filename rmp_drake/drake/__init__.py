@@ -5,7 +5,9 @@ each is defined in one submodule: :mod:`~rmp_drake.drake.builder` (``RmpFlowBuil
 :mod:`~rmp_drake.drake.control_point`, :mod:`~rmp_drake.drake.systems`,
 :mod:`~rmp_drake.drake.kinematics`, :mod:`~rmp_drake.drake.drive`,
 :mod:`~rmp_drake.drake.dynamics` (Appendix C), :mod:`~rmp_drake.drake.defaults`,
-:mod:`~rmp_drake.drake.obstacle_distance`. They are imported on first use.
+:mod:`~rmp_drake.drake.obstacle_distance`, and for obstacles seen by cameras
+:mod:`~rmp_drake.drake.perception`, :mod:`~rmp_drake.drake.voxel_map`,
+:mod:`~rmp_drake.drake.distance_field`. They are imported on first use.
 """
 
 from rmp_drake._exports import lazy_exports
@@ -31,6 +33,17 @@ EXPORTS = {
     "default_attractor": "rmp_drake.drake.defaults",
     "default_axis_attractor": "rmp_drake.drake.defaults",
     "default_collision": "rmp_drake.drake.defaults",
+    "DepthCameraSpec": "rmp_drake.drake.perception",
+    "MapperConfig": "rmp_drake.drake.perception",
+    "VoxelMapper": "rmp_drake.drake.perception",
+    "add_depth_cameras": "rmp_drake.drake.perception",
+    "add_perception": "rmp_drake.drake.perception",
+    "body_labels": "rmp_drake.drake.perception",
+    "look_at": "rmp_drake.drake.perception",
+    "PinholeCamera": "rmp_drake.drake.voxel_map",
+    "VoxelMap": "rmp_drake.drake.voxel_map",
+    "PointSetDistance": "rmp_drake.drake.distance_field",
+    "GridDistance": "rmp_drake.drake.distance_field",
 }
 __all__ = sorted(EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, EXPORTS, globals())
