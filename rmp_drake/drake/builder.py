@@ -17,8 +17,10 @@ default), ``other_state`` (the plant's other ``[q; v]``, for a subtree root give
 ``root_joints``), ``p_WT_<name>`` (3-vector) or ``X_WT_<name>`` (RigidTransform) per
 target, ``obstacle_poses`` (list of RigidTransform) and ``obstacle_velocities`` (list of
 SpatialVelocity) when there are obstacles (unconnected: at their registered poses,
-static); outputs ``desired_acceleration`` (``q̈`` of the root) and ``root_rmp``
-(:class:`~rmp_drake.drake.systems.RootRmp`).
+static), ``perceived_obstacles`` (a distance representation, e.g. a
+:class:`~rmp_drake.drake.perception.VoxelMapper`'s output) with
+:meth:`RmpFlowBuilder.add_perceived_obstacles`; outputs ``desired_acceleration`` (``q̈``
+of the root) and ``root_rmp`` (:class:`~rmp_drake.drake.systems.RootRmp`).
 
 A subtree root (``RmpFlowBuilder(plant, root_joints=[...])``) is one controller of a
 partitioned robot (seed Appendix F: one tree per arm): the other joints' motion enters its
@@ -70,6 +72,7 @@ SPACES = {
     "point": 3,
     "distance": 1,
     "pair_distance": 1,
+    "perceived_distance": 1,
     "joint": 1,
     "configuration": None,
 }
@@ -459,6 +462,24 @@ class RmpFlowBuilder:
             )
         return selection
 
+    def add_perceived_obstacles(self) -> None:
+        """Adds collision avoidance against a world seen by cameras.
+
+        Every control point (that the root moves) gets one distance ``s = φ(p_WC) − r_C`` to
+        the perceived world (the ``"perceived_distance"`` space), with the same collision
+        RMP as the known obstacles (:meth:`add_control_points`' ``leaf``, or
+        :func:`~rmp_drake.drake.defaults.default_collision`). The controller gets the input
+        ``perceived_obstacles``: connect it to a
+        :class:`~rmp_drake.drake.perception.VoxelMapper`'s output of that name.
+
+        Raises:
+            RuntimeError: after :meth:`build`.
+            ValueError: at :meth:`build` when there are no control points, or when the
+                collision leaf has per-instance parameters for another number of instances.
+        """
+        self._check_open("add_perceived_obstacles")
+        self.task_maps.add_perceived_obstacles()
+
     # ---- joint space --------------------------------------------------------------------
     def _add_joint_group(self, method: str, kind: str, joints, make_leaf) -> None:
         """Registers joints and a joint-space group; on any error nothing stays registered."""
@@ -625,6 +646,7 @@ class RmpFlowBuilder:
             "point": C,
             "distance": C * O,
             "pair_distance": len(tm.point_pairs),
+            "perceived_distance": C if tm.perceived_obstacles else 0,
             "joint": len(tm.joints),
             "configuration": 1,
         }
@@ -658,6 +680,25 @@ class RmpFlowBuilder:
             )
         return LeafGroup("collision", "distance", indices, leaf)
 
+    def _perceived_group(self) -> LeafGroup:
+        """One perceived distance per control point the root moves, with the collision leaf."""
+        tm = self.task_maps
+        if not tm.control_points:
+            raise ValueError("add_perceived_obstacles: the tree has no control points")
+        radii = np.array([p.radius for p in tm.control_points])
+        indices = np.flatnonzero(tm.points_moved_by_root())
+        leaf = self._collision_leaf
+        if leaf is None:
+            leaf = default_collision(radii[indices], 1)
+        elif getattr(leaf, "batch_size", None) not in (None, indices.size):
+            raise ValueError(
+                f"add_perceived_obstacles: the collision leaf {_leaf_name(leaf)} has "
+                f"parameters for {leaf.batch_size} instances but the perceived distances are "
+                f"{indices.size} (one per control point the root moves); give scalar "
+                f"parameters to share them"
+            )
+        return LeafGroup("perceived", "perceived_distance", indices, leaf)
+
     def build(self, builder: DiagramBuilder | None = None, name: str = "rmpflow") -> Diagram:
         """Builds the controller Diagram, adding it to ``builder`` when given. Once only.
 
@@ -678,6 +719,9 @@ class RmpFlowBuilder:
         sizes = self._space_sizes()
         if tm.control_points and tm.obstacles:
             groups["collision"] = [self._collision_group()]
+            goal_ports["collision"] = {}
+        if tm.perceived_obstacles:
+            groups.setdefault("collision", []).append(self._perceived_group())
             goal_ports["collision"] = {}
         for kind, kind_groups in groups.items():
             for group in kind_groups:
@@ -710,6 +754,8 @@ class RmpFlowBuilder:
         if tm.obstacles:
             inner.ExportInput(kinematics.GetInputPort("obstacle_poses"), "obstacle_poses")
             inner.ExportInput(kinematics.GetInputPort("obstacle_velocities"), "obstacle_velocities")
+        if tm.perceived_obstacles:
+            inner.ExportInput(kinematics.GetInputPort("perceived_obstacles"), "perceived_obstacles")
         for kind, kind_groups in groups.items():
             system = inner.AddNamedSystem(
                 kind,
