@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+from leaf_checks import (
+    assert_batch_equals_single,
+    assert_natural_form_is_gds,
+    integrate_alone,
+    metric_and_rate,
+)
 
-from rmp_drake.core.derivatives import directional_derivative
 from rmp_drake.core.leaves.collision import BarrierCollisionRmp, D3CollisionRmp
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -73,9 +77,7 @@ def test_natural_form_matches_generic_gds(config, data):
     make, r, s_min = CONFIGS[config]
     leaf = make()
     x, xd = data.draw(states(r, s_min))
-    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-    assert_rel_close(rmp.f, ref.f)
-    assert_rel_close(rmp.M, ref.M)
+    assert_natural_form_is_gds(leaf, x, xd)
 
 
 @SETTINGS
@@ -124,13 +126,10 @@ def test_theorem2_conditions(config, data):
     rmp = leaf(x, xd)
     assert np.all(np.isfinite(rmp.f)) and np.all(rmp.M >= 0.0)
     for k in range(x.shape[0]):
-        G = leaf.gds(k).G
-        g = np.real(G(x[k], xd[k]))[0, 0]
-        assert g >= 0.0
-        assert rmp.M[k, 0, 0] - g >= -1e-12 * rmp.M[k, 0, 0]  # Ξ ≥ 0
         # ṡ ∂g/∂ṡ = w ṡ u′(ṡ) ≥ 0 by complex step, independently of the closed form.
-        dg = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
-        assert xd[k, 0] * dg >= 0.0
+        g, rate = metric_and_rate(leaf, x, xd, k)
+        assert g >= 0.0 and rate >= 0.0
+        assert rmp.M[k, 0, 0] - g >= -1e-12 * rmp.M[k, 0, 0]  # Ξ ≥ 0
 
 
 def _assert_energy_descends(leaf, x, xd, **kwargs):
@@ -188,10 +187,7 @@ def test_vectorized_equals_single(seed, K):
         influence_radius=rng.uniform(1.0, 2.0, K),
     )
     for cls, params in ((D3CollisionRmp, d3), (BarrierCollisionRmp, barrier)):
-        batch = cls(**params)(x, xd)
-        for k in range(K):
-            one = cls(**{n: v[k] for n, v in params.items()})(x[k : k + 1], xd[k : k + 1])
-            assert np.array_equal(one.f[0], batch.f[k]) and np.array_equal(one.M[0], batch.M[k])
+        assert_batch_equals_single(cls, params, x, xd)
 
 
 @pytest.mark.parametrize("config", CONFIGS)

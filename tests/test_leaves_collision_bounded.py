@@ -8,9 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+from leaf_checks import (
+    assert_batch_equals_single,
+    assert_natural_form_is_gds,
+    integrate_alone,
+    metric_and_rate,
+)
 
-from rmp_drake.core.derivatives import directional_derivative
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 
@@ -63,9 +67,7 @@ def test_natural_form_matches_generic_gds(config, data):
     # checks the closed-form curvature terms and the closed-form potential's gradient.
     leaf = CONFIGS[config]()
     x, xd = data.draw(states(_r_w(leaf)))
-    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-    assert_rel_close(rmp.f, ref.f)
-    assert_rel_close(rmp.M, ref.M)
+    assert_natural_form_is_gds(leaf, x, xd)
 
 
 @pytest.mark.parametrize("config", CONFIGS)
@@ -79,12 +81,10 @@ def test_theorem2_conditions_and_metric_floor(config, data):
     x, xd = data.draw(states(_r_w(leaf)))
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        G = leaf.gds(k).G
-        g = np.real(G(x[k], xd[k]))[0, 0]
-        dg = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
-        assert xd[k, 0] * dg >= 0.0
+        g, rate = metric_and_rate(leaf, x, xd, k)
+        assert rate >= 0.0
         assert rmp.M[k, 0, 0] - g >= -1e-12 * rmp.M[k, 0, 0]  # Ξ ≥ 0
-        w_rest = np.real(G(x[k], np.zeros(1)))[0, 0] / eps  # w(s)
+        w_rest = np.real(leaf.gds(k).G(x[k], np.zeros(1)))[0, 0] / eps  # w(s)
         assert g >= eps * w_rest * (1 - 1e-12)
         if x[k, 0] < _r_w(leaf):
             assert g > 0.0
@@ -202,11 +202,7 @@ def test_vectorized_equals_single(seed, K):
         damping=rng.uniform(0.0, 100.0, K),
     )
     x, xd = rng.uniform(-0.05, 0.4, (K, 1)), rng.uniform(-3, 3, (K, 1))
-    batch = CollisionRmp(**params)(x, xd)
-    for k in range(K):
-        one = CollisionRmp(**{n: v[k] for n, v in params.items()})
-        rmp = one(x[k : k + 1], xd[k : k + 1])
-        assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
+    assert_batch_equals_single(CollisionRmp, params, x, xd)
 
 
 @pytest.mark.parametrize(

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+from leaf_checks import (
+    assert_batch_equals_single,
+    assert_natural_form_is_gds,
+    integrate_alone,
+    metric_and_rate,
+)
 
-from rmp_drake.core.derivatives import directional_derivative, gradient
+from rmp_drake.core.derivatives import gradient
 from rmp_drake.core.gds import curvature_xi
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 
@@ -66,9 +73,7 @@ def _eq33(q, qd, lower, upper, sigma):
 def test_natural_form_matches_generic_gds(name, state):
     leaf = LEAVES[name]()
     x, xd = state
-    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-    assert_rel_close(rmp.f, ref.f)
-    assert_rel_close(rmp.M, ref.M)
+    assert_natural_form_is_gds(leaf, x, xd)
 
 
 @pytest.mark.parametrize("name", LEAVES)
@@ -80,10 +85,8 @@ def test_lemma8_and_theorem2(name, state):
     x, xd = state
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        G = leaf.gds(k).G
-        A = np.real(G(x[k], xd[k]))[0, 0]
-        dA = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
-        assert xd[k, 0] * dA >= 0.0
+        A, rate = metric_and_rate(leaf, x, xd, k)
+        assert rate >= 0.0
         assert rmp.M[k, 0, 0] - A >= -1e-12 * rmp.M[k, 0, 0]  # Ξ_A ≥ 0
         assert rmp.M[k, 0, 0] >= A > 0.0
 
@@ -190,11 +193,8 @@ def test_vectorized_equals_single(seed, K):
     )
     x, xd = rng.uniform(-2.5, 2.5, (K, 1)), rng.uniform(-3.0, 3.0, (K, 1))
     for literal in (False, True):
-        batch = JointLimitRmp(**params, literal_eq39=literal)(x, xd)
-        for k in range(K):
-            one = JointLimitRmp(**{n: v[k] for n, v in params.items()}, literal_eq39=literal)
-            rmp = one(x[k : k + 1], xd[k : k + 1])
-            assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
+        make = functools.partial(JointLimitRmp, literal_eq39=literal)
+        assert_batch_equals_single(make, params, x, xd)
 
 
 def test_finite_at_and_beyond_limits_and_at_extreme_speeds():

@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_leaves_posture_generic import assert_rel_close, gds_reference, integrate_alone
+from leaf_checks import (
+    assert_batch_equals_single,
+    assert_natural_form_is_gds,
+    integrate_alone,
+    metric_and_rate,
+)
 
-from rmp_drake.core.derivatives import directional_derivative
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -36,9 +40,7 @@ states = st.lists(st.tuples(st.floats(-3.0, 3.0), speeds), min_size=1, max_size=
 def test_natural_form_matches_generic_gds(name, state):
     leaf = LEAVES[name]()
     x, xd = state
-    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-    assert_rel_close(rmp.f, ref.f)
-    assert_rel_close(rmp.M, ref.M)
+    assert_natural_form_is_gds(leaf, x, xd)
 
 
 @pytest.mark.parametrize("name", LEAVES)
@@ -50,10 +52,8 @@ def test_theorem2_condition(name, state):
     x, xd = state
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        G = leaf.gds(k).G
-        g = np.real(G(x[k], xd[k]))[0, 0]
-        dg = directional_derivative(lambda v, G=G, p=x[k]: G(p, v), xd[k], np.ones(1))[0, 0]
-        assert xd[k, 0] * dg >= 0.0
+        g, rate = metric_and_rate(leaf, x, xd, k)
+        assert rate >= 0.0
         assert rmp.M[k, 0, 0] >= g >= 0.0
 
 
@@ -110,10 +110,7 @@ def test_vectorized_equals_single(seed, K):
         damping=rng.uniform(0.0, 100.0, K),
     )
     x, xd = rng.uniform(-1, 1, (K, 1)), rng.uniform(-10, 10, (K, 1))
-    batch = VelocityLimitRmp(**params)(x, xd)
-    for k in range(K):
-        rmp = VelocityLimitRmp(**{n: v[k] for n, v in params.items()})(x[k : k + 1], xd[k : k + 1])
-        assert np.array_equal(rmp.f[0], batch.f[k]) and np.array_equal(rmp.M[0], batch.M[k])
+    assert_batch_equals_single(VelocityLimitRmp, params, x, xd)
 
 
 @pytest.mark.parametrize(
