@@ -49,6 +49,8 @@ from rmp_drake.scenario import Scenario, load_scenario
 #: Acceptance of issue 16.
 DENSE_AGREEMENT = 5e-4
 JUMP = 2e-3
+#: Joint speed (rad/s) below which the robot counts as settled for the jump check.
+SETTLED_JOINT_SPEED = 1e-2
 
 
 def select(scenario: Scenario, phases: list[int] | None, repeat: int) -> Scenario:
@@ -138,17 +140,27 @@ def dense_minima(checker: ClearanceChecker, q: np.ndarray, reported: dict[str, n
     return out
 
 
-def isolated_jumps(d: np.ndarray, q: np.ndarray) -> tuple[float, int]:
+def isolated_jumps(
+    d: np.ndarray, q: np.ndarray, keep: np.ndarray | None = None
+) -> tuple[float, int]:
     """Largest isolated jump of a series (a step that comes back: ``|d_i − (d_{i−1} +
-    d_{i+1})/2|``), and how many exceed 2 mm. Stricter than "while settled": every step,
-    except across a trial boundary (where ``q`` restarts: a joint moves > 0.1 rad in a
-    step)."""
+    d_{i+1})/2|``), and how many exceed 2 mm, at every step except across a trial
+    boundary (where ``q`` restarts: a joint moves > 0.1 rad in a step).
+
+    Args:
+        d: The series, one value per logged step.
+        q: The logged positions (for the trial boundaries).
+        keep: Optional mask of the steps ``i`` to count (e.g. those where the robot is
+            settled); all steps when absent.
+    """
     restart = np.flatnonzero(np.abs(np.diff(q, axis=0)).max(axis=1) > 0.1) + 1
-    spikes = []
-    for part in np.split(d, restart):
+    spike = np.full(d.shape, np.nan)
+    for part in np.split(np.arange(d.size), restart):
         if part.size >= 3:
-            spikes.append(np.abs(part[1:-1] - 0.5 * (part[:-2] + part[2:])))
-    spike = np.concatenate(spikes) if spikes else np.zeros(0)
+            i = part[1:-1]
+            spike[i] = np.abs(d[i] - 0.5 * (d[i - 1] + d[i + 1]))
+    if keep is not None:
+        spike = np.where(keep, spike, np.nan)
     finite = spike[np.isfinite(spike)]
     return float(finite.max(initial=0.0)), int((finite > JUMP).sum())
 
@@ -221,12 +233,22 @@ def main(argv: list[str] | None = None) -> int:
     ro = summary.series("robot–obstacle")
     jump, count = isolated_jumps(ro, q)
     record["isolated_jump_max_m"], record["isolated_jumps_over_2mm"] = jump, count
+    # Settled: every joint slower than SETTLED_JOINT_SPEED at the step and both neighbours.
+    slow = np.abs(v).max(axis=1) < SETTLED_JOINT_SPEED
+    settled = slow & np.roll(slow, 1) & np.roll(slow, -1)
+    settled_jump, settled_count = isolated_jumps(ro, q, settled)
+    record["settled_steps"] = int(settled.sum())
+    record["settled_isolated_jump_max_m"] = settled_jump
+    record["settled_isolated_jumps_over_2mm"] = settled_count
     steady = np.abs(np.diff(q, axis=0)).max(axis=1) <= 0.1  # (not across a trial restart)
     record["largest_step_m"] = float(np.abs(np.diff(ro))[steady].max(initial=0.0))
     print(f"robot–obstacle series: largest isolated jump {1000 * jump:.3f} mm "
           f"({count} above {1000 * JUMP:.0f} mm), largest step "
           f"{1000 * record['largest_step_m']:.3f} mm")  # fmt: skip
-    ok = count == 0
+    print(f"while settled (every joint < {SETTLED_JOINT_SPEED} rad/s, {settled.sum()} steps): "
+          f"largest isolated jump {1000 * settled_jump:.3f} mm "
+          f"({settled_count} above {1000 * JUMP:.0f} mm)")  # fmt: skip
+    ok = settled_count == 0
     if args.dense:
         start = time.perf_counter()
         reported = {"robot–obstacle": ro, "robot–robot": summary.series("robot–robot")}

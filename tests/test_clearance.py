@@ -567,3 +567,26 @@ def _pose(target):
     from rmp_drake.apps.yumi_demo import target_pose
 
     return target_pose(target)
+
+
+def test_isolated_jumps_counts_returning_steps_within_a_trial_and_mask():
+    # sims/check_clearance.py's jump measure: a 3 mm spike that comes back counts (2nd
+    # difference 3 mm > 2 mm), a ramp does not, the trial restart is not a step, and
+    # the mask keeps only the chosen steps.
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "check_clearance", ROOT / "sims" / "check_clearance.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    d = np.array([0.05, 0.05, 0.053, 0.05, 0.051, 0.052, 0.08, 0.08, 0.08])
+    q = np.zeros((d.size, 1))
+    q[6:] = 1.0  # a restart between steps 5 and 6: the 28 mm step there is not a jump
+    jump, count = module.isolated_jumps(d, q)
+    assert jump == pytest.approx(0.003) and count == 1
+    keep = np.ones(d.size, bool)
+    keep[2] = False
+    jump, count = module.isolated_jumps(d, q, keep)
+    # Left: step 3 (0.050 between 0.053 and 0.051: 2 mm, not above 2 mm) and step 1 (1.5 mm).
+    assert jump == pytest.approx(0.002) and count == 0
