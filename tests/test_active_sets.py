@@ -146,7 +146,11 @@ def test_chosen_pairs_give_the_full_evaluation(seed, moving):
     # path on gathered ones may round differently by an ulp or two; the world gradient is
     # one 3-term product per entry, written with another einsum).
     np.testing.assert_allclose(phi_at, phi[point, obstacle], rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(curvature_at, curvature[point, obstacle], rtol=1e-13, atol=1e-14)
+    # The curvature sums terms of size ~‖u‖²/distance that may cancel (seed 18, moving:
+    # 0.0077 off by 3e-14), so its rounding is relative to ‖u‖² as well as to itself.
+    u2 = np.sum(u_O[:, obstacle, point] ** 2, axis=0)
+    scale = np.maximum(np.maximum(1.0, np.abs(curvature[point, obstacle])), u2)
+    assert np.all(np.abs(curvature_at - curvature[point, obstacle]) <= 1e-13 * scale)
     np.testing.assert_allclose(grad_at, grad[point, obstacle], rtol=0, atol=1e-15)
 
 

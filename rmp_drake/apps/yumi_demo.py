@@ -35,6 +35,14 @@ from rmp_drake.apps.moving_spheres import (
     moving_sphere_clearance,
     moving_sphere_obstacles,
 )
+from rmp_drake.apps.yumi_perception import (
+    PerceptionLog,
+    add_yumi_perception,
+    camera_specs,
+    known_obstacle_prefix,
+    perception_lines,
+    show_voxel_history,
+)
 from rmp_drake.apps.yumi_rmpflow import (
     YumiRmpParams,
     arm_obstructions,
@@ -76,6 +84,11 @@ _CP_BINS = (
 def default_scenario_path() -> Path:
     """The demo scenario shipped with the package: ``sims/scenarios/demo.yaml``."""
     return Path(__file__).resolve().parents[2] / "sims" / "scenarios" / "demo.yaml"
+
+
+def perception_scenario_path() -> Path:
+    """The demo scene seen only through cameras: ``sims/scenarios/perception.yaml``."""
+    return default_scenario_path().with_name("perception.yaml")
 
 
 @dataclass
@@ -133,6 +146,8 @@ class DemoResult:
         clearance: The exact clearance of every logged step: robot–obstacle and
             robot–robot minima, the approaches below the margin, the SceneGraph
             cross-check (see :class:`~rmp_drake.apps.clearance_report.ClearanceSummary`).
+        perception: With ``scenario.perception``: the maps the cameras built and the
+            timing of their updates (:class:`~rmp_drake.apps.yumi_perception.PerceptionLog`).
     """
 
     times: np.ndarray
@@ -146,6 +161,7 @@ class DemoResult:
     html: Path | None = None
     plots: list[Path] = field(default_factory=list)
     clearance: ClearanceSummary | None = None
+    perception: PerceptionLog | None = None
 
     @property
     def collision_free(self) -> bool:
@@ -163,13 +179,37 @@ def target_pose(target: Target) -> RigidTransform:
     return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
 
 
-def _simulate_phase(scenario, targets, x0, t0, params, progress):
-    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states)."""
+def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None):
+    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states).
+
+    With ``scenario.perception``, the obstacles are seen through its cameras and
+    ``perception`` (a :class:`PerceptionLog`) collects the maps; a sequence's phase
+    starts from the previous phase's map.
+    """
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
-    if kind == "rmpflow":
+    mapper = None
+    if kind == "rmpflow" and scenario.perception is not None:
+        # Seen, not given: the controller knows at most the table; the moving spheres'
+        # geometry is posed (rendered) but not fed to the controller.
+        _, controller = build_yumi_rmpflow(
+            plant,
+            scene_graph,
+            targets,
+            q0,
+            params,
+            builder,
+            perceived=True,
+            known_prefix=known_obstacle_prefix(scenario),
+        )
+        add_moving_spheres(builder, scene_graph, scenario)
+        initial = perception.last_map if scenario.mode == "sequence" else None
+        mapper = add_yumi_perception(
+            builder, plant, scene_graph, scenario, controller, initial_map=initial
+        )
+    elif kind == "rmpflow":
         rmp, controller = build_yumi_rmpflow(
             plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
         )
@@ -239,6 +279,8 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     simulator.set_monitor(monitor)
     simulator.AdvanceTo(t0 + scenario.duration)
     log = logger.FindLog(context)
+    if mapper is not None:
+        perception.add(mapper, mapper.voxel_map(mapper.GetMyContextFromRoot(context)))
     return log.sample_times(), log.data().T
 
 
@@ -341,10 +383,11 @@ def run_scenario(
     all_t, all_x, phase_of = [], [], []
     start = time.perf_counter()
     start_state = x.copy()
+    perception = PerceptionLog() if scenario.perception is not None else None
     for phase, targets in phases.items():
         if scenario.mode == "trials":
             x = start_state  # every trial starts from q0 at rest; time runs on
-        times, states = _simulate_phase(scenario, targets, x, t, params, progress)
+        times, states = _simulate_phase(scenario, targets, x, t, params, progress, perception)
         all_t.append(times)
         all_x.append(states)
         phase_of.append(np.full(times.size, phase))
@@ -412,6 +455,7 @@ def run_scenario(
         errors,
         wall,
         clearance=clearance,
+        perception=perception,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -447,6 +491,10 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
             meshcat.SetObject(f"control_points/{i}/bin{b}", Sphere(p.radius), rgba)
     rmp_task_maps = _control_point_distances(plant, scene_graph)
     visualizer.StartRecording(False)
+    if result.perception is not None:  # the perceived voxels, and the cameras as triads
+        show_voxel_history(meshcat, result.perception, scenario.perception.voxel_size)
+        for spec in camera_specs(scenario.perception):
+            _triad(meshcat, f"perception/cameras/{spec.name}", spec.X_WC)
     stride = max(1, int(round((1 / 30) / scenario.time_step)))  # ~30 frames per second
     for k in range(0, result.times.size, stride):
         t = float(result.times[k])
@@ -532,6 +580,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
             f"{1000 * r.position_error:11.2f} {angle:>12s}  {accuracy}"
         )
+    if result.perception is not None:
+        for line in perception_lines(result.perception, scenario):
+            print(line)
     if result.clearance is not None:
         for line in clearance_lines(result.clearance, verbose=verbose):
             print(line)

@@ -15,7 +15,10 @@ from pydrake.geometry import (
     GeometryInstance,
     IllustrationProperties,
     MakePhongIllustrationProperties,
+    PerceptionProperties,
     ProximityProperties,
+    RenderLabel,
+    Rgba,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
@@ -24,6 +27,9 @@ from pydrake.systems.framework import LeafSystem
 
 from rmp_drake.drake.kinematics import Obstacle
 
+#: Render label of the moving geometry (a body index of no plant this size; the robot's
+#: labels are its bodies' indices).
+RENDER_LABEL = 32000
 #: A motion: time (s) → the obstacle frame's pose ``X_WO`` and spatial velocity ``V_WO``
 #: (angular velocity and the velocity of its origin, in world).
 Motion = Callable[[float], tuple[RigidTransform, SpatialVelocity]]
@@ -45,7 +51,8 @@ class ObstacleMotion(LeafSystem):
     their motion at the context's time, the others at their ``X_WO`` with zero velocity —
     what a controller built by :class:`~rmp_drake.drake.builder.RmpFlowBuilder` reads
     (pass its ``task_maps.obstacles``). With ``scene_graph``, each moving obstacle's shape
-    is registered (proximity and illustration roles) on a frame of this system's own
+    is registered (proximity, illustration and perception roles, the last with render
+    label :data:`RENDER_LABEL`) on a frame of this system's own
     geometry source, posed by ``geometry_pose``: connect it to
     ``scene_graph.get_source_pose_port(system.source_id())``.
 
@@ -116,6 +123,11 @@ class ObstacleMotion(LeafSystem):
                     np.asarray(rgba)
                 )
                 geometry.set_illustration_properties(illustration)
+                # Rendered too, so that depth cameras see it (docs/perception.md).
+                perception = PerceptionProperties()
+                perception.AddProperty("label", "id", RenderLabel(RENDER_LABEL))
+                perception.AddProperty("phong", "diffuse", Rgba(*rgba))
+                geometry.set_perception_properties(perception)
                 scene_graph.RegisterGeometry(self._source_id, frame, geometry)
                 self._frames.append((k, frame))
             self.DeclareAbstractOutputPort(
