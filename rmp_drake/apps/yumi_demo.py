@@ -11,6 +11,7 @@ self-contained HTML file.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,6 +142,9 @@ class DemoResult:
         tcp: TCP positions per arm, ``{arm: (N, 3)}``.
         errors: Per logged step, each phase's target errors ``{target: (position, angle)}``.
         wall_time: Wall-clock seconds of the simulation.
+        cpu_time: CPU seconds of the simulation (this process, all threads): what it
+            costs, the wall time less the time the machine's other work took the
+            processors.
         html: Path of the saved Meshcat recording (or ``None``).
         plots: Paths of the PNG plots.
         clearance: The exact clearance of every logged step: robot–obstacle and
@@ -162,6 +166,7 @@ class DemoResult:
     plots: list[Path] = field(default_factory=list)
     clearance: ClearanceSummary | None = None
     perception: PerceptionLog | None = None
+    cpu_time: float = 0.0
 
     @property
     def collision_free(self) -> bool:
@@ -381,7 +386,7 @@ def run_scenario(
     x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
     t = 0.0
     all_t, all_x, phase_of = [], [], []
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     start_state = x.copy()
     perception = PerceptionLog() if scenario.perception is not None else None
     for phase, targets in phases.items():
@@ -392,7 +397,7 @@ def run_scenario(
         all_x.append(states)
         phase_of.append(np.full(times.size, phase))
         x, t = states[-1], float(times[-1])
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     if progress is not None:
         progress.close()
     times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
@@ -456,6 +461,7 @@ def run_scenario(
         wall,
         clearance=clearance,
         perception=perception,
+        cpu_time=cpu,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -556,7 +562,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
     print(
         f"scenario {scenario.name}: {len(result.targets)} targets, {drive}; "
         f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall "
-        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time)"
+        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time; "
+        f"{result.cpu_time:.1f} s CPU, {result.times[-1] / max(result.cpu_time, 1e-9):.1f}x; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     print(
         f"reached: within {1000 * POSITION_TOLERANCE:g} mm and "
