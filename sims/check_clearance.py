@@ -49,8 +49,11 @@ from rmp_drake.scenario import Scenario, load_scenario
 #: Acceptance of issue 16.
 DENSE_AGREEMENT = 5e-4
 JUMP = 2e-3
-#: Joint speed (rad/s) below which the robot counts as settled for the jump check.
-SETTLED_JOINT_SPEED = 1e-2
+#: Joint speed (rad/s) below which the robot counts as settled for the jump check: a
+#: joint at 0.1 rad/s moves a point 0.5 m out by 0.2 mm per 4 ms step, so a 2 mm jump
+#: that comes back there is the distance computation's, not the motion's. (The demo's
+#: phases end once every TCP is still, so a stricter threshold leaves no step to check.)
+SETTLED_JOINT_SPEED = 0.1
 
 
 def select(scenario: Scenario, phases: list[int] | None, repeat: int) -> Scenario:
