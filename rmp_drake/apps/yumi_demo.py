@@ -11,6 +11,7 @@ self-contained HTML file.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,6 +142,9 @@ class DemoResult:
         tcp: TCP positions per arm, ``{arm: (N, 3)}``.
         errors: Per logged step, each phase's target errors ``{target: (position, angle)}``.
         wall_time: Wall-clock seconds of the simulation.
+        cpu_time: CPU seconds of the simulation (this process, all threads): what it
+            costs, the wall time less the time the machine's other work took the
+            processors.
         html: Path of the saved Meshcat recording (or ``None``).
         plots: Paths of the PNG plots.
         clearance: The exact clearance of every logged step: robot–obstacle and
@@ -162,6 +166,7 @@ class DemoResult:
     plots: list[Path] = field(default_factory=list)
     clearance: ClearanceSummary | None = None
     perception: PerceptionLog | None = None
+    cpu_time: float = 0.0
 
     @property
     def collision_free(self) -> bool:
@@ -251,6 +256,10 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
     frames = {t.name: plant.GetFrameByName(tcp_frame_name(t.arm)) for t in targets}
     poses = {t.name: target_pose(t) for t in targets}
     last = [t0]
+    # Looked up once: the monitor runs after every control step.
+    state_port = integrator.GetOutputPort("state")
+    checks = [(frames[t.name], poses[t.name], t, bool(t.rpy_WT)) for t in targets]
+    succeeded = EventStatus.Succeeded()
 
     def monitor(root_context):
         t = root_context.get_time()
@@ -258,19 +267,18 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
             progress.update(t - last[0])
             last[0] = t
         if t - t0 < 0.2:
-            return EventStatus.Succeeded()
-        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
+            return succeeded
+        x = state_port.Eval(integrator.GetMyContextFromRoot(root_context))
         plant.SetPositionsAndVelocities(plant_context, x)
-        for target in targets:
-            frame = frames[target.name]
+        for frame, X_WT, target, oriented in checks:
             V_WF = frame.CalcSpatialVelocityInWorld(plant_context)
-            if np.linalg.norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
-                target.rpy_WT and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
+            if _norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
+                oriented and _norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
             ):
-                return EventStatus.Succeeded()
-            p_err, a_err = _errors(frame, plant_context, poses[target.name], target)
+                return succeeded
+            p_err, a_err = _errors(frame, plant_context, X_WT, target)
             if p_err > POSITION_TOLERANCE or a_err > ANGLE_TOLERANCE:
-                return EventStatus.Succeeded()
+                return succeeded
         return EventStatus.ReachedTermination(diagram, "all targets reached")
 
     simulator.set_monitor(monitor)
@@ -279,6 +287,12 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
     if mapper is not None:
         perception.add(mapper, mapper.voxel_map(mapper.GetMyContextFromRoot(context)))
     return log.sample_times(), log.data().T
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a float vector (its ``sqrt(v·v)``, the same value) without
+    its per-call overhead: the monitor takes two per target and control step."""
+    return math.sqrt(float(v @ v))
 
 
 def _errors(frame, plant_context, X_WT: RigidTransform, target: Target) -> tuple[float, float]:
@@ -372,7 +386,7 @@ def run_scenario(
     x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
     t = 0.0
     all_t, all_x, phase_of = [], [], []
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     start_state = x.copy()
     perception = PerceptionLog() if scenario.perception is not None else None
     for phase, targets in phases.items():
@@ -383,7 +397,7 @@ def run_scenario(
         all_x.append(states)
         phase_of.append(np.full(times.size, phase))
         x, t = states[-1], float(times[-1])
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     if progress is not None:
         progress.close()
     times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
@@ -447,6 +461,7 @@ def run_scenario(
         wall,
         clearance=clearance,
         perception=perception,
+        cpu_time=cpu,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -547,7 +562,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
     print(
         f"scenario {scenario.name}: {len(result.targets)} targets, {drive}; "
         f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall "
-        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time)"
+        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time; "
+        f"{result.cpu_time:.1f} s CPU, {result.times[-1] / max(result.cpu_time, 1e-9):.1f}x; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     print(
         f"reached: within {1000 * POSITION_TOLERANCE:g} mm and "

@@ -202,6 +202,7 @@ def build_yumi_rmpflow(
     *,
     perceived: bool = False,
     known_prefix: str | None = OBSTACLE_PREFIX,
+    active_sets: bool = True,
 ) -> tuple[RmpFlowBuilder, Diagram]:
     """Builds the RMPflow controller for the YuMi in its scene.
 
@@ -221,6 +222,9 @@ def build_yumi_rmpflow(
         known_prefix: The scene obstacles the controller is given: the anchored
             geometries whose names start with it (``None``: none, e.g. every obstacle is
             perceived).
+        active_sets: Evaluate only the distances within the collision RMPs' radius of
+            influence (:meth:`RmpFlowBuilder.build`; ``False``: all of them, the same
+            ``q̈`` to rounding).
 
     Returns:
         The RMP builder (for its task maps; with ``per_arm_trees`` the right arm's — both
@@ -239,14 +243,14 @@ def build_yumi_rmpflow(
         rmp = _yumi_tree(
             plant, scene_graph, targets, q0, p, moving_obstacles, None, perceived, known_prefix
         )
-        return rmp, rmp.build(builder)
+        return rmp, rmp.build(builder, active_sets=active_sets)
     subtrees = {}
     for arm in ARMS:
         mine = [t for t in targets if t.arm == arm]
         rmp = _yumi_tree(
             plant, scene_graph, mine, q0, p, moving_obstacles, arm, perceived, known_prefix
         )
-        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}"))
+        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}", active_sets=active_sets))
     controller = combine_subtree_controllers(subtrees, builder, name="rmpflow_per_arm")
     return subtrees[ARMS[0]][0], controller
 
