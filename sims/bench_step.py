@@ -22,8 +22,9 @@ see the same machine load):
   evaluation overhead, and the rows add up to about the step time (the joint-space
   kinds, joint limits, velocity limits, posture and damping, are one system,
   ``joint_space``). The indented "of which" rows time, inside those systems, the
-  obstacle and pair distances (``PlantTaskMaps._distances`` and ``_pair_distances``,
-  the active sets' or every instance's) and each system's leaf
+  obstacle and pair distances (``DistanceKinds.obstacle_distances`` and
+  ``pair_distances`` of the task maps' ``distance_kinds``, the active sets' or every
+  instance's) and each system's leaf
   evaluations (the leaves' ``_evaluate``, what the system calls); they are measured by
   wrapping those calls during the breakdown only (the wrapper adds ~1 µs per call).
 
@@ -235,9 +236,11 @@ def breakdown(args) -> None:
     sub_contexts = [controller.GetSubsystemContext(system, context) for _, _, system in rows]
 
     # "Of which" timers, installed during the breakdown only: the obstacle and pair
-    # distances in the kinematics (the task maps' methods, full or active sets) and the
+    # distances in the kinematics (the task maps' distance kinds, full or active sets) and the
     # leaf calls of each kind.
-    hooks = [(tm, "_distances", 0), (tm, "_pair_distances", 0)]  # (owner, attribute, row)
+    distances = tm.distance_kinds
+    # (owner, attribute, row)
+    hooks = [(distances, "obstacle_distances", 0), (distances, "pair_distances", 0)]
     for r, (_, _, system) in enumerate(rows[1:-1], start=1):
         hooks += [(batch, "evaluate", r) for batch in system._batches]
     originals = [getattr(owner, name) for owner, name, _ in hooks]
@@ -247,7 +250,7 @@ def breakdown(args) -> None:
         for (owner, name, _), fn, timer in zip(hooks, originals, timers, strict=True):
             if on:
                 setattr(owner, name, timer)
-            elif owner is tm:  # back to the class's method
+            elif owner is distances:  # back to the class's method
                 delattr(owner, name)
             else:
                 setattr(owner, name, fn)

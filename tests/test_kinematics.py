@@ -1,6 +1,6 @@
 """PlantTaskMaps' vectorized kinematics against Drake's own Jacobians and bias accelerations.
 
-Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.drake.kinematics`) are checked:
+Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.drake.kinematics_plan`) are checked:
 the analytic one (revolute and prismatic joints: Jacobian columns from the joint axes)
 on the YuMi, the test arm and a mixed revolute/prismatic arm with welded bodies, and the
 general one (Drake's spatial Jacobians) on a plant with a universal joint.
@@ -25,7 +25,7 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
-import rmp_drake.drake.kinematics as kinematics
+import rmp_drake.drake.kinematics_plan as kinematics_plan
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
 from rmp_drake.yumi import add_yumi, load_control_points, tcp_frame_name
 
@@ -142,7 +142,9 @@ def test_vector_spaces_match_drake(name):
         spaces = maps.compute(context)
         assert maps._plan.analytic is ANALYTIC[name]
         # Points: control points, then frame origins.
-        expected = [(maps._body(p).body_frame(), np.asarray(p.p_BC, float)) for p in points]
+        expected = [
+            (maps.control_point_body(p).body_frame(), np.asarray(p.p_BC, float)) for p in points
+        ]
         expected += [(maps.frame(f), np.zeros(3)) for f in frames]
         got = [spaces["point"]] * len(points) + [spaces["origin"]] * len(frames)
         rows = list(range(len(points))) + list(range(len(frames)))
@@ -197,8 +199,8 @@ def test_analytic_and_general_paths_agree(monkeypatch):
     general.add_frame_axis(frames[1], "y")
     # Planned with no joint type eligible for the analytic path: Drake's Jacobians and
     # accelerations, the same registrations.
-    monkeypatch.setattr(kinematics, "_ANALYTIC_JOINTS", ())
-    general._plan = general._make_plan()
+    monkeypatch.setattr(kinematics_plan, "_ANALYTIC_JOINTS", ())
+    general._plan = kinematics_plan.make_plan(general)
     assert not general._plan.analytic
     other = general.compute(context)
     for key in ("point", "origin", "axis"):
@@ -226,7 +228,7 @@ def test_item_products_agree_with_per_item_products(monkeypatch):
     plant.SetVelocities(context, rng.normal(size=14))
     maps, fast = spaces()
     assert maps._plan.item_entries is not None
-    monkeypatch.setattr(kinematics, "ITEM_PRODUCT_MAX_ENTRIES", 0)
+    monkeypatch.setattr(kinematics_plan, "ITEM_PRODUCT_MAX_ENTRIES", 0)
     maps, slow = spaces()
     assert maps._plan.item_entries is None
     for key in ("point", "origin", "axis"):

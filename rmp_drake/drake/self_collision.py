@@ -219,7 +219,7 @@ def select_self_collision_pairs(
     q0 = plant.GetDefaultPositions() if q0 is None else np.asarray(q0, dtype=float)
     if q0.shape != (plant.num_positions(),):
         raise ValueError(f"self-collision: q0 must have shape ({plant.num_positions()},)")
-    bodies = [int(task_maps._body(p).index()) for p in points]
+    bodies = [int(task_maps.control_point_body(p).index()) for p in points]
     part_bodies = [int(plant.GetBodyByName(part.body).index()) for part in parts]
     topology = _Topology(plant, set(bodies) | set(part_bodies))
     groups = [topology.group[b] for b in bodies]
