@@ -2,8 +2,10 @@
 
 The names below are importable from here (and the main ones from :mod:`rmp_drake`);
 each is defined in one submodule: :mod:`~rmp_drake.drake.builder` (``RmpFlowBuilder``),
-:mod:`~rmp_drake.drake.control_point`, :mod:`~rmp_drake.drake.systems`,
-:mod:`~rmp_drake.drake.kinematics`, :mod:`~rmp_drake.drake.drive`,
+:mod:`~rmp_drake.drake.control_point`, the systems (:mod:`~rmp_drake.drake.systems`:
+:mod:`~rmp_drake.drake.kinematics_system`, :mod:`~rmp_drake.drake.leaf_system`,
+:mod:`~rmp_drake.drake.combiner`), :mod:`~rmp_drake.drake.kinematics`,
+:mod:`~rmp_drake.drake.task_space`, :mod:`~rmp_drake.drake.drive`,
 :mod:`~rmp_drake.drake.dynamics` (Appendix C), :mod:`~rmp_drake.drake.defaults`,
 :mod:`~rmp_drake.drake.obstacle_distance`, and for obstacles seen by cameras
 :mod:`~rmp_drake.drake.perception`, :mod:`~rmp_drake.drake.voxel_map`,
@@ -18,13 +20,13 @@ EXPORTS = {
     "ControlPoint": "rmp_drake.drake.control_point",
     "Obstacle": "rmp_drake.drake.kinematics",
     "PlantTaskMaps": "rmp_drake.drake.kinematics",
-    "TaskSpaceBatch": "rmp_drake.drake.kinematics",
-    "RmpKinematics": "rmp_drake.drake.systems",
-    "RmpLeafSystem": "rmp_drake.drake.systems",
-    "PullbackCombiner": "rmp_drake.drake.systems",
-    "LeafGroup": "rmp_drake.drake.systems",
-    "RootRmp": "rmp_drake.drake.systems",
-    "TaskSpaceRmp": "rmp_drake.drake.systems",
+    "TaskSpaceBatch": "rmp_drake.drake.task_space",
+    "RmpKinematics": "rmp_drake.drake.kinematics_system",
+    "RmpLeafSystem": "rmp_drake.drake.leaf_system",
+    "PullbackCombiner": "rmp_drake.drake.combiner",
+    "LeafGroup": "rmp_drake.drake.leaf_system",
+    "RootRmp": "rmp_drake.drake.combiner",
+    "TaskSpaceRmp": "rmp_drake.drake.leaf_system",
     "KinematicIntegrator": "rmp_drake.drake.drive",
     "add_kinematic_drive": "rmp_drake.drake.drive",
     "add_computed_torque_drive": "rmp_drake.drake.drive",
