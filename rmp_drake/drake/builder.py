@@ -27,13 +27,16 @@ partitioned robot (seed Appendix F: one tree per arm): the other joints' motion 
 task spaces as external motion — the other arm's control points are moving obstacles to
 its self-collision RMPs — and :func:`~rmp_drake.drake.subtrees.combine_subtree_controllers`
 assembles several such controllers into one with the plant-wide ports.
+
+Layout: this module declares the tree (targets, joint-space leaves, custom leaves, and
+through its base class :mod:`~rmp_drake.drake.collision_declarations` the collision
+leaves); :mod:`~rmp_drake.drake.controller_assembly` completes the declared groups and
+wires the controller Diagram.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role, SceneGraph
-from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
@@ -43,8 +46,8 @@ from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
-from rmp_drake.drake.active_sets import instance_cutoffs
-from rmp_drake.drake.control_point import ControlPoint as ValidatedControlPoint
+from rmp_drake.drake.collision_declarations import CollisionDeclarations
+from rmp_drake.drake.controller_assembly import SPACES, assemble_controller, resolve_groups
 from rmp_drake.drake.defaults import (
     DAMPING,
     JOINT_LIMITS,
@@ -52,51 +55,32 @@ from rmp_drake.drake.defaults import (
     VELOCITY_LIMITS,
     default_attractor,
     default_axis_attractor,
-    default_collision,
 )
-from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
-from rmp_drake.drake.obstacle_distance import from_drake_shape
-from rmp_drake.drake.self_collision import (
-    DEFAULT_SAMPLES,
-    SelfCollisionPairs,
-    fixed_parts,
-    select_self_collision_pairs,
-)
-from rmp_drake.drake.systems import LeafGroup, PullbackCombiner, RmpKinematics, RmpLeafSystem
+from rmp_drake.drake.kinematics import PlantTaskMaps
+from rmp_drake.drake.leaf_system import LeafGroup
+from rmp_drake.drake.self_collision import SelfCollisionPairs
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: The task spaces a leaf can be put on (:meth:`PlantTaskMaps.compute`) and their
-#: dimension (``None``: the root's, the plant's ``nv`` unless ``root_joints`` is given).
-SPACES = {
-    "origin": 3,
-    "axis": 3,
-    "point": 3,
-    "distance": 1,
-    "pair_distance": 1,
-    "perceived_distance": 1,
-    "joint": 1,
-    "configuration": None,
-}
-
-
-#: The kinds on joint coordinates and the configuration (maps: rows of the identity), and
-#: the one system that evaluates and sums them (``RmpLeafSystem(sum_to_configuration=True)``).
-JOINT_SPACE_KINDS = ("joint_limits", "velocity_limits", "posture", "damping")
-JOINT_SPACE = "joint_space"
 
 
 def _leaf_name(leaf: object) -> str:
     return type(leaf).__name__
 
 
-class RmpFlowBuilder:
+class RmpFlowBuilder(CollisionDeclarations):
     """Declares an RMP-tree over a MultibodyPlant and builds it as a Drake Diagram.
 
-    Leaves of one kind become one :class:`RmpLeafSystem` (kinds: ``attractors``,
-    ``collision``, ``self_collision``, ``custom_<name>``), except the joint-space kinds
-    (``joint_limits``, ``velocity_limits``, ``posture``, ``damping``), which share the
-    system ``joint_space``: their maps are rows of the identity, so it pulls them back
-    itself and outputs one configuration-space RMP (one system evaluation instead of four).
+    Leaves of one kind become one :class:`~rmp_drake.drake.leaf_system.RmpLeafSystem`
+    (kinds: ``attractors``, ``collision``, ``self_collision``, ``custom_<name>``), except
+    the joint-space kinds (``joint_limits``, ``velocity_limits``, ``posture``,
+    ``damping``), which share the system ``joint_space``: their maps are rows of the
+    identity, so it pulls them back itself and outputs one configuration-space RMP (one
+    system evaluation instead of four).
+
+    The collision declarations (:meth:`add_control_points`, :meth:`add_obstacle`,
+    :meth:`add_obstacles_from_scene_graph`, :meth:`add_self_collision`,
+    :meth:`add_perceived_obstacles`) come from its base class
+    :class:`~rmp_drake.drake.collision_declarations.CollisionDeclarations`.
 
     Every ``add_*`` method validates everything it is given before it registers
     anything: a call that raises leaves the builder as it was (the target name stays
@@ -273,214 +257,6 @@ class RmpFlowBuilder:
         self._target_names.add(name)
         return port
 
-    # ---- obstacles ----------------------------------------------------------------------
-    def add_control_points(self, points: list[ControlPoint], leaf: LeafRmp | None = None) -> None:
-        """Adds collision control points; ``leaf`` sets the collision RMP for all pairs.
-
-        Args:
-            points: Spheres fixed on bodies (:class:`~rmp_drake.drake.control_point.ControlPoint`;
-                points of the base class are checked the same way).
-            leaf: 1-D collision RMP on every (control point, obstacle) distance (default
-                :func:`~rmp_drake.drake.defaults.default_collision`: a
-                :class:`CollisionRmp` whose radius of influence is each point's radius).
-                With per-instance parameters it needs one per pair, point-major
-                (checked by :meth:`build`).
-
-        Raises:
-            ValueError: naming the point (its index and field, or its unknown body,
-                listing the plant's bodies) or a leaf that is not 1-D; nothing is added.
-        """
-        self._check_open("add_control_points")
-        checked = []
-        for i, point in enumerate(points):
-            try:
-                checked.append(ValidatedControlPoint.validated(point))
-            except (ValueError, AttributeError) as error:
-                raise ValueError(f"add_control_points: points[{i}]: {error}") from None
-        if leaf is not None:
-            self._check_leaf("add_control_points", leaf, "distance")
-        self.task_maps.add_control_points(checked)
-        if leaf is not None:
-            self._collision_leaf = leaf
-
-    def add_obstacle(self, name: str, shape: object, X_WO: RigidTransform | None = None) -> int:
-        """Adds an obstacle shape (its pose may be changed through ``obstacle_poses``).
-
-        Args:
-            name: A name unique among the obstacles.
-            shape: A ``pydrake.geometry`` Sphere, Capsule, Cylinder, Box or HalfSpace.
-            X_WO: Its default pose in world (identity when omitted).
-
-        Returns:
-            Its index in the ``obstacle_poses`` input.
-
-        Raises:
-            ValueError: for a taken name or an unsupported shape; nothing is added.
-        """
-        self._check_open("add_obstacle")
-        if X_WO is not None and not isinstance(X_WO, RigidTransform):
-            raise ValueError(f"obstacle {name!r}: X_WO must be a RigidTransform; got {X_WO!r}")
-        return self.task_maps.add_obstacle(Obstacle(name, shape, X_WO or RigidTransform()))
-
-    def add_obstacles_from_scene_graph(
-        self, scene_graph: SceneGraph, prefix: str = "", anchored_only: bool = True
-    ) -> list[str]:
-        """Adds SceneGraph proximity geometries as obstacles, at their current poses.
-
-        Args:
-            scene_graph: The plant's SceneGraph (geometry already registered).
-            prefix: Only geometries whose name starts with this string are added.
-            anchored_only: Only geometries fixed to the world (welded to the world body
-                or anchored).
-
-        Returns:
-            The names of the obstacles added.
-
-        Raises:
-            ValueError: when nothing matches (listing the proximity geometries' names),
-                or for a name already taken or an unsupported shape; nothing is added.
-        """
-        self._check_open("add_obstacles_from_scene_graph")
-        inspector = scene_graph.model_inspector()
-        plant = self.plant
-        context = plant.CreateDefaultContext()
-        welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
-        found, seen, moving = [], [], []
-        all_ids = GeometrySet(inspector.GetAllGeometryIds())
-        for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
-            name = inspector.GetName(gid)
-            seen.append(name)
-            if not name.startswith(prefix):
-                continue
-            frame_id = inspector.GetFrameId(gid)
-            if frame_id == inspector.world_frame_id():
-                X_WF = RigidTransform()
-            else:
-                body = plant.GetBodyFromFrameId(frame_id)
-                if body is None or (anchored_only and int(body.index()) not in welded):
-                    moving.append(name)
-                    continue
-                X_WF = body.EvalPoseInWorld(context)
-            found.append((name, inspector.GetShape(gid), X_WF @ inspector.GetPoseInFrame(gid)))
-        if not found:
-            detail = f" (not anchored: {sorted(moving)})" if moving else ""
-            raise ValueError(
-                f"no {'anchored ' if anchored_only else ''}proximity geometry name starts "
-                f"with {prefix!r}{detail}; proximity geometries: {sorted(seen)}"
-            )
-        taken = {o.name for o in self.task_maps.obstacles}
-        for name, shape, _ in found:
-            if name in taken:
-                raise ValueError(f"an obstacle named {name!r} exists already")
-            try:
-                from_drake_shape(shape)
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"obstacle {name!r}: {error}") from None
-        for name, shape, X_WO in found:
-            self.add_obstacle(name, shape, X_WO)
-        return [name for name, _, _ in found]
-
-    def add_self_collision(
-        self,
-        scene_graph: SceneGraph | None = None,
-        q0: np.ndarray | None = None,
-        *,
-        within_limbs: bool = False,
-        samples: int = DEFAULT_SAMPLES,
-        seed: int = 0,
-        margin: float = 0.0,
-        leaf: LeafRmp | None = None,
-        selection: SelfCollisionPairs | None = None,
-    ) -> SelfCollisionPairs:
-        """Adds robot-against-robot collision avoidance between the registered control points.
-
-        The watched pairs follow the exclusion rule of :mod:`rmp_drake.drake.self_collision`
-        (same or adjacent links, same limb unless ``within_limbs``, always close at ``q0``
-        and over ``samples`` random configurations), computed from the model. Each pair
-        ``(a, b)`` is a ``pair_distance`` space ``s = ‖p_WA − p_WB‖ − r_a − r_b`` under the
-        collision RMP (kind ``self_collision``). With ``scene_graph``, the proximity
-        geometries of bodies welded to the world (a fixed torso) become obstacles too,
-        appended to ``obstacle_poses`` in SceneGraph order, watched by the ``collision``
-        kind for the points the rule keeps.
-
-        Register the control points first; points added later are not paired.
-
-        Args:
-            scene_graph: The plant's SceneGraph, to watch the fixed parts too.
-            q0: The reference configuration (default: the plant's default positions).
-            within_limbs: Also watch non-adjacent links of one limb (one arm).
-            samples: Random configurations of the always-close test.
-            seed: Their seed.
-            margin: The always-close threshold (m).
-            leaf: The 1-D collision RMP on every pair (default
-                :func:`~rmp_drake.drake.defaults.default_collision` with each pair's
-                larger radius, as for obstacles).
-            selection: A selection made before for the same control points and fixed
-                parts (e.g. on another plant of the same robot), used as it is instead
-                of applying the rule again (the rule's arguments are then ignored).
-
-        Returns:
-            The watched and excluded pairs.
-
-        Raises:
-            ValueError: without control points, when called twice, or for a
-                ``selection`` made for another number of control points.
-        """
-        if self._self_collision is not None:
-            raise ValueError("add_self_collision was called already")
-        tm = self.task_maps
-        if selection is None:
-            parts = fixed_parts(self.plant, scene_graph) if scene_graph is not None else []
-            selection = select_self_collision_pairs(
-                tm, parts, q0, within_limbs=within_limbs, samples=samples, seed=seed, margin=margin
-            )
-        elif selection.num_points != len(tm.control_points):
-            raise ValueError(
-                f"add_self_collision: the selection is for {selection.num_points} control "
-                f"points; {len(tm.control_points)} are registered"
-            )
-        parts = selection.parts
-        first = len(tm.obstacles)
-        for part in parts:
-            tm.add_obstacle(part.obstacle)
-        watched = set(selection.point_parts)
-        self._excluded_distances |= {
-            (c, first + p)
-            for c in range(len(tm.control_points))
-            for p in range(len(parts))
-            if (c, p) not in watched
-        }
-        self._self_collision = selection
-        if selection.pairs:
-            start = tm.add_point_pairs(selection.pairs)
-            if leaf is None:
-                radii = np.array([p.radius for p in tm.control_points])
-                a, b = np.array(selection.pairs).T
-                leaf = default_collision(np.maximum(radii[a], radii[b]), 1)
-            indices = np.arange(start, start + len(selection.pairs))
-            self._add_group(
-                "self_collision", LeafGroup("self_collision", "pair_distance", indices, leaf), {}
-            )
-        return selection
-
-    def add_perceived_obstacles(self) -> None:
-        """Adds collision avoidance against a world seen by cameras.
-
-        Every control point (that the root moves) gets one distance ``s = φ(p_WC) − r_C`` to
-        the perceived world (the ``"perceived_distance"`` space), with the same collision
-        RMP as the known obstacles (:meth:`add_control_points`' ``leaf``, or
-        :func:`~rmp_drake.drake.defaults.default_collision`). The controller gets the input
-        ``perceived_obstacles``: connect it to a
-        :class:`~rmp_drake.drake.perception.VoxelMapper`'s output of that name.
-
-        Raises:
-            RuntimeError: after :meth:`build`.
-            ValueError: at :meth:`build` when there are no control points, or when the
-                collision leaf has per-instance parameters for another number of instances.
-        """
-        self._check_open("add_perceived_obstacles")
-        self.task_maps.add_perceived_obstacles()
-
     # ---- joint space --------------------------------------------------------------------
     def _add_joint_group(self, method: str, kind: str, joints, make_leaf) -> None:
         """Registers joints and a joint-space group; on any error nothing stays registered."""
@@ -638,82 +414,7 @@ class RmpFlowBuilder:
         self._groups.setdefault(kind, []).append(group)
         self._goal_ports.setdefault(kind, {}).update(goal_ports)
 
-    def _space_sizes(self) -> dict[str, int]:
-        tm = self.task_maps
-        C, O = len(tm.control_points), len(tm.obstacles)
-        return {
-            "origin": len(tm.origin_frames),
-            "axis": len(tm.axis_frames),
-            "point": C,
-            "distance": C * O,
-            "pair_distance": len(tm.point_pairs),
-            "perceived_distance": C if tm.perceived_obstacles else 0,
-            "joint": len(tm.joints),
-            "configuration": 1,
-        }
-
     # ---- build --------------------------------------------------------------------------
-    def _collision_group(self) -> LeafGroup:
-        """Every (control point, obstacle) distance, except those the self-collision rule
-        excluded and those of points the root does not move (their Jacobian is zero)."""
-        tm = self.task_maps
-        C, O = len(tm.control_points), len(tm.obstacles)
-        radii = np.array([p.radius for p in tm.control_points])
-        moved = tm.points_moved_by_root()
-        keep = np.array(
-            [
-                moved[c] and (c, o) not in self._excluded_distances
-                for c in range(C)
-                for o in range(O)
-            ],
-            dtype=bool,
-        )
-        indices = np.flatnonzero(keep)
-        leaf = self._collision_leaf
-        if leaf is None:
-            leaf = default_collision(radii[indices // O], 1)
-        elif getattr(leaf, "batch_size", None) not in (None, indices.size):
-            raise ValueError(
-                f"the collision leaf {_leaf_name(leaf)} has parameters for {leaf.batch_size} "
-                f"instances but the tree has {C} control points × {O} obstacles = {C * O} "
-                f"distances (point-major), of which it watches {indices.size}; give scalar "
-                f"parameters or one per watched pair"
-            )
-        return LeafGroup("collision", "distance", indices, leaf)
-
-    def _perceived_group(self) -> LeafGroup:
-        """One perceived distance per control point the root moves, with the collision leaf."""
-        tm = self.task_maps
-        if not tm.control_points:
-            raise ValueError("add_perceived_obstacles: the tree has no control points")
-        radii = np.array([p.radius for p in tm.control_points])
-        indices = np.flatnonzero(tm.points_moved_by_root())
-        leaf = self._collision_leaf
-        if leaf is None:
-            leaf = default_collision(radii[indices], 1)
-        elif getattr(leaf, "batch_size", None) not in (None, indices.size):
-            raise ValueError(
-                f"add_perceived_obstacles: the collision leaf {_leaf_name(leaf)} has "
-                f"parameters for {leaf.batch_size} instances but the perceived distances are "
-                f"{indices.size} (one per control point the root moves); give scalar "
-                f"parameters to share them"
-            )
-        return LeafGroup("perceived", "perceived_distance", indices, leaf)
-
-    def _set_active_cutoffs(
-        self, groups: dict[str, list[LeafGroup]], sizes: dict[str, int]
-    ) -> None:
-        """Each distance instance's cut-off for the active sets, from the leaves reading it."""
-        for space in ("distance", "pair_distance"):
-            readers = [
-                (group.indices, group.leaf)
-                for kind_groups in groups.values()
-                for group in kind_groups
-                if group.space == space
-            ]
-            if sizes[space]:
-                self.task_maps.set_active_cutoffs(space, instance_cutoffs(sizes[space], readers))
-
     def build(
         self,
         builder: DiagramBuilder | None = None,
@@ -742,68 +443,17 @@ class RmpFlowBuilder:
                 leaf's indices exceed its space's instances.
         """
         self._check_open("build")
-        tm = self.task_maps
-        groups = dict(self._groups)
-        goal_ports = dict(self._goal_ports)
-        sizes = self._space_sizes()
-        if tm.control_points and tm.obstacles:
-            groups["collision"] = [self._collision_group()]
-            goal_ports["collision"] = {}
-        if tm.perceived_obstacles:
-            groups.setdefault("collision", []).append(self._perceived_group())
-            goal_ports["collision"] = {}
-        for kind, kind_groups in groups.items():
-            for group in kind_groups:
-                size = sizes[group.space]
-                if group.indices.size and int(group.indices.max()) >= size:
-                    raise ValueError(
-                        f"{kind}: group {group.name!r} uses {group.space!r} instance "
-                        f"{int(group.indices.max())} but the tree has {size} "
-                        f"(indices 0..{size - 1})"
-                    )
-        if not groups:
-            raise ValueError("the RMP-tree has no leaves: add targets, obstacles or joint RMPs")
-        # The joint-space kinds share one system, which sums them on the configuration space.
-        joint_space = [g for kind in JOINT_SPACE_KINDS for g in groups.pop(kind, [])]
-        if joint_space:
-            groups[JOINT_SPACE] = joint_space
-            goal_ports[JOINT_SPACE] = {}
-        self._built = True
-        if active_sets:
-            self._set_active_cutoffs(groups, sizes)
-        inner = DiagramBuilder()
-        kinematics = inner.AddNamedSystem("kinematics", RmpKinematics(tm, active_sets))
-        nr = tm.nr
-        combiner = inner.AddNamedSystem(
-            "combiner", PullbackCombiner(nr, nr, list(groups), self.rcond)
+        groups, goal_ports = resolve_groups(
+            self.task_maps,
+            self._groups,
+            self._goal_ports,
+            self._collision_leaf,
+            self._excluded_distances,
         )
-        state_ports = [kinematics.GetInputPort("state"), combiner.GetInputPort("state")]
-        inner.ExportInput(state_ports[0], "state")
-        inner.ConnectInput("state", state_ports[1])
-        if tm.root is not None:
-            inner.ExportInput(kinematics.GetInputPort("other_state"), "other_state")
-        if tm.obstacles:
-            inner.ExportInput(kinematics.GetInputPort("obstacle_poses"), "obstacle_poses")
-            inner.ExportInput(kinematics.GetInputPort("obstacle_velocities"), "obstacle_velocities")
-        if tm.perceived_obstacles:
-            inner.ExportInput(kinematics.GetInputPort("perceived_obstacles"), "perceived_obstacles")
-        for kind, kind_groups in groups.items():
-            system = inner.AddNamedSystem(
-                kind,
-                RmpLeafSystem(
-                    kind, kind_groups, goal_ports[kind], sum_to_configuration=kind == JOINT_SPACE
-                ),
-            )
-            inner.Connect(
-                kinematics.GetOutputPort("task_spaces"), system.GetInputPort("task_spaces")
-            )
-            inner.Connect(system.GetOutputPort("rmp"), combiner.GetInputPort(f"rmp_{kind}"))
-            for port in goal_ports[kind]:
-                inner.ExportInput(system.GetInputPort(port), port)
-        inner.ExportOutput(combiner.GetOutputPort("desired_acceleration"), "desired_acceleration")
-        inner.ExportOutput(combiner.GetOutputPort("root_rmp"), "root_rmp")
-        diagram = inner.Build()
-        diagram.set_name(name)
+        self._built = True
+        diagram = assemble_controller(
+            self.task_maps, groups, goal_ports, self.rcond, active_sets, name
+        )
         if builder is not None:
             builder.AddSystem(diagram)
         return diagram
