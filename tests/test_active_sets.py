@@ -391,8 +391,8 @@ def _at_cutoff_states(plant, task_maps, q0, rng, n: int):
         poses = list(defaults)
         o = int(rng.integers(4))  # the table (a box) or one of the three cylinders
         shape = task_maps.obstacles[o].shape
-        if o == 0:  # the table's top face at s below the sphere
-            poses[0] = RigidTransform(p_WC[c] - [0.0, 0.0, radii[c] + s + shape.height() / 2])
+        if isinstance(shape, Box):  # the table's top face at s below the sphere
+            poses[o] = RigidTransform(p_WC[c] - [0.0, 0.0, radii[c] + s + shape.height() / 2])
         else:  # a cylinder's wall at s beside it, at mid-height
             angle = rng.uniform(0.0, 2.0 * np.pi)
             offset = (shape.radius() + radii[c] + s) * np.array([np.cos(angle), np.sin(angle), 0])

@@ -7,8 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from drake_models import ARM_DOF, arm_control_points, make_arm_plant
-from pydrake.geometry import Sphere
+from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
+from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake import ControlPoint, RmpFlowBuilder
 from rmp_drake.core import AffineMap, RmpRoot, SphereDistanceMap, TargetOffsetMap
@@ -264,3 +266,23 @@ def test_unconnected_goal_names_the_port_and_what_to_do(controller):
         _evaluate(controller, X_WT=RigidTransform())
     with pytest.raises(RuntimeError, match=r"'X_WT_tool' is neither connected.*RigidTransform"):
         _evaluate(controller, p=np.zeros(3))
+
+
+def test_scene_graph_obstacles_come_in_name_order():
+    # SceneGraph hands out its geometry ids as an unordered set whose order follows the
+    # process's id counter; the obstacles' order is the obstacle_poses order, so it must
+    # not: registered z, a, m (each a fresh plant, after other geometry was registered),
+    # they come back a, m, z every time.
+    for _ in range(3):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        for i, name in enumerate(["obstacle_z", "obstacle_a", "obstacle_m"]):
+            X = RigidTransform([0.5 * i, 0.0, 0.0])
+            plant.RegisterCollisionGeometry(
+                plant.world_body(), X, Box(0.1, 0.1, 0.1), name, CoulombFriction()
+            )
+        plant.Finalize()
+        rmp = RmpFlowBuilder(plant)
+        names = rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
+        assert names == ["obstacle_a", "obstacle_m", "obstacle_z"]
+        assert [o.name for o in rmp.task_maps.obstacles] == names

@@ -133,7 +133,7 @@ def _scene_obstacles(plant: MultibodyPlant, scene_graph: SceneGraph):
     inspector = scene_graph.model_inspector()
     out = []
     ids = inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kProximity)
-    for gid in ids:
+    for gid in sorted(ids, key=inspector.GetName):  # a stable order (the set has none)
         if inspector.GetName(gid).startswith(OBSTACLE_PREFIX):
             if inspector.GetFrameId(gid) != inspector.world_frame_id():
                 raise ValueError(f"obstacle {inspector.GetName(gid)!r} is not anchored")

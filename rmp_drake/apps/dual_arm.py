@@ -70,7 +70,9 @@ class RobotSelfDistance:
         all_ids = GeometrySet(inspector.GetAllGeometryIds())
         self._part = {
             gid: part_of[gid]
-            for gid in inspector.GetGeometryIds(all_ids, Role.kProximity)
+            for gid in sorted(
+                inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName
+            )
             if gid in part_of
         }
         self._names = {gid: inspector.GetName(gid) for gid in self._part}

@@ -92,6 +92,9 @@ class CollisionDeclarations:
     ) -> list[str]:
         """Adds SceneGraph proximity geometries as obstacles, at their current poses.
 
+        They are added in the order of their names (so ``obstacle_poses`` has the same
+        order in every process and every build).
+
         Args:
             scene_graph: The plant's SceneGraph (geometry already registered).
             prefix: Only geometries whose name starts with this string are added.
@@ -112,7 +115,10 @@ class CollisionDeclarations:
         welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
         found, seen, moving = [], [], []
         all_ids = GeometrySet(inspector.GetAllGeometryIds())
-        for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
+        # By name: SceneGraph returns an unordered set, whose order varies with the
+        # process's id counter, and the obstacles' order is their obstacle_poses order.
+        ids = sorted(inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName)
+        for gid in ids:
             name = inspector.GetName(gid)
             seen.append(name)
             if not name.startswith(prefix):
@@ -165,7 +171,7 @@ class CollisionDeclarations:
         ``(a, b)`` is a ``pair_distance`` space ``s = ‖p_WA − p_WB‖ − r_a − r_b`` under the
         collision RMP (kind ``self_collision``). With ``scene_graph``, the proximity
         geometries of bodies welded to the world (a fixed torso) become obstacles too,
-        appended to ``obstacle_poses`` in SceneGraph order, watched by the ``collision``
+        appended to ``obstacle_poses`` in name order, watched by the ``collision``
         kind for the points the rule keeps.
 
         Register the control points first; points added later are not paired.

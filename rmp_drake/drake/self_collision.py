@@ -162,7 +162,8 @@ def fixed_parts(plant: MultibodyPlant, scene_graph: SceneGraph) -> list[FixedPar
     welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(world)} - {int(world.index())}
     parts = []
     all_ids = GeometrySet(inspector.GetAllGeometryIds())
-    for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
+    # By name: SceneGraph's set of ids has no stable order (it varies with the id counter).
+    for gid in sorted(inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName):
         body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         if body is None or int(body.index()) not in welded:
             continue
