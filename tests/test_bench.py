@@ -331,6 +331,8 @@ def test_store_refuses_another_protocol_and_a_changed_scene(tmp_path):
         (["--quick", "--controllers", "rmpflow"], "--quick selects"),
         (["--workers", "0"], "--workers 0"),
         (["--ray-address", "auto"], "--ray-address needs --executor ray"),
+        (["--envs", str(ROOT / "sims/scenarios/moving_obstacle.yaml")], "has moving_obstacles"),
+        (["--envs", str(ROOT / "sims/scenarios/perception.yaml")], "has perception"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, message):

@@ -1,6 +1,6 @@
 """PlantTaskMaps' vectorized kinematics against Drake's own Jacobians and bias accelerations.
 
-Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.drake.kinematics`) are checked:
+Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.drake.kinematics_plan`) are checked:
 the analytic one (revolute and prismatic joints: Jacobian columns from the joint axes)
 on the YuMi, the test arm and a mixed revolute/prismatic arm with welded bodies, and the
 general one (Drake's spatial Jacobians) on a plant with a universal joint.
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from drake_models import add_arm
+from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
@@ -24,8 +25,8 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
-import rmp_drake.drake.kinematics as kinematics
-from rmp_drake.drake.kinematics import ControlPoint, PlantTaskMaps
+import rmp_drake.drake.kinematics_plan as kinematics_plan
+from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
 from rmp_drake.yumi import add_yumi, load_control_points, tcp_frame_name
 
 KV = JacobianWrtVariable.kV
@@ -141,7 +142,9 @@ def test_vector_spaces_match_drake(name):
         spaces = maps.compute(context)
         assert maps._plan.analytic is ANALYTIC[name]
         # Points: control points, then frame origins.
-        expected = [(maps._body(p).body_frame(), np.asarray(p.p_BC, float)) for p in points]
+        expected = [
+            (maps.control_point_body(p).body_frame(), np.asarray(p.p_BC, float)) for p in points
+        ]
         expected += [(maps.frame(f), np.zeros(3)) for f in frames]
         got = [spaces["point"]] * len(points) + [spaces["origin"]] * len(frames)
         rows = list(range(len(points))) + list(range(len(frames)))
@@ -196,8 +199,8 @@ def test_analytic_and_general_paths_agree(monkeypatch):
     general.add_frame_axis(frames[1], "y")
     # Planned with no joint type eligible for the analytic path: Drake's Jacobians and
     # accelerations, the same registrations.
-    monkeypatch.setattr(kinematics, "_ANALYTIC_JOINTS", ())
-    general._plan = general._make_plan()
+    monkeypatch.setattr(kinematics_plan, "_ANALYTIC_JOINTS", ())
+    general._plan = kinematics_plan.make_plan(general)
     assert not general._plan.analytic
     other = general.compute(context)
     for key in ("point", "origin", "axis"):
@@ -205,3 +208,51 @@ def test_analytic_and_general_paths_agree(monkeypatch):
             np.testing.assert_allclose(
                 getattr(analytic[key], field), getattr(other[key], field), rtol=0, atol=TOL
             )
+
+
+def test_item_products_agree_with_per_item_products(monkeypatch):
+    """The items in world from one all-bodies product (the YuMi's plan) equal the per-item
+    products (the plan beyond ITEM_PRODUCT_MAX_ENTRIES) to rounding, and so the spaces."""
+    plant, points, frames = yumi()
+
+    def spaces():
+        maps = PlantTaskMaps(plant)
+        maps.add_control_points(points)
+        maps.add_frame_origin(frames[0])
+        maps.add_frame_axis(frames[1], "z")
+        return maps, maps.compute(context)
+
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(8)
+    plant.SetPositions(context, rng.uniform(-1, 1, 14))
+    plant.SetVelocities(context, rng.normal(size=14))
+    maps, fast = spaces()
+    assert maps._plan.item_entries is not None
+    monkeypatch.setattr(kinematics_plan, "ITEM_PRODUCT_MAX_ENTRIES", 0)
+    maps, slow = spaces()
+    assert maps._plan.item_entries is None
+    for key in ("point", "origin", "axis"):
+        for field in ("y", "yd", "J", "Jdot_v"):
+            # 4-term dot products summed in another order: a few ulps of ~1 m, 1/s.
+            np.testing.assert_allclose(
+                getattr(fast[key], field), getattr(slow[key], field), rtol=0, atol=1e-14
+            )
+
+
+def test_point_positions_and_distances_are_computes_values():
+    """The sampler's query gives compute()'s point positions and obstacle distances, bit for
+    bit, at any velocity (distances do not depend on it)."""
+    plant, points, _ = yumi()
+    maps = PlantTaskMaps(plant)
+    maps.add_control_points(points)
+    maps.add_obstacle(Obstacle("box", Box(0.2, 0.3, 0.1), RigidTransform([0.4, 0.1, 0.2])))
+    maps.add_obstacle(Obstacle("can", Cylinder(0.05, 0.3), RigidTransform([0.3, -0.2, 0.3])))
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        plant.SetPositions(context, rng.uniform(-1, 1, 14))
+        plant.SetVelocities(context, rng.normal(size=14))
+        spaces = maps.compute(context)
+        p_W, s = maps.point_positions_and_distances(context)
+        np.testing.assert_array_equal(p_W, spaces["point"].y)
+        np.testing.assert_array_equal(s, spaces["distance"].y.reshape(len(points), 2))

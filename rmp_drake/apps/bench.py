@@ -197,7 +197,7 @@ def resolve_envs(
 
     Raises:
         BenchError: for an unknown name, a missing file, a duplicate environment or one
-            with moving obstacles.
+            with moving obstacles or perception.
     """
     names = [n for v in (values or []) for n in v.replace(",", " ").split()] or list(DEFAULT_ENVS)
     envs: list[Environment] = []
@@ -247,6 +247,12 @@ def resolve_envs(
             raise BenchError(
                 f"--envs {env.source!r}: environment {env.name!r} has moving_obstacles; the"
                 " benchmark's scenes are static"
+            )
+        if env.scenario.perception is not None:
+            # The trials' controllers are given the scene's geometry, not camera maps.
+            raise BenchError(
+                f"--envs {env.source!r}: environment {env.name!r} has perception; the"
+                " benchmark's controllers are given the obstacles' geometry"
             )
     return envs, pending
 

@@ -11,6 +11,7 @@ self-contained HTML file.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,14 @@ from rmp_drake.apps.moving_spheres import (
     add_moving_spheres,
     moving_sphere_clearance,
     moving_sphere_obstacles,
+)
+from rmp_drake.apps.yumi_perception import (
+    PerceptionLog,
+    add_yumi_perception,
+    camera_specs,
+    known_obstacle_prefix,
+    perception_lines,
+    show_voxel_history,
 )
 from rmp_drake.apps.yumi_rmpflow import (
     YumiRmpParams,
@@ -76,6 +85,11 @@ _CP_BINS = (
 def default_scenario_path() -> Path:
     """The demo scenario shipped with the package: ``sims/scenarios/demo.yaml``."""
     return Path(__file__).resolve().parents[2] / "sims" / "scenarios" / "demo.yaml"
+
+
+def perception_scenario_path() -> Path:
+    """The demo scene seen only through cameras: ``sims/scenarios/perception.yaml``."""
+    return default_scenario_path().with_name("perception.yaml")
 
 
 @dataclass
@@ -128,11 +142,16 @@ class DemoResult:
         tcp: TCP positions per arm, ``{arm: (N, 3)}``.
         errors: Per logged step, each phase's target errors ``{target: (position, angle)}``.
         wall_time: Wall-clock seconds of the simulation.
+        cpu_time: CPU seconds of the simulation (this process, all threads): what it
+            costs, the wall time less the time the machine's other work took the
+            processors.
         html: Path of the saved Meshcat recording (or ``None``).
         plots: Paths of the PNG plots.
         clearance: The exact clearance of every logged step: robot–obstacle and
             robot–robot minima, the approaches below the margin, the SceneGraph
             cross-check (see :class:`~rmp_drake.apps.clearance_report.ClearanceSummary`).
+        perception: With ``scenario.perception``: the maps the cameras built and the
+            timing of their updates (:class:`~rmp_drake.apps.yumi_perception.PerceptionLog`).
     """
 
     times: np.ndarray
@@ -146,6 +165,8 @@ class DemoResult:
     html: Path | None = None
     plots: list[Path] = field(default_factory=list)
     clearance: ClearanceSummary | None = None
+    perception: PerceptionLog | None = None
+    cpu_time: float = 0.0
 
     @property
     def collision_free(self) -> bool:
@@ -163,13 +184,37 @@ def target_pose(target: Target) -> RigidTransform:
     return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
 
 
-def _simulate_phase(scenario, targets, x0, t0, params, progress):
-    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states)."""
+def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None):
+    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states).
+
+    With ``scenario.perception``, the obstacles are seen through its cameras and
+    ``perception`` (a :class:`PerceptionLog`) collects the maps; a sequence's phase
+    starts from the previous phase's map.
+    """
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
-    if kind == "rmpflow":
+    mapper = None
+    if kind == "rmpflow" and scenario.perception is not None:
+        # Seen, not given: the controller knows at most the table; the moving spheres'
+        # geometry is posed (rendered) but not fed to the controller.
+        _, controller = build_yumi_rmpflow(
+            plant,
+            scene_graph,
+            targets,
+            q0,
+            params,
+            builder,
+            perceived=True,
+            known_prefix=known_obstacle_prefix(scenario),
+        )
+        add_moving_spheres(builder, scene_graph, scenario)
+        initial = perception.last_map if scenario.mode == "sequence" else None
+        mapper = add_yumi_perception(
+            builder, plant, scene_graph, scenario, controller, initial_map=initial
+        )
+    elif kind == "rmpflow":
         rmp, controller = build_yumi_rmpflow(
             plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
         )
@@ -211,6 +256,10 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
     frames = {t.name: plant.GetFrameByName(tcp_frame_name(t.arm)) for t in targets}
     poses = {t.name: target_pose(t) for t in targets}
     last = [t0]
+    # Looked up once: the monitor runs after every control step.
+    state_port = integrator.GetOutputPort("state")
+    checks = [(frames[t.name], poses[t.name], t, bool(t.rpy_WT)) for t in targets]
+    succeeded = EventStatus.Succeeded()
 
     def monitor(root_context):
         t = root_context.get_time()
@@ -218,25 +267,32 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress):
             progress.update(t - last[0])
             last[0] = t
         if t - t0 < 0.2:
-            return EventStatus.Succeeded()
-        x = integrator.GetOutputPort("state").Eval(integrator.GetMyContextFromRoot(root_context))
+            return succeeded
+        x = state_port.Eval(integrator.GetMyContextFromRoot(root_context))
         plant.SetPositionsAndVelocities(plant_context, x)
-        for target in targets:
-            frame = frames[target.name]
+        for frame, X_WT, target, oriented in checks:
             V_WF = frame.CalcSpatialVelocityInWorld(plant_context)
-            if np.linalg.norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
-                target.rpy_WT and np.linalg.norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
+            if _norm(V_WF.translational()) > SETTLED_TCP_SPEED or (
+                oriented and _norm(V_WF.rotational()) > SETTLED_TCP_ANGULAR_SPEED
             ):
-                return EventStatus.Succeeded()
-            p_err, a_err = _errors(frame, plant_context, poses[target.name], target)
+                return succeeded
+            p_err, a_err = _errors(frame, plant_context, X_WT, target)
             if p_err > POSITION_TOLERANCE or a_err > ANGLE_TOLERANCE:
-                return EventStatus.Succeeded()
+                return succeeded
         return EventStatus.ReachedTermination(diagram, "all targets reached")
 
     simulator.set_monitor(monitor)
     simulator.AdvanceTo(t0 + scenario.duration)
     log = logger.FindLog(context)
+    if mapper is not None:
+        perception.add(mapper, mapper.voxel_map(mapper.GetMyContextFromRoot(context)))
     return log.sample_times(), log.data().T
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a float vector (its ``sqrt(v·v)``, the same value) without
+    its per-call overhead: the monitor takes two per target and control step."""
+    return math.sqrt(float(v @ v))
 
 
 def _errors(frame, plant_context, X_WT: RigidTransform, target: Target) -> tuple[float, float]:
@@ -330,17 +386,18 @@ def run_scenario(
     x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
     t = 0.0
     all_t, all_x, phase_of = [], [], []
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     start_state = x.copy()
+    perception = PerceptionLog() if scenario.perception is not None else None
     for phase, targets in phases.items():
         if scenario.mode == "trials":
             x = start_state  # every trial starts from q0 at rest; time runs on
-        times, states = _simulate_phase(scenario, targets, x, t, params, progress)
+        times, states = _simulate_phase(scenario, targets, x, t, params, progress, perception)
         all_t.append(times)
         all_x.append(states)
         phase_of.append(np.full(times.size, phase))
         x, t = states[-1], float(times[-1])
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     if progress is not None:
         progress.close()
     times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
@@ -403,6 +460,8 @@ def run_scenario(
         errors,
         wall,
         clearance=clearance,
+        perception=perception,
+        cpu_time=cpu,
     )
     if plots:
         from rmp_drake.apps.demo_plots import write_plots
@@ -438,6 +497,10 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
             meshcat.SetObject(f"control_points/{i}/bin{b}", Sphere(p.radius), rgba)
     rmp_task_maps = _control_point_distances(plant, scene_graph)
     visualizer.StartRecording(False)
+    if result.perception is not None:  # the perceived voxels, and the cameras as triads
+        show_voxel_history(meshcat, result.perception, scenario.perception.voxel_size)
+        for spec in camera_specs(scenario.perception):
+            _triad(meshcat, f"perception/cameras/{spec.name}", spec.X_WC)
     stride = max(1, int(round((1 / 30) / scenario.time_step)))  # ~30 frames per second
     for k in range(0, result.times.size, stride):
         t = float(result.times[k])
@@ -499,7 +562,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
     print(
         f"scenario {scenario.name}: {len(result.targets)} targets, {drive}; "
         f"{result.times[-1]:.2f} s simulated in {result.wall_time:.1f} s wall "
-        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time)"
+        f"({result.times[-1] / max(result.wall_time, 1e-9):.1f}x real time; "
+        f"{result.cpu_time:.1f} s CPU, {result.times[-1] / max(result.cpu_time, 1e-9):.1f}x; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     print(
         f"reached: within {1000 * POSITION_TOLERANCE:g} mm and "
@@ -523,6 +588,9 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
             f"{r.name:12s} {r.arm:5s} {r.phase:2d} {str(r.reached):7s} {ttr:>10s} "
             f"{1000 * r.position_error:11.2f} {angle:>12s}  {accuracy}"
         )
+    if result.perception is not None:
+        for line in perception_lines(result.perception, scenario):
+            print(line)
     if result.clearance is not None:
         for line in clearance_lines(result.clearance, verbose=verbose):
             print(line)

@@ -193,6 +193,10 @@ def build_yumi_rmpflow(
     params: YumiRmpParams | None = None,
     builder: DiagramBuilder | None = None,
     moving_obstacles: Sequence[Obstacle] = (),
+    *,
+    perceived: bool = False,
+    known_prefix: str | None = OBSTACLE_PREFIX,
+    active_sets: bool = True,
 ) -> tuple[RmpFlowBuilder, Diagram]:
     """Builds the RMPflow controller for the YuMi in its scene.
 
@@ -207,6 +211,14 @@ def build_yumi_rmpflow(
         moving_obstacles: Obstacles whose poses and velocities come from the controller's
             ``obstacle_poses``/``obstacle_velocities`` inputs (e.g. the scenario's moving
             spheres), registered after the scene's.
+        perceived: Also avoid a perceived world (input ``perceived_obstacles``, with the
+            same collision leaf; :meth:`RmpFlowBuilder.add_perceived_obstacles`).
+        known_prefix: The scene obstacles the controller is given: the anchored
+            geometries whose names start with it (``None``: none, e.g. every obstacle is
+            perceived).
+        active_sets: Evaluate only the distances within the collision RMPs' radius of
+            influence (:meth:`RmpFlowBuilder.build`; ``False``: all of them, the same
+            ``q̈`` to rounding).
 
     Returns:
         The RMP builder (for its task maps; with ``per_arm_trees`` the right arm's — both
@@ -222,19 +234,31 @@ def build_yumi_rmpflow(
     check_one_target_per_arm(targets)
     q0 = np.asarray(q0, dtype=float)
     if not p.per_arm_trees:
-        rmp = _yumi_tree(plant, scene_graph, targets, q0, p, moving_obstacles, None)
-        return rmp, rmp.build(builder)
+        rmp = _yumi_tree(
+            plant, scene_graph, targets, q0, p, moving_obstacles, None, perceived, known_prefix
+        )
+        return rmp, rmp.build(builder, active_sets=active_sets)
     subtrees = {}
     for arm in ARMS:
         mine = [t for t in targets if t.arm == arm]
-        rmp = _yumi_tree(plant, scene_graph, mine, q0, p, moving_obstacles, arm)
-        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}"))
+        rmp = _yumi_tree(
+            plant, scene_graph, mine, q0, p, moving_obstacles, arm, perceived, known_prefix
+        )
+        subtrees[arm] = (rmp, rmp.build(name=f"rmpflow_{arm}", active_sets=active_sets))
     controller = combine_subtree_controllers(subtrees, builder, name="rmpflow_per_arm")
     return subtrees[ARMS[0]][0], controller
 
 
 def _yumi_tree(
-    plant, scene_graph, targets, q0, p: YumiRmpParams, moving_obstacles, arm: str | None
+    plant,
+    scene_graph,
+    targets,
+    q0,
+    p: YumiRmpParams,
+    moving_obstacles,
+    arm: str | None,
+    perceived: bool = False,
+    known_prefix: str | None = OBSTACLE_PREFIX,
 ) -> RmpFlowBuilder:
     """The YuMi tree's declarations, on both arms (``arm`` None) or one arm's root."""
     rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
@@ -252,7 +276,10 @@ def _yumi_tree(
     add_tcp_targets(rmp, targets, attractor, axis)
     collision = p.collision_leaf()
     rmp.add_control_points(yumi_control_points(), leaf=collision)
-    rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
+    if known_prefix is not None:
+        rmp.add_obstacles_from_scene_graph(scene_graph, prefix=known_prefix)
+    if perceived:
+        rmp.add_perceived_obstacles()
     for obstacle in moving_obstacles:
         rmp.add_obstacle(obstacle.name, obstacle.shape, obstacle.X_WO)
     if p.self_collision:

@@ -162,7 +162,8 @@ def fixed_parts(plant: MultibodyPlant, scene_graph: SceneGraph) -> list[FixedPar
     welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(world)} - {int(world.index())}
     parts = []
     all_ids = GeometrySet(inspector.GetAllGeometryIds())
-    for gid in inspector.GetGeometryIds(all_ids, Role.kProximity):
+    # By name: SceneGraph's set of ids has no stable order (it varies with the id counter).
+    for gid in sorted(inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName):
         body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         if body is None or int(body.index()) not in welded:
             continue
@@ -219,7 +220,7 @@ def select_self_collision_pairs(
     q0 = plant.GetDefaultPositions() if q0 is None else np.asarray(q0, dtype=float)
     if q0.shape != (plant.num_positions(),):
         raise ValueError(f"self-collision: q0 must have shape ({plant.num_positions()},)")
-    bodies = [int(task_maps._body(p).index()) for p in points]
+    bodies = [int(task_maps.control_point_body(p).index()) for p in points]
     part_bodies = [int(plant.GetBodyByName(part.body).index()) for part in parts]
     topology = _Topology(plant, set(bodies) | set(part_bodies))
     groups = [topology.group[b] for b in bodies]
@@ -241,13 +242,11 @@ def select_self_collision_pairs(
     part_max = np.full((C, Pn), -np.inf)
     for q in _samples(plant, q0, samples, seed):
         plant.SetPositions(context, q)
-        spaces = probe.compute(context)
-        p_W = spaces["point"].y
+        p_W, part_s = probe.point_positions_and_distances(context)  # compute()'s values
         s = np.linalg.norm(p_W[:, None] - p_W[None], axis=2) - radii[:, None] - radii[None]
         point_min, point_max = np.minimum(point_min, s), np.maximum(point_max, s)
         if Pn:
-            s = spaces["distance"].y.reshape(C, Pn)
-            part_min, part_max = np.minimum(part_min, s), np.maximum(part_max, s)
+            part_min, part_max = np.minimum(part_min, part_s), np.maximum(part_max, part_s)
 
     excluded: dict[str, list[tuple[str, int, int]]] = {r: [] for r in REASONS}
     pairs, point_parts = [], []
