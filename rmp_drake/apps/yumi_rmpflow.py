@@ -80,9 +80,6 @@ class YumiRmpParams:
         posture_lam: C-space posture metric λ_C.
         damping_gamma: C-space damping rate (1/s).
         damping_weight: C-space damping metric weight.
-        pf_alpha: repulsion gain of the potential-field baselines' obstacle controllers.
-        pf_approach_damping: approach damping gain of the baselines' obstacle controllers.
-        pf_r_w: activation distance of the baselines' obstacle controllers (m).
         self_collision: collision RMPs between the arms and between each arm and the
             torso (the obstacles' collision leaf, on the pairs the model gives).
         per_arm_trees: one tree per arm (7-D roots) instead of one 14-D tree.
@@ -117,9 +114,6 @@ class YumiRmpParams:
     posture_lam: float = 0.1
     damping_gamma: float = 1.0
     damping_weight: float = 0.01
-    pf_alpha: float = 10.0
-    pf_approach_damping: float = 2.0
-    pf_r_w: float = 0.12
     self_collision: bool = True
     per_arm_trees: bool = False
 
