@@ -66,8 +66,6 @@ from rmp_drake.apps.yumi_rmpflow import (
     build_yumi_rmpflow,
     yumi_control_points,
 )
-from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.control_point import ControlPoint
 from rmp_drake.scenario import load_scenario, targets_by_phase
@@ -108,19 +106,7 @@ def build_controller(num_points: int | None = None, num_obstacles: int | None = 
     # The same tree as build_yumi_rmpflow's, with other control points and obstacles.
     p = YumiRmpParams()
     rmp = RmpFlowBuilder(plant)
-    attractor = AttractorRmp(
-        3,
-        gain=p.attractor_gain,
-        damping=p.attractor_damping,
-        sharpness=p.attractor_eta,
-        weight_goal=p.attractor_w_u,
-        weight_far=p.attractor_w_l,
-        blend_length=p.attractor_sigma,
-        isotropy_length=p.attractor_sigma,
-    )
-    add_tcp_targets(
-        rmp, targets, attractor, AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
-    )
+    add_tcp_targets(rmp, targets, p.attractor_leaf(), p.axis_leaf())
     rmp.add_control_points(_scaled_points(num_points or 44), leaf=p.collision_leaf())
     _add_obstacles(rmp, scene_graph, num_obstacles or 4)
     add_joint_space_leaves(rmp, p, q0)

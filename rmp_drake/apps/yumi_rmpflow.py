@@ -117,6 +117,23 @@ class YumiRmpParams:
     self_collision: bool = True
     per_arm_trees: bool = False
 
+    def attractor_leaf(self) -> AttractorRmp:
+        """The TCP position attractor these parameters describe (3-D, the stretch metric)."""
+        return AttractorRmp(
+            3,
+            gain=self.attractor_gain,
+            damping=self.attractor_damping,
+            sharpness=self.attractor_eta,
+            weight_goal=self.attractor_w_u,
+            weight_far=self.attractor_w_l,
+            blend_length=self.attractor_sigma,
+            isotropy_length=self.attractor_sigma,
+        )
+
+    def axis_leaf(self) -> AxisTargetRmp:
+        """The gripper-axis RMP these parameters describe (full-pose targets)."""
+        return AxisTargetRmp(gain=self.axis_gain, damping=self.axis_damping)
+
     def collision_leaf(self) -> CollisionRmp:
         """The collision RMP these parameters describe (every control point, obstacle)."""
         return CollisionRmp(
@@ -262,18 +279,7 @@ def _yumi_tree(
 ) -> RmpFlowBuilder:
     """The YuMi tree's declarations, on both arms (``arm`` None) or one arm's root."""
     rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
-    attractor = AttractorRmp(
-        3,
-        gain=p.attractor_gain,
-        damping=p.attractor_damping,
-        sharpness=p.attractor_eta,
-        weight_goal=p.attractor_w_u,
-        weight_far=p.attractor_w_l,
-        blend_length=p.attractor_sigma,
-        isotropy_length=p.attractor_sigma,
-    )
-    axis = AxisTargetRmp(gain=p.axis_gain, damping=p.axis_damping)
-    add_tcp_targets(rmp, targets, attractor, axis)
+    add_tcp_targets(rmp, targets, p.attractor_leaf(), p.axis_leaf())
     collision = p.collision_leaf()
     rmp.add_control_points(yumi_control_points(), leaf=collision)
     if known_prefix is not None:
