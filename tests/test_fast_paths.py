@@ -205,3 +205,41 @@ def test_demo_monitor_norm_is_numpys(v):
 
     v = np.array(v)
     assert _norm(v) == np.linalg.norm(v)
+
+
+@SETTINGS
+@given(
+    seeds,
+    st.integers(1, 12),
+    st.integers(1, 4),
+    st.sampled_from(["stretch", "uniform"]),
+    st.booleans(),
+)
+def test_attractor_per_instance_assembly_equals_the_numpy_path(seed, K, m, metric, shared):
+    """The per-instance path's float assembly of ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ``
+    gives the numpy path's bits, for shared and per-instance parameters, on states with
+    zero offsets, radial and zero velocities."""
+    import rmp_drake.core.leaves.attractor as attractor
+
+    rng = np.random.default_rng(seed)
+    size = None if shared else K
+    leaf = AttractorRmp(
+        m,
+        metric=metric,
+        gain=rng.uniform(0, 5, size),
+        sharpness=rng.uniform(0.1, 20, size),
+        blend_length=rng.uniform(0.05, 1, size),
+        isotropy_length=rng.uniform(0.05, 1, size),
+    )
+    x = rng.normal(size=(K, m)) * rng.choice([0.0, 1e-9, 0.1, 3.0], size=(K, 1))
+    xd = rng.normal(size=(K, m)) * rng.choice([0.0, 0.3, 3.0], size=(K, 1))
+    xd[::3] = 2.0 * x[::3]  # radial velocities
+    assert K <= attractor.SCALAR_MAX_INSTANCES
+    per_instance = leaf._evaluate(x, xd)
+    vectorized = leaf._scalars_vectorized(x, xd, leaf._params.broadcast())
+    a, b, cx, cv = vectorized
+    M = a[:, :, None] * np.eye(m)[None]
+    if metric == "stretch":
+        M = M + b[:, :, None] * (x[:, :, None] * x[:, None, :])
+    np.testing.assert_array_equal(per_instance.f, cx * x + cv * xd)
+    np.testing.assert_array_equal(per_instance.M, M)

@@ -342,9 +342,8 @@ class AttractorRmp(_RadialLeaf):
     def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """:meth:`__call__` for valid ``(K, dim)`` float inputs (no checks)."""
         if x.shape[0] <= SCALAR_MAX_INSTANCES:
-            a, b, cx, cv = self._scalars_per_instance(x, xd)
-        else:
-            a, b, cx, cv = self._scalars_vectorized(x, xd, self._params.broadcast())
+            return self._evaluate_per_instance(x, xd)
+        a, b, cx, cv = self._scalars_vectorized(x, xd, self._params.broadcast())
         eye = _eye(x.shape[1])
         if self.metric_name == "uniform":  # eq. (27): b = 0
             M = a[:, :, None] * eye
@@ -370,8 +369,40 @@ class AttractorRmp(_RadialLeaf):
             cached = self._scalar_cache = (p, rows)
         return cached[1]
 
+    def _evaluate_per_instance(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
+        """:meth:`_evaluate` in float arithmetic per instance, ``M`` and ``f`` included.
+
+        Entry by entry the vectorized assembly's operations in its order,
+        ``M_ij = a·I_ij + b·(x_i x_j)`` (``a·I_ij`` alone for eq. 27) and
+        ``f_i = c_x x_i + c_v ẋ_i``: the same bits, without its ~10 numpy calls on
+        ``(K, m, m)`` arrays of a few entries.
+        """
+        rows, xs, xds = self._scalar_rows_per_instance(x, xd)
+        K, m = x.shape
+        stretch = self.metric_name == "stretch"
+        fs, Ms = [], []  # flat, row-major: one array each at the end
+        for (a, b, cx, cv), xk, xdk in zip(rows, xs, xds, strict=True):
+            fs += [cx * xi + cv * xdi for xi, xdi in zip(xk, xdk, strict=True)]
+            off = a * 0.0  # a·I_ij off the diagonal, as numpy's a * eye gives it
+            if stretch:
+                for i, xi in enumerate(xk):
+                    Ms += [(a if i == j else off) + b * (xi * xj) for j, xj in enumerate(xk)]
+            else:
+                block = [off] * (m * m)
+                block[:: m + 1] = [a] * m
+                Ms += block
+        f = np.fromiter(fs, float, K * m).reshape(K, m)
+        return Rmp._trusted(f, np.fromiter(Ms, float, K * m * m).reshape(K, m, m))
+
     def _scalars_per_instance(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(a, b, c_x, c_v)`` of shape ``(K, 1)`` (see :meth:`__call__`), per instance."""
+        coefficients = np.array(self._scalar_rows_per_instance(x, xd)[0])
+        return tuple(coefficients[:, i : i + 1] for i in range(4))
+
+    def _scalar_rows_per_instance(
+        self, x: np.ndarray, xd: np.ndarray
+    ) -> tuple[list[tuple[float, ...]], list[list[float]], list[list[float]]]:
+        """Per instance ``(a, b, c_x, c_v)`` as floats, with ``x`` and ``ẋ`` as lists."""
         constants = self._scalar_constants()
         shared = self.batch_size is None
         stretch = self.metric_name == "stretch"
@@ -405,8 +436,7 @@ class AttractorRmp(_RadialLeaf):
             else:
                 alpha = e = radial2 = perp2 = 0.0
             rows.append(_radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e))
-        coefficients = np.array(rows)
-        return tuple(coefficients[:, i : i + 1] for i in range(4))
+        return rows, xs, xds
 
     def _scalars_vectorized(self, x, xd, p) -> tuple[np.ndarray, ...]:
         """:meth:`_scalars_per_instance` in numpy over all instances (the same bits)."""
