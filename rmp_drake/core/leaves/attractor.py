@@ -37,12 +37,15 @@ import math
 
 import numpy as np
 
-from rmp_drake.core.leaves.attractor_original import ORIGINAL_METRICS, OriginalAttractorRmp
+from rmp_drake.core.leaves.attractor_original import (
+    ORIGINAL_METRICS,
+    OriginalAttractorRmp,
+    attractor_parameters,
+)
 from rmp_drake.core.leaves.base import GdsSpec, checks_then_evaluates
 from rmp_drake.core.leaves.radial import (
     _GAUSS_CUT,
     _SERIES_BELOW,
-    _BatchedParameters,
     _eye,
     _log_cosh,
     _radial_quadrature,
@@ -208,9 +211,9 @@ class AttractorRmp(_RadialLeaf):
         isotropic_floor: float | np.ndarray = 0.1,
         metric: str = "stretch",
     ) -> None:
-        name = type(self).__name__
-        self._params = _BatchedParameters(
-            name,
+        self._params = attractor_parameters(
+            type(self).__name__,
+            RENAMED_PARAMETERS,
             dict(
                 gain=gain,
                 damping=damping,
@@ -221,16 +224,8 @@ class AttractorRmp(_RadialLeaf):
                 sigma_alpha=isotropy_length,
                 epsilon=isotropic_floor,
             ),
-            RENAMED_PARAMETERS,
         )
         v = self._params.values
-        self._params.require("gain", v["gain"] >= 0, "≥ 0")
-        self._params.require("damping", v["damping"] >= 0, "≥ 0")
-        self._params.require("eta", v["eta"] > 0, "> 0")
-        self._params.require("w_u", v["w_u"] > 0, "> 0")
-        self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
-        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ weight_goal")
-        self._params.require("sigma", v["sigma"] > 0, "> 0")
         self._params.require("sigma_alpha", v["sigma_alpha"] > 0, "> 0")
         self._params.require("epsilon", v["epsilon"] >= 0, "≥ 0")
         self._init_common(dim, metric, METRICS)

@@ -32,6 +32,32 @@ RENAMED_PARAMETERS = dict(
 )
 
 
+def attractor_parameters(
+    owner: str, names: dict[str, str], values: dict[str, float | np.ndarray]
+) -> _BatchedParameters:
+    """Validates the parameters both attractors share (this one and the GDS attractor).
+
+    Checks ``gain ≥ 0``, ``damping ≥ 0``, ``eta > 0``, ``w_u > 0``, ``0 ≤ w_l ≤ w_u`` and
+    ``sigma > 0``; any further symbols in ``values`` are broadcast and checked finite
+    only (the caller adds their own conditions).
+
+    Args:
+        owner: The leaf's class name, for the messages.
+        names: The public (keyword) name of each internal symbol that has another one.
+        values: The parameters by internal symbol.
+    """
+    params = _BatchedParameters(owner, values, names)
+    v = params.values
+    params.require("gain", v["gain"] >= 0, "≥ 0")
+    params.require("damping", v["damping"] >= 0, "≥ 0")
+    params.require("eta", v["eta"] > 0, "> 0")
+    params.require("w_u", v["w_u"] > 0, "> 0")
+    params.require("w_l", v["w_l"] >= 0, "≥ 0")
+    params.require("w_l", v["w_l"] <= v["w_u"], "≤ weight_goal")
+    params.require("sigma", v["sigma"] > 0, "> 0")
+    return params
+
+
 class OriginalAttractorRmp(_RadialLeaf):
     """The original RMP attractor (eq. 23), without curvature term, for the baselines.
 
@@ -74,9 +100,9 @@ class OriginalAttractorRmp(_RadialLeaf):
         weight_far: float | np.ndarray = 1.0,
         blend_length: float | np.ndarray = 1.0,
     ) -> None:
-        name = type(self).__name__
-        self._params = _BatchedParameters(
-            name,
+        self._params = attractor_parameters(
+            type(self).__name__,
+            RENAMED_PARAMETERS,
             dict(
                 gain=gain,
                 damping=damping,
@@ -85,16 +111,7 @@ class OriginalAttractorRmp(_RadialLeaf):
                 w_l=weight_far,
                 sigma=blend_length,
             ),
-            RENAMED_PARAMETERS,
         )
-        v = self._params.values
-        self._params.require("gain", v["gain"] >= 0, "≥ 0")
-        self._params.require("damping", v["damping"] >= 0, "≥ 0")
-        self._params.require("eta", v["eta"] > 0, "> 0")
-        self._params.require("w_u", v["w_u"] > 0, "> 0")
-        self._params.require("w_l", v["w_l"] >= 0, "≥ 0")
-        self._params.require("w_l", v["w_l"] <= v["w_u"], "≤ weight_goal")
-        self._params.require("sigma", v["sigma"] > 0, "> 0")
         self._init_common(dim, metric, ORIGINAL_METRICS)
 
     def _weight(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> np.ndarray:
