@@ -54,6 +54,8 @@ JUMP = 2e-3
 #: that comes back there is the distance computation's, not the motion's. (The demo's
 #: phases end once every TCP is still, so a stricter threshold leaves no step to check.)
 SETTLED_JOINT_SPEED = 0.1
+#: A joint step (rad) larger than any one control step moves: a trial restarting at q0.
+RESTART_STEP = 0.1
 
 
 def select(scenario: Scenario, phases: list[int] | None, repeat: int) -> Scenario:
@@ -143,12 +145,18 @@ def dense_minima(checker: ClearanceChecker, q: np.ndarray, reported: dict[str, n
     return out
 
 
+def trial_restarts(q: np.ndarray) -> np.ndarray:
+    """Per logged step ``i → i+1``, whether it crosses a trial boundary (``q`` restarts:
+    a joint moves more than :data:`RESTART_STEP` in one step), shape ``(N − 1,)``."""
+    return np.abs(np.diff(q, axis=0)).max(axis=1) > RESTART_STEP
+
+
 def isolated_jumps(
     d: np.ndarray, q: np.ndarray, keep: np.ndarray | None = None
 ) -> tuple[float, int]:
     """Largest isolated jump of a series (a step that comes back: ``|d_i − (d_{i−1} +
     d_{i+1})/2|``), and how many exceed 2 mm, at every step except across a trial
-    boundary (where ``q`` restarts: a joint moves > 0.1 rad in a step).
+    boundary (:func:`trial_restarts`).
 
     Args:
         d: The series, one value per logged step.
@@ -156,7 +164,7 @@ def isolated_jumps(
         keep: Optional mask of the steps ``i`` to count (e.g. those where the robot is
             settled); all steps when absent.
     """
-    restart = np.flatnonzero(np.abs(np.diff(q, axis=0)).max(axis=1) > 0.1) + 1
+    restart = np.flatnonzero(trial_restarts(q)) + 1
     spike = np.full(d.shape, np.nan)
     for part in np.split(np.arange(d.size), restart):
         if part.size >= 3:
@@ -243,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     record["settled_steps"] = int(settled.sum())
     record["settled_isolated_jump_max_m"] = settled_jump
     record["settled_isolated_jumps_over_2mm"] = settled_count
-    steady = np.abs(np.diff(q, axis=0)).max(axis=1) <= 0.1  # (not across a trial restart)
+    steady = ~trial_restarts(q)
     record["largest_step_m"] = float(np.abs(np.diff(ro))[steady].max(initial=0.0))
     print(f"robot–obstacle series: largest isolated jump {1000 * jump:.3f} mm "
           f"({count} above {1000 * JUMP:.0f} mm), largest step "
