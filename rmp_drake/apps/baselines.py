@@ -31,7 +31,7 @@ obstacle normal and gated by the approach speed.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role, SceneGraph
+from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -49,6 +49,7 @@ from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.builder import RmpFlowBuilder
 from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
+from rmp_drake.drake.scene_geometry import proximity_geometry_ids
 from rmp_drake.scenario import Target
 from rmp_drake.yumi import OBSTACLE_PREFIX
 
@@ -170,8 +171,7 @@ class PotentialFieldObstacleRmp(LeafRmp):
 def _scene_obstacles(plant: MultibodyPlant, scene_graph: SceneGraph):
     inspector = scene_graph.model_inspector()
     out = []
-    ids = inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kProximity)
-    for gid in sorted(ids, key=inspector.GetName):  # a stable order (the set has none)
+    for gid in proximity_geometry_ids(inspector):
         if inspector.GetName(gid).startswith(OBSTACLE_PREFIX):
             if inspector.GetFrameId(gid) != inspector.world_frame_id():
                 raise ValueError(f"obstacle {inspector.GetName(gid)!r} is not anchored")

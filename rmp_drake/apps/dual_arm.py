@@ -12,9 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role
 from pydrake.systems.framework import DiagramBuilder
 
+from rmp_drake.drake.scene_geometry import proximity_geometry_ids
 from rmp_drake.scenario import Scenario
 from rmp_drake.yumi import ARMS, add_yumi_with_scene, arm_body_names
 
@@ -67,13 +67,8 @@ class RobotSelfDistance:
             for name in bodies:
                 for gid in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(name)):
                     part_of[gid] = label
-        all_ids = GeometrySet(inspector.GetAllGeometryIds())
         self._part = {
-            gid: part_of[gid]
-            for gid in sorted(
-                inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName
-            )
-            if gid in part_of
+            gid: part_of[gid] for gid in proximity_geometry_ids(inspector) if gid in part_of
         }
         self._names = {gid: inspector.GetName(gid) for gid in self._part}
 

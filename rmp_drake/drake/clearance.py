@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role, SceneGraph
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram
 
@@ -45,6 +45,7 @@ from rmp_drake.drake.convex_distance import (
     signed_distance,
 )
 from rmp_drake.drake.pose_batch import BodyPoseBatch
+from rmp_drake.drake.scene_geometry import proximity_geometry_ids
 
 __all__ = [
     "CLEARANCE_MARGIN",
@@ -198,8 +199,7 @@ class ClearanceChecker:
         self.tolerance = tolerance
         groups = groups or {}
         inspector = scene_graph.model_inspector()
-        ids = inspector.GetGeometryIds(GeometrySet(inspector.GetAllGeometryIds()), Role.kProximity)
-        ids = sorted(ids, key=lambda g: inspector.GetName(g))
+        ids = proximity_geometry_ids(inspector)
         geometries, poses, self._ids = [], [], []
         for gid in ids:
             name = inspector.GetName(gid)

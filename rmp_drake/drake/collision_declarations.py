@@ -12,7 +12,7 @@ is formed at build time (:func:`~rmp_drake.drake.controller_assembly.resolve_gro
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role, SceneGraph
+from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 
 from rmp_drake.core.leaves.base import LeafRmp
@@ -21,6 +21,7 @@ from rmp_drake.drake.defaults import default_collision
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle
 from rmp_drake.drake.leaf_system import LeafGroup
 from rmp_drake.drake.obstacle_distance import from_drake_shape
+from rmp_drake.drake.scene_geometry import proximity_geometry_ids
 from rmp_drake.drake.self_collision import (
     DEFAULT_SAMPLES,
     SelfCollisionPairs,
@@ -114,11 +115,8 @@ class CollisionDeclarations:
         context = plant.CreateDefaultContext()
         welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
         found, seen, moving = [], [], []
-        all_ids = GeometrySet(inspector.GetAllGeometryIds())
-        # By name: SceneGraph returns an unordered set, whose order varies with the
-        # process's id counter, and the obstacles' order is their obstacle_poses order.
-        ids = sorted(inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName)
-        for gid in ids:
+        # By name: the obstacles' order is their obstacle_poses order.
+        for gid in proximity_geometry_ids(inspector):
             name = inspector.GetName(gid)
             seen.append(name)
             if not name.startswith(prefix):

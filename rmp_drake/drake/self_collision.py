@@ -34,10 +34,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import GeometrySet, Role, SceneGraph
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 
 from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
+from rmp_drake.drake.scene_geometry import proximity_geometry_ids
 
 #: The exclusion reasons, in the order the rule tests them.
 REASONS: tuple[str, ...] = (
@@ -161,9 +162,7 @@ def fixed_parts(plant: MultibodyPlant, scene_graph: SceneGraph) -> list[FixedPar
     world = plant.world_body()
     welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(world)} - {int(world.index())}
     parts = []
-    all_ids = GeometrySet(inspector.GetAllGeometryIds())
-    # By name: SceneGraph's set of ids has no stable order (it varies with the id counter).
-    for gid in sorted(inspector.GetGeometryIds(all_ids, Role.kProximity), key=inspector.GetName):
+    for gid in proximity_geometry_ids(inspector):
         body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
         if body is None or int(body.index()) not in welded:
             continue
