@@ -1,6 +1,6 @@
 """Lazy package exports: a name is imported from its module on first use.
 
-The top-level package and :mod:`rmp_drake.drake` export names whose modules import
+The top-level package exports names whose modules import
 pydrake; importing them lazily keeps ``import rmp_drake.core`` free of pydrake (a test
 checks it) and ``import rmp_drake`` cheap.
 """

@@ -8,8 +8,8 @@ Subcommands:
     bench: the Appendix E benchmark (RMPflow against the potential-field baselines).
 
 Before ``demo``, ``sim`` and ``bench`` simulate, the scenario is loaded
-(:func:`rmp_drake.scenario.load_scenario`) and checked
-(:func:`rmp_drake.preflight.validate_for_run`: joint limits and clearance at
+(:func:`rmp_drake.scenario.io.load_scenario`) and checked
+(:func:`rmp_drake.simulation.preflight.validate_for_run`: joint limits and clearance at
 ``q0``, targets outside obstacles, above the table and reachable, sane sizes), and
 ``--out`` is checked; only then is the output folder created. ``--force`` runs a
 scenario that fails the checks anyway, printing each problem as a warning.
@@ -36,10 +36,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from rmp_drake.scenario_file import ScenarioError, display_path, one_line, quote_value
+from rmp_drake.scenario.safe_yaml import (
+    ScenarioError,
+    display_path,
+    one_line,
+    quote_value,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
-    from rmp_drake.scenario import Scenario
+    from rmp_drake.scenario.model import Scenario
 
 #: Exit code of a bad input (nothing run, nothing written).
 EXIT_BAD_INPUT = 2
@@ -165,7 +170,7 @@ def check_before_run(scenario: Scenario, source: str, *, force: bool = False) ->
     Raises:
         CliError: the first problem (and how many more there are), when not forced.
     """
-    from rmp_drake.preflight import validate_for_run
+    from rmp_drake.simulation.preflight import validate_for_run
 
     problems = validate_for_run(scenario)
     if not problems:
@@ -184,11 +189,12 @@ def check_before_run(scenario: Scenario, source: str, *, force: bool = False) ->
 
 
 def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
-    from rmp_drake.scenario import load_scenario, targets_by_phase
+    from rmp_drake.scenario.io import load_scenario
+    from rmp_drake.scenario.model import targets_by_phase
 
     out = check_output_folder(args.out)
     if scenario_path is None:
-        from rmp_drake.apps.yumi_demo import default_scenario_path
+        from rmp_drake.simulation.runner import default_scenario_path
 
         scenario_path = default_scenario_path()
     source = display_path(scenario_path)
@@ -196,7 +202,10 @@ def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
     check_before_run(scenario, source, force=args.force)
     created = make_output_folder(out)
     try:
-        from rmp_drake.apps.yumi_demo import print_report, run_scenario
+        from rmp_drake.simulation.runner import (
+            print_report,
+            run_scenario,
+        )
 
         phases = len(targets_by_phase(scenario))
         print(
@@ -229,7 +238,7 @@ def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     if args.perception:
-        from rmp_drake.apps.yumi_demo import perception_scenario_path
+        from rmp_drake.simulation.runner import perception_scenario_path
 
         return _run(perception_scenario_path(), args)
     return _run(None, args)
@@ -242,7 +251,7 @@ def _sim(args: argparse.Namespace) -> int:
 def _demo2d(args: argparse.Namespace) -> int:
     out = check_output_folder(args.out)
     make_output_folder(out)
-    from rmp_drake.apps.section51 import run_section51
+    from rmp_drake.section51 import run_section51
 
     return int(run_section51(out_dir=str(out), quiet=args.quiet) or 0)
 
@@ -252,7 +261,7 @@ def _bench(args: argparse.Namespace) -> int:
     trial collided, 1 when an RMPflow trial collided."""
     import shlex
 
-    from rmp_drake.apps.bench import (
+    from rmp_drake.benchmark.run import (
         QUICK,
         BenchError,
         BenchPlan,
@@ -263,7 +272,7 @@ def _bench(args: argparse.Namespace) -> int:
         run_benchmark,
         save_generated,
     )
-    from rmp_drake.apps.bench_store import StoreError
+    from rmp_drake.benchmark.store import StoreError
 
     out = check_output_folder(args.out)
     if args.workers is not None and args.workers < 1:

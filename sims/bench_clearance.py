@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.clearance_report import yumi_clearance_checker
-from rmp_drake.scenario import load_scenario
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.simulation.clearance_report import yumi_clearance_checker
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 

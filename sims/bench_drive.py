@@ -1,7 +1,7 @@
 """The benchmark's trial drive against Drake's Simulator: CPU per control step.
 
 Runs the same trials (the fixed-rate 4 ms drive) twice: with the lean loop of
-``rmp_drake.apps.bench_trial`` (controller evaluated with its ``state`` input fixed,
+``rmp_drake.benchmark.trial`` (controller evaluated with its ``state`` input fixed,
 exact ZOH update; measured with its collision check and convergence bookkeeping, up to
 convergence or the 5 s time-out) and, for 1250 steps (5 s), with a ``Simulator`` over
 ``add_kinematic_drive`` (the controller, the ``KinematicIntegrator``, the SceneGraph
@@ -24,12 +24,18 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.baselines import build_baseline
-from rmp_drake.apps.bench_trial import CONTROLLERS, TrialSpec, run_trial, scenario_hash
-from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
-from rmp_drake.drake.drive import add_kinematic_drive
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.benchmark.trial import (
+    CONTROLLERS,
+    TrialSpec,
+    run_trial,
+    scenario_hash,
+)
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.systems.drive import add_kinematic_drive
+from rmp_drake.yumi.baselines import build_baseline
+from rmp_drake.yumi.controller import build_yumi_rmpflow
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 SCENE = Path(__file__).resolve().parent / "scenarios" / "env_small_0.yaml"
 

@@ -53,12 +53,21 @@ import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
-from rmp_drake.apps.bench_collision import sphere_scene_distances
-from rmp_drake.apps.bench_store import read_trials_csv
-from rmp_drake.apps.bench_trial import REACHED_DISTANCE, TrialSpec, run_trial, scenario_hash
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams
-from rmp_drake.scenario import load_scenario, save_scenario, targets_by_phase
-from rmp_drake.yumi import (
+from rmp_drake.benchmark.collision import sphere_scene_distances
+from rmp_drake.benchmark.store import read_trials_csv
+from rmp_drake.benchmark.trial import (
+    REACHED_DISTANCE,
+    TrialSpec,
+    run_trial,
+    scenario_hash,
+)
+from rmp_drake.scenario.io import (
+    load_scenario,
+    save_scenario,
+)
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.yumi.controller import YumiRmpParams
+from rmp_drake.yumi.model import (
     arm_joint_names,
     arm_position_indices,
     build_yumi_scene,

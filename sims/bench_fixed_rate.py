@@ -2,7 +2,7 @@
 
 For each control period (default 1, 2, 4, 10, 20 ms) it runs the same trials with the
 kinematic drive at that period (``q̈`` sampled and held, integrated exactly:
-``rmp_drake.apps.yumi_demo._simulate_phase`` with the scenario's
+``rmp_drake.simulation.runner._simulate_phase`` with the scenario's
 ``controller.control_period`` replaced) and prints one row:
 
 - reached: trials whose targets are all within the report's tolerances (1 cm, 5°) at
@@ -10,7 +10,7 @@ kinematic drive at that period (``q̈`` sampled and held, integrated exactly:
 - diverged: trials that raised (a non-finite value anywhere in the controller) or whose
   joint speed exceeded ``DIVERGED_SPEED`` (50 rad/s);
 - collisions: trials in which some robot collision geometry touched an obstacle or the
-  other arm at a logged state (the exact signed distance of ``rmp_drake.drake.clearance``
+  other arm at a logged state (the exact signed distance of ``rmp_drake.evaluation.clearance``
   ``<= 0``, one state per control step); ``min clear`` is the smallest robot–obstacle
   clearance over the trials;
 - joint limits: trials in which a joint left its position limits by more than 1e-3 rad;
@@ -36,8 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rmp_drake.apps.clearance_report import summarize_clearance
-from rmp_drake.apps.yumi_demo import (
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.simulation.clearance_report import summarize_clearance
+from rmp_drake.simulation.runner import (
     ANGLE_TOLERANCE,
     POSITION_TOLERANCE,
     _Checker,
@@ -45,8 +47,7 @@ from rmp_drake.apps.yumi_demo import (
     _simulate_phase,
     target_pose,
 )
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import tcp_frame_name
+from rmp_drake.yumi.model import tcp_frame_name
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 #: A joint speed above this (rad/s) counts as divergence (the YuMi's limits: 3.1–7.0).

@@ -51,12 +51,23 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from scipy.spatial import cKDTree
 
-from rmp_drake.apps.yumi_perception import add_yumi_perception, known_obstacle_prefix
-from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
-from rmp_drake.drake.distance_field import GridDistance, PointSetDistance
-from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
-from rmp_drake.scenario import Scenario, load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.geometry.obstacle_set import ObstacleSet
+from rmp_drake.geometry.point_set_distance import (
+    GridDistance,
+    PointSetDistance,
+)
+from rmp_drake.geometry.shapes import from_drake_shape
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import (
+    Scenario,
+    targets_by_phase,
+)
+from rmp_drake.simulation.perception import (
+    add_yumi_perception,
+    known_obstacle_prefix,
+)
+from rmp_drake.yumi.controller import build_yumi_rmpflow
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 #: The collision RMP's radius of influence on the YuMi (YumiRmpParams.collision_r_w).

@@ -24,10 +24,14 @@ from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from multiprocessing import get_context
 
-from rmp_drake.apps.bench import DEFAULT_ENVS, plan_benchmark, resolve_envs
-from rmp_drake.apps.bench_store import summarize
-from rmp_drake.apps.bench_trial import run_trial
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams
+from rmp_drake.benchmark.run import (
+    DEFAULT_ENVS,
+    plan_benchmark,
+    resolve_envs,
+)
+from rmp_drake.benchmark.store import summarize
+from rmp_drake.benchmark.trial import run_trial
+from rmp_drake.yumi.controller import YumiRmpParams
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,6 @@
 """Times one control step of the YuMi RMPflow controller: state in, q̈ out.
 
-The tree is :func:`~rmp_drake.apps.yumi_rmpflow.build_yumi_rmpflow`'s on the demo
+The tree is :func:`~rmp_drake.yumi.controller.build_yumi_rmpflow`'s on the demo
 scenario's scene (``sims/scenarios/demo.yaml``: the table box and three cylinders): 14
 DOF, every control point of ``models/yumi/control_points.yaml`` against the 4 obstacles,
 a pose target per arm (origin + x and z axes; the left target, which has no orientation
@@ -59,17 +59,21 @@ from pydrake.geometry import Box, Cylinder, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.yumi_rmpflow import (
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
+from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.yumi.controller import (
     YumiRmpParams,
     add_joint_space_leaves,
     add_tcp_targets,
     build_yumi_rmpflow,
     yumi_control_points,
 )
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.control_point import ControlPoint
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import OBSTACLE_PREFIX, add_yumi_with_scene
+from rmp_drake.yumi.model import (
+    OBSTACLE_PREFIX,
+    add_yumi_with_scene,
+)
 
 DEMO = Path(__file__).resolve().parent / "scenarios" / "demo.yaml"
 #: Orientation given to a scenario target that has none, so both arms get pose targets.

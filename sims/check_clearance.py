@@ -1,6 +1,6 @@
 """Clearance report of a run, checked against an independent dense computation.
 
-Runs a scenario (or a part of it) with :func:`rmp_drake.apps.yumi_demo.run_scenario`, or
+Runs a scenario (or a part of it) with :func:`rmp_drake.simulation.runner.run_scenario`, or
 loads a saved log, and prints the exact clearance report (the link collision geometry,
 robot–obstacle and robot–robot, every logged step, approaches below the margin, the
 SceneGraph cross-check). With ``--dense`` it recomputes the per-step minima independently
@@ -8,11 +8,11 @@ and compares (issue 16: ≤ 0.5 mm at every step; no isolated jump > 2 mm):
 
 - body poses from Drake's plant (``EvalPoseInWorld``), not the batched kinematics;
 - candidate pairs by a bound of their own (bounding spheres and the closed-form point
-  distances of :mod:`rmp_drake.drake.obstacle_distance`): every pair that could be
+  distances of :mod:`rmp_drake.geometry.shapes`): every pair that could be
   within the reported minimum + 1 mm;
 - each candidate's distance by dense, zoomed surface sampling of the smaller shape
   against the other's point distance, and by dense directions where they penetrate
-  (:mod:`rmp_drake.drake.dense_distance`).
+  (:mod:`dense_distance`).
 
 Examples::
 
@@ -36,15 +36,23 @@ from pathlib import Path
 
 import numpy as np
 
-from rmp_drake.apps.clearance_report import (
+# The dense reference distances are the test suite's oracle (tests/dense_distance.py).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from dense_distance import direction_lower, obstacle_of, surface_upper  # noqa: E402
+
+from rmp_drake.evaluation.clearance import (
+    CLEARANCE_MARGIN,
+    OBSTACLE_CATEGORY,
+    ClearanceChecker,
+)
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import Scenario
+from rmp_drake.simulation.clearance_report import (
     ARM_ARM_CATEGORY,
     clearance_lines,
     summarize_clearance,
     yumi_clearance_checker,
 )
-from rmp_drake.drake.clearance import CLEARANCE_MARGIN, OBSTACLE_CATEGORY, ClearanceChecker
-from rmp_drake.drake.dense_distance import direction_lower, obstacle_of, surface_upper
-from rmp_drake.scenario import Scenario, load_scenario
 
 #: Acceptance of issue 16.
 DENSE_AGREEMENT = 5e-4
@@ -196,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         log = np.load(args.log)
         times, q, v = log["times"], log["q"], log["v"]
     else:
-        from rmp_drake.apps.yumi_demo import run_scenario
+        from rmp_drake.simulation.runner import run_scenario
 
         start = time.perf_counter()
         result = run_scenario(scenario, "out/check_clearance", quiet=True, plots=False, html=False)
@@ -209,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from pydrake.systems.framework import DiagramBuilder
 
-    from rmp_drake.yumi import add_yumi_with_scene
+    from rmp_drake.yumi.model import add_yumi_with_scene
 
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario)

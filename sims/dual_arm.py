@@ -34,13 +34,22 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.dual_arm import RobotSelfDistance
-from rmp_drake.apps.moving_spheres import moving_sphere_obstacles
-from rmp_drake.apps.yumi_demo import POSITION_TOLERANCE, run_scenario, target_pose
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow, yumi_control_points
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import (
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.simulation.moving_spheres import moving_sphere_obstacles
+from rmp_drake.simulation.runner import (
+    POSITION_TOLERANCE,
+    run_scenario,
+    target_pose,
+)
+from rmp_drake.yumi.controller import (
+    YumiRmpParams,
+    build_yumi_rmpflow,
+    yumi_control_points,
+)
+from rmp_drake.yumi.dual_arm import RobotSelfDistance
+from rmp_drake.yumi.model import (
     OBSTACLE_PREFIX,
     add_yumi_with_scene,
     arm_position_indices,

@@ -2,7 +2,7 @@
 
 - ``scenes``: the demo and one benchmark scene of each kind (``env_small_0``,
   ``env_large_0``, all 20 trials), each run twice through
-  :func:`~rmp_drake.apps.yumi_demo.run_scenario`: with the obstacles given to the
+  :func:`~rmp_drake.simulation.runner.run_scenario`: with the obstacles given to the
   controller (the scenario as stored) and seen by the cameras of ``perception.yaml``
   only (the table seen too). Every logged state is checked against the *true* geometry
   with the exact clearance checker; the table puts the two side by side: targets
@@ -54,15 +54,33 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from rmp_drake.apps.clearance_report import summarize_clearance, yumi_clearance_checker
-from rmp_drake.apps.moving_spheres import moving_sphere_clearance
-from rmp_drake.apps.yumi_demo import run_scenario, target_pose
-from rmp_drake.apps.yumi_perception import add_yumi_perception
-from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
-from rmp_drake.drake.convex_distance import Primitive, PrimitiveSet, signed_distance
-from rmp_drake.drake.drive import add_kinematic_drive
-from rmp_drake.scenario import Scenario, Target, load_scenario
-from rmp_drake.yumi import add_yumi_with_scene, build_yumi_scene, tcp_frame_name
+from rmp_drake.geometry.shape_distance import (
+    Primitive,
+    PrimitiveSet,
+    signed_distance,
+)
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import (
+    Scenario,
+    Target,
+)
+from rmp_drake.simulation.clearance_report import (
+    summarize_clearance,
+    yumi_clearance_checker,
+)
+from rmp_drake.simulation.moving_spheres import moving_sphere_clearance
+from rmp_drake.simulation.perception import add_yumi_perception
+from rmp_drake.simulation.runner import (
+    run_scenario,
+    target_pose,
+)
+from rmp_drake.systems.drive import add_kinematic_drive
+from rmp_drake.yumi.controller import build_yumi_rmpflow
+from rmp_drake.yumi.model import (
+    add_yumi_with_scene,
+    build_yumi_scene,
+    tcp_frame_name,
+)
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 

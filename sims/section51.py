@@ -12,11 +12,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rmp_drake.apps.section51 import run_section51
+from rmp_drake.section51 import run_section51
 
 
 def main() -> int:
-    """Parses the arguments and runs :func:`rmp_drake.apps.section51.run_section51`."""
+    """Parses the arguments and runs :func:`rmp_drake.section51.run_section51`."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or summary")

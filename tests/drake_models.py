@@ -9,7 +9,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.drake.control_point import ControlPoint
+from rmp_drake.kinematics.control_point import ControlPoint
 
 ARM_DOF = 7
 LINK_LENGTH = 0.12

@@ -12,7 +12,10 @@ import numpy as np
 
 from rmp_drake.core.derivatives import directional_derivative
 from rmp_drake.core.gds import gds_rmp
-from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp
+from rmp_drake.core.rmp import (
+    RESOLVE_RCOND,
+    Rmp,
+)
 
 
 def assert_rel_close(actual: np.ndarray, expected: np.ndarray, rtol: float = 1e-6) -> None:

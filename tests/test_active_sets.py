@@ -1,4 +1,4 @@
-"""Active sets (rmp_drake.drake.active_sets): the pruned controller is the full one.
+"""Active sets (rmp_drake.kinematics.active_sets): the pruned controller is the full one.
 
 - ``ObstacleSet.lower_bounds`` bounds the signed distance from below wherever it is
   positive (every shape, random poses, points inside, near and far), exactly outside
@@ -32,13 +32,14 @@ from pydrake.systems.framework import DiagramBuilder
 from test_fuzz_controller import fuzz_states
 
 from rmp_drake import RmpFlowBuilder
-from rmp_drake.apps.yumi_demo import default_scenario_path, target_pose
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow
 from rmp_drake.core.leaves import BarrierCollisionRmp, CollisionRmp, D3CollisionRmp
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+)
 from rmp_drake.core.rmp import Rmp
-from rmp_drake.drake.active_sets import MARGIN, instance_cutoffs, leaf_cutoffs
-from rmp_drake.drake.obstacle_distance import (
+from rmp_drake.geometry.obstacle_set import ObstacleSet
+from rmp_drake.geometry.shapes import (
     BoxObstacle,
     CapsuleObstacle,
     CylinderObstacle,
@@ -46,10 +47,23 @@ from rmp_drake.drake.obstacle_distance import (
     Obstacle,
     SphereObstacle,
 )
-from rmp_drake.drake.obstacle_scalar import SCALAR_RATES
-from rmp_drake.drake.obstacle_set import ObstacleSet
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.geometry.shapes_scalar import SCALAR_RATES
+from rmp_drake.kinematics.active_sets import (
+    MARGIN,
+    instance_cutoffs,
+    leaf_cutoffs,
+)
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.simulation.runner import (
+    default_scenario_path,
+    target_pose,
+)
+from rmp_drake.yumi.controller import (
+    YumiRmpParams,
+    build_yumi_rmpflow,
+)
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 SETTINGS = settings(max_examples=30, deadline=None)
 seeds = st.integers(0, 2**32 - 1)
@@ -508,7 +522,7 @@ def test_demo_closed_loop_is_the_same_with_and_without_active_sets():
     rounding, so the pruning changes nothing the demo reports."""
     from pydrake.systems.analysis import Simulator
 
-    from rmp_drake.drake.drive import add_kinematic_drive
+    from rmp_drake.systems.drive import add_kinematic_drive
 
     scenario = load_scenario(default_scenario_path())
     targets = targets_by_phase(scenario)[0]

@@ -64,10 +64,10 @@ def test_core_exports_the_algebra():
 def test_main_names_are_importable_from_the_package(name):
     value = getattr(rmp_drake, name)
     assert name in rmp_drake.__all__ and name in dir(rmp_drake)
-    # One definition: the package's name is the Drake layer's.
-    import rmp_drake.drake as drake
+    # One definition: the package's name is the object its defining module holds.
+    import importlib
 
-    assert getattr(drake, name) is value
+    assert getattr(importlib.import_module(rmp_drake._EXPORTS[name]), name) is value
 
 
 def test_unknown_package_attribute_is_an_attribute_error():

@@ -8,10 +8,19 @@ from pydrake.geometry import Cylinder
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.baselines import KINDS, SCALINGS, PotentialFieldObstacleRmp, build_baseline
-from rmp_drake.apps.yumi_demo import run_scenario, target_pose
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.simulation.runner import (
+    run_scenario,
+    target_pose,
+)
+from rmp_drake.yumi.baselines import (
+    KINDS,
+    SCALINGS,
+    PotentialFieldObstacleRmp,
+    build_baseline,
+)
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 SCENARIO = "sims/scenarios/demo.yaml"
 

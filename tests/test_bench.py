@@ -19,10 +19,17 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.bench import QUICK, parse_targets
-from rmp_drake.apps.bench_collision import ExactCollisionChecker
-from rmp_drake.apps.bench_store import ResultsStore, StoreError, read_trials_csv
-from rmp_drake.apps.bench_trial import (
+from rmp_drake.benchmark.collision import ExactCollisionChecker
+from rmp_drake.benchmark.run import (
+    QUICK,
+    parse_targets,
+)
+from rmp_drake.benchmark.store import (
+    ResultsStore,
+    StoreError,
+    read_trials_csv,
+)
+from rmp_drake.benchmark.trial import (
     CONTROLLERS,
     RESULT_FIELDS,
     TrialSpec,
@@ -30,12 +37,13 @@ from rmp_drake.apps.bench_trial import (
     run_trial,
     scenario_hash,
 )
-from rmp_drake.apps.yumi_rmpflow import build_yumi_rmpflow
 from rmp_drake.cli import main
-from rmp_drake.drake.clearance import OBSTACLE_CATEGORY
-from rmp_drake.drake.drive import add_kinematic_drive
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.evaluation.clearance import OBSTACLE_CATEGORY
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.systems.drive import add_kinematic_drive
+from rmp_drake.yumi.controller import build_yumi_rmpflow
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = ROOT / "sims" / "scenarios" / "env_small_0.yaml"
@@ -277,8 +285,13 @@ def test_checker_gives_the_exact_minimum_over_every_pair():
 
 
 def test_generated_envs_are_both_kinds_valid_and_read_back(tmp_path):
-    from rmp_drake.apps.bench import BenchPlan, plan_benchmark, resolve_envs, save_generated
-    from rmp_drake.scenario_check import check_scenario
+    from rmp_drake.benchmark.protocol import check_scenario
+    from rmp_drake.benchmark.run import (
+        BenchPlan,
+        plan_benchmark,
+        resolve_envs,
+        save_generated,
+    )
 
     envs, pending = resolve_envs(["generated:7:1"], tmp_path)
     assert [e.name for e in envs] == ["gen7_small", "gen7_large"]
@@ -299,7 +312,7 @@ def test_generated_envs_are_both_kinds_valid_and_read_back(tmp_path):
 
 
 def _protocol():
-    from rmp_drake.apps.bench import protocol
+    from rmp_drake.benchmark.run import protocol
 
     return protocol()
 
@@ -350,7 +363,7 @@ def test_a_scenario_failing_the_preflight_checks_is_refused_in_one_line(tmp_path
     bad = tmp_path / "bad.yaml"
     q0 = list(scenario.q0)
     q0[0] = 4.0  # outside joint_1_r's limits
-    from rmp_drake.scenario import save_scenario
+    from rmp_drake.scenario.io import save_scenario
 
     save_scenario(dataclasses.replace(scenario, q0=q0), bad)
     assert bad.read_text() != text

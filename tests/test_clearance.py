@@ -4,7 +4,7 @@
   59.98 mm) is gone: a stored state pair from the old controller;
 - every shape pair type of the YuMi and its scenes, through >= 10^4 random relative
   poses (a fifth of them axis-aligned, about half penetrating), agrees with the dense
-  brute-force reference of :mod:`rmp_drake.drake.dense_distance`;
+  brute-force reference of :mod:`dense_distance`;
 - the checker's pruning loses nothing (against every pair computed), its pairs are
   exactly SceneGraph's unfiltered ones, its kinematics are the plant's;
 - the control points cover their link's collision geometry (largest gap reported);
@@ -20,34 +20,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dense_distance import (
+    direction_lower,
+    surface_patches,
+    surface_points,
+    surface_upper,
+)
 from pydrake.geometry import Box, Ellipsoid, GeometrySet, Role
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.clearance_report import (
-    clearance_lines,
-    summarize_clearance,
-    yumi_clearance_checker,
-)
-from rmp_drake.drake.clearance import OBSTACLE_CATEGORY
-from rmp_drake.drake.convex_distance import (
+from rmp_drake.evaluation.clearance import OBSTACLE_CATEGORY
+from rmp_drake.geometry.shape_distance import (
     KIND_NAMES,
     METHOD_NAMES,
     Primitive,
     PrimitiveSet,
     signed_distance,
 )
-from rmp_drake.drake.dense_distance import (
-    direction_lower,
-    surface_patches,
-    surface_points,
-    surface_upper,
+from rmp_drake.kinematics.pose_batch import BodyPoseBatch
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.simulation.clearance_report import (
+    clearance_lines,
+    summarize_clearance,
+    yumi_clearance_checker,
 )
-from rmp_drake.drake.pose_batch import BodyPoseBatch
-from rmp_drake.scenario import load_scenario
-from rmp_drake.yumi import (
+from rmp_drake.yumi.model import (
     ARMS,
     YUMI_Q0,
     add_yumi_with_scene,
@@ -264,7 +264,7 @@ def test_random_poses_against_dense_reference():
 
 def _centre_inside(A: Primitive, R_A, p_A, p_W) -> np.ndarray:
     """Whether the points ``p_W`` lie in ``A`` (its closed-form point distance < 0)."""
-    from rmp_drake.drake.dense_distance import obstacle_of
+    from dense_distance import obstacle_of
 
     local = np.einsum("mji,mj->mi", R_A, p_W - p_A)
     return obstacle_of(A).distance_local(local).phi < 0
@@ -420,7 +420,7 @@ def test_checker_refuses_unsupported_shapes():
         plant.world_body(), RigidTransform(), Box(1, 1, 1), "obstacle::b", CoulombFriction()
     )
     plant.Finalize()
-    from rmp_drake.drake.clearance import ClearanceChecker
+    from rmp_drake.evaluation.clearance import ClearanceChecker
 
     with pytest.raises(ValueError, match="egg.*Ellipsoid"):
         ClearanceChecker(plant, scene_graph, obstacle_prefix="obstacle::")
@@ -542,8 +542,12 @@ def test_report_lists_approaches_and_collisions(fixture):
 def test_batched_target_errors_match_the_per_state_ones(fixture):
     """The demo's post-processing computes TCP errors for all states at once; they equal
     the per-state plant computation (``_errors``) it replaced."""
-    from rmp_drake.apps.yumi_demo import _batch_errors, _Checker, _errors
-    from rmp_drake.yumi import tcp_frame_name
+    from rmp_drake.simulation.runner import (
+        _batch_errors,
+        _Checker,
+        _errors,
+    )
+    from rmp_drake.yumi.model import tcp_frame_name
 
     scenario = load_scenario(ROOT / fixture["scenario"])
     checker = _Checker(scenario)
@@ -564,7 +568,7 @@ def test_batched_target_errors_match_the_per_state_ones(fixture):
 
 
 def _pose(target):
-    from rmp_drake.apps.yumi_demo import target_pose
+    from rmp_drake.simulation.runner import target_pose
 
     return target_pose(target)
 

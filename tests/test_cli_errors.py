@@ -23,7 +23,11 @@ from pathlib import Path
 import pytest
 
 import rmp_drake
-from rmp_drake.scenario import Scenario, load_scenario, save_scenario
+from rmp_drake.scenario.io import (
+    load_scenario,
+    save_scenario,
+)
+from rmp_drake.scenario.model import Scenario
 
 ROOT = Path(rmp_drake.__file__).resolve().parents[1]
 DEMO = ROOT / "sims" / "scenarios" / "demo.yaml"

@@ -1,5 +1,5 @@
 """Distances to a perceived world: the soft-minimum point-set distance, the grid distance
-transform and the perceived distance task map (rmp_drake.drake.distance_field)."""
+transform and the perceived distance task map (rmp_drake.geometry.point_set_distance)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rmp_drake.drake.distance_field import (
+from rmp_drake.geometry.point_set_distance import (
     GridDistance,
     PointSetDistance,
     perceived_distance_space,
 )
-from rmp_drake.drake.voxel_map import VoxelMap
+from rmp_drake.geometry.voxel_map import VoxelMap
 
 CENTRE = np.array([0.5, 0.0, 0.2])
 RADIUS = 0.05

@@ -9,18 +9,27 @@ from drake_models import ARM_DOF, arm_control_points, make_arm_plant
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
+from rmp_drake.builder.defaults import (
+    JOINT_LIMITS,
+    POSTURE,
+)
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
 from rmp_drake.core import PrecomputedMap, RmpRoot, TargetOffsetMap, TaskMapValue
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
-from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.control_point import ControlPoint
-from rmp_drake.drake.defaults import JOINT_LIMITS, POSTURE
-from rmp_drake.drake.drive import add_computed_torque_drive, add_kinematic_drive
-from rmp_drake.drake.dynamics import check_rigid_body_dynamics
-from rmp_drake.drake.kinematics import PlantTaskMaps
+from rmp_drake.core.leaves.posture import (
+    DampingRmp,
+    PostureRmp,
+)
+from rmp_drake.evaluation.dynamics import check_rigid_body_dynamics
+from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.kinematics.task_maps import PlantTaskMaps
+from rmp_drake.systems.drive import (
+    add_computed_torque_drive,
+    add_kinematic_drive,
+)
 
 RNG = np.random.default_rng(2024)
 
@@ -269,7 +278,7 @@ def test_appendix_c_rmpflow_computes_forward_dynamics(arm):
     """Leaf GDSs = each link's constant spatial inertia in its body frame, plus a gravity
     potential per link, reproduce CalcMassMatrix, CalcBiasTerm and
     CalcGravityGeneralizedForces at random states (docs/math.md §4), through the public
-    check rmp_drake.drake.dynamics.check_rigid_body_dynamics. 1e-10 relative: both sides
+    check rmp_drake.evaluation.dynamics.check_rigid_body_dynamics. 1e-10 relative: both sides
     are the same sums of products of O(1) terms, rounded differently (seen ≤ 2e-14, the
     acceleration through the solve with H; the others ≤ 2e-15)."""
     _, plant, _ = arm

@@ -201,7 +201,7 @@ def test_joint_space_system_is_the_explicit_pullback():
 )
 def test_demo_monitor_norm_is_numpys(v):
     """The demo's settle test takes its speeds with numpy's norm formula, the same value."""
-    from rmp_drake.apps.yumi_demo import _norm
+    from rmp_drake.simulation.runner import _norm
 
     v = np.array(v)
     assert _norm(v) == np.linalg.norm(v)

@@ -31,10 +31,17 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.yumi_demo import default_scenario_path, target_pose
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow
-from rmp_drake.scenario import load_scenario, targets_by_phase
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import targets_by_phase
+from rmp_drake.simulation.runner import (
+    default_scenario_path,
+    target_pose,
+)
+from rmp_drake.yumi.controller import (
+    YumiRmpParams,
+    build_yumi_rmpflow,
+)
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 #: Number of fuzzed states (issue 12: at least 10⁴), split evenly over the five families.
 NUM_STATES = 10_000

@@ -23,7 +23,11 @@ from rmp_drake.core import (
     lyapunov,
     structured_curvature,
 )
-from rmp_drake.core.derivatives import directional_derivative, gradient, jacobian
+from rmp_drake.core.derivatives import (
+    directional_derivative,
+    gradient,
+    jacobian,
+)
 
 SETTINGS = settings(max_examples=40, deadline=None)
 # Complex-step derivatives are exact to rounding; sums of O(10) products of O(1..100)

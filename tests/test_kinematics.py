@@ -1,6 +1,6 @@
 """PlantTaskMaps' vectorized kinematics against Drake's own Jacobians and bias accelerations.
 
-Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.drake.kinematics_plan`) are checked:
+Both evaluation paths (docs/math.md §1, :mod:`rmp_drake.kinematics.plan`) are checked:
 the analytic one (revolute and prismatic joints: Jacobian columns from the joint axes)
 on the YuMi, the test arm and a mixed revolute/prismatic arm with welded bodies, and the
 general one (Drake's spatial Jacobians) on a plant with a universal joint.
@@ -25,9 +25,17 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
-import rmp_drake.drake.kinematics_plan as kinematics_plan
-from rmp_drake.drake.kinematics import ControlPoint, Obstacle, PlantTaskMaps
-from rmp_drake.yumi import add_yumi, load_control_points, tcp_frame_name
+import rmp_drake.kinematics.plan as kinematics_plan
+from rmp_drake.kinematics.task_maps import (
+    ControlPoint,
+    Obstacle,
+    PlantTaskMaps,
+)
+from rmp_drake.yumi.model import (
+    add_yumi,
+    load_control_points,
+    tcp_frame_name,
+)
 
 KV = JacobianWrtVariable.kV
 # Positions and velocities are O(1) (links ≤ 0.5 m, |v| ≲ 3): the analytic and Drake's

@@ -7,7 +7,7 @@ import pytest
 from drake_models import ARM_DOF, arm_control_points, make_arm_plant
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from rmp_drake.drake.builder import RmpFlowBuilder
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
 
 
 @pytest.fixture(scope="module")

@@ -14,12 +14,13 @@ from hypothesis import strategies as st
 
 from rmp_drake.core import RmpRoot, TargetOffsetMap
 from rmp_drake.core.derivatives import directional_derivative
-from rmp_drake.core.gds import curvature_terms, gds_rmp
-from rmp_drake.core.leaves.attractor import (
-    AttractorRmp,
-    OriginalAttractorRmp,
-    _tanh_ratio,
+from rmp_drake.core.gds import (
+    curvature_terms,
+    gds_rmp,
 )
+from rmp_drake.core.leaves.attractor import AttractorRmp
+from rmp_drake.core.leaves.attractor_original import OriginalAttractorRmp
+from rmp_drake.core.leaves.radial import _tanh_ratio
 
 SETTINGS = settings(max_examples=60, deadline=None)
 # The closed forms and the complex-step helper are both exact to rounding (~1e-15

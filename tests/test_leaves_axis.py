@@ -15,7 +15,12 @@ from hypothesis import strategies as st
 from test_leaves_attractor import check_against_helper, lyapunov_run
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.axis import AXES, AxisTargetRmp, AxisTargets, axis_targets
+from rmp_drake.core.leaves.axis import (
+    AXES,
+    AxisTargetRmp,
+    AxisTargets,
+    axis_targets,
+)
 from rmp_drake.core.task_map import TaskMapValue
 from rmp_drake.core.tree import pullback
 

@@ -13,7 +13,10 @@ from leaf_checks import (
     metric_and_rate,
 )
 
-from rmp_drake.core.leaves.collision import BarrierCollisionRmp, D3CollisionRmp
+from rmp_drake.core.leaves.collision import (
+    BarrierCollisionRmp,
+    D3CollisionRmp,
+)
 
 SETTINGS = settings(max_examples=60, deadline=None)
 

@@ -11,8 +11,14 @@ from leaf_checks import assert_rel_close, batched_resolve, gds_reference, integr
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.generic import GdsLeafRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
-from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
-from rmp_drake.core.rmp import Rmp, resolve
+from rmp_drake.core.leaves.posture import (
+    DampingRmp,
+    PostureRmp,
+)
+from rmp_drake.core.rmp import (
+    Rmp,
+    resolve,
+)
 
 SETTINGS = settings(max_examples=50, deadline=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)

@@ -16,24 +16,27 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.moving_spheres import (
-    add_moving_spheres,
-    moving_sphere_clearance,
-    sphere_motion,
-    sphere_position_velocity,
-)
-from rmp_drake.apps.yumi_demo import run_scenario
-from rmp_drake.drake.kinematics import Obstacle
-from rmp_drake.drake.obstacle_motion import ObstacleMotion
-from rmp_drake.scenario import (
-    MovingSphere,
-    ScenarioError,
+from rmp_drake.kinematics.obstacle_motion import ObstacleMotion
+from rmp_drake.kinematics.task_maps import Obstacle
+from rmp_drake.scenario.io import (
     load_scenario,
     save_scenario,
     scenario_from_yaml,
     scenario_to_yaml,
 )
-from rmp_drake.yumi import YUMI_Q0, add_yumi_with_scene
+from rmp_drake.scenario.model import MovingSphere
+from rmp_drake.scenario.safe_yaml import ScenarioError
+from rmp_drake.simulation.moving_spheres import (
+    add_moving_spheres,
+    moving_sphere_clearance,
+    sphere_motion,
+    sphere_position_velocity,
+)
+from rmp_drake.simulation.runner import run_scenario
+from rmp_drake.yumi.model import (
+    YUMI_Q0,
+    add_yumi_with_scene,
+)
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios"
 NEW = ["crossing", "moving_obstacle"]

@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from rmp_drake import ControlPoint, RmpFlowBuilder
 from rmp_drake.core import AffineMap, RmpRoot, SphereDistanceMap, TargetOffsetMap
 from rmp_drake.core.leaves import AttractorRmp, CollisionRmp, JointLimitRmp, PostureRmp
-from rmp_drake.drake import kinematics
+from rmp_drake.kinematics import task_maps as kinematics
 
 
 @pytest.fixture(scope="module")

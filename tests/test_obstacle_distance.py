@@ -1,4 +1,4 @@
-"""Analytic obstacle signed distances (rmp_drake.drake.obstacle_distance).
+"""Analytic obstacle signed distances (rmp_drake.geometry.shapes).
 
 - phi and grad agree with Drake SceneGraph's ``ComputeSignedDistanceToPoint`` (pydrake
   1.51.1 supports all five shapes used here: Sphere, Capsule, Cylinder, Box, HalfSpace,
@@ -14,15 +14,13 @@ independently of the module (from the shapes' definitions).
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rmp_drake.drake.obstacle_distance import (
+from rmp_drake.geometry.shapes import (
     DEGENERATE_DISTANCE,
     BoxObstacle,
     CapsuleObstacle,
@@ -504,16 +502,11 @@ def test_from_drake_shape_maps_parameters_and_rejects_others() -> None:
 
 
 def test_module_does_not_import_pydrake() -> None:
-    """Loads the module file on its own (not via its package) in a fresh interpreter."""
-    path = Path(__file__).resolve().parents[1] / "rmp_drake" / "drake" / "obstacle_distance.py"
-    assert importlib.util.spec_from_file_location("obstacle_distance", path) is not None
+    """Imports the module in a fresh interpreter: it (and its packages) stay free of pydrake."""
     code = (
-        "import importlib.util, sys\n"
-        f"spec = importlib.util.spec_from_file_location('obstacle_distance', {str(path)!r})\n"
-        "module = sys.modules[spec.name] = importlib.util.module_from_spec(spec)\n"
-        "spec.loader.exec_module(module)\n"
-        "module.SphereObstacle(1.0).distance([[0, 0, 2]], [[1, 0, 0], [0, 1, 0], [0, 0, 1]],"
-        " [0, 0, 0])\n"
+        "import sys\n"
+        "from rmp_drake.geometry.shapes import SphereObstacle\n"
+        "SphereObstacle(1.0).distance([[0, 0, 2]], [[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0, 0, 0])\n"
         "assert not any(m.split('.')[0] == 'pydrake' for m in sys.modules), 'pydrake imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -20,8 +20,11 @@ from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 
-from rmp_drake.drake.kinematics import Obstacle, PlantTaskMaps
-from rmp_drake.drake.systems import RmpKinematics
+from rmp_drake.kinematics.task_maps import (
+    Obstacle,
+    PlantTaskMaps,
+)
+from rmp_drake.systems.kinematics_system import RmpKinematics
 
 NV = 14
 

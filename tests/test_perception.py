@@ -23,12 +23,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from rmp_drake.apps.yumi_perception import add_yumi_perception, yumi_robot_labels
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.distance_field import PointSetDistance
-from rmp_drake.drake.drive import add_computed_torque_drive
-from rmp_drake.drake.obstacle_distance import ObstacleSet, from_drake_shape
-from rmp_drake.drake.perception import (
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
+from rmp_drake.geometry.obstacle_set import ObstacleSet
+from rmp_drake.geometry.point_set_distance import PointSetDistance
+from rmp_drake.geometry.shapes import from_drake_shape
+from rmp_drake.perception.voxel_mapper import (
     REPRESENTATIONS,
     DepthCameraSpec,
     MapperConfig,
@@ -36,8 +35,14 @@ from rmp_drake.drake.perception import (
     body_labels,
     look_at,
 )
-from rmp_drake.scenario import PERCEPTION_REPRESENTATIONS, load_scenario
-from rmp_drake.yumi import add_yumi_with_scene
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.model import PERCEPTION_REPRESENTATIONS
+from rmp_drake.simulation.perception import (
+    add_yumi_perception,
+    yumi_robot_labels,
+)
+from rmp_drake.systems.drive import add_computed_torque_drive
+from rmp_drake.yumi.model import add_yumi_with_scene
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios"
 
@@ -228,7 +233,7 @@ def test_the_perceived_input_must_be_connected_and_gives_one_distance_per_point(
 
 
 def test_a_collision_leaf_for_another_number_of_instances_is_refused():
-    from rmp_drake.drake.defaults import default_collision
+    from rmp_drake.builder.defaults import default_collision
 
     _, plant, _ = make_arm_plant()
     rmp = RmpFlowBuilder(plant)
@@ -286,8 +291,11 @@ def test_an_arm_seen_only_through_a_camera_reaches_past_an_obstacle_without_touc
 def test_voxel_maps_are_shown_in_the_recording_when_they_change():
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    from rmp_drake.apps.yumi_perception import PerceptionLog, show_voxel_history
-    from rmp_drake.drake.voxel_map import VoxelMap
+    from rmp_drake.geometry.voxel_map import VoxelMap
+    from rmp_drake.simulation.perception import (
+        PerceptionLog,
+        show_voxel_history,
+    )
 
     empty = VoxelMap([0, 0, 0], [1, 1, 1], 0.01)
 
@@ -309,7 +317,7 @@ def test_voxel_maps_are_shown_in_the_recording_when_they_change():
 
 
 def test_table_distance_is_the_box_signed_distance():
-    from rmp_drake.apps.yumi_perception import table_distance
+    from rmp_drake.simulation.perception import table_distance
 
     scenario = load_scenario(SCENARIOS / "demo.yaml")
     table = _truth([(Box(*scenario.table.size), scenario.table.p_WB)])

@@ -8,15 +8,17 @@ from pathlib import Path
 
 import pytest
 
-from rmp_drake.scenario import (
-    DepthCamera,
-    Perception,
-    ScenarioError,
+from rmp_drake.scenario.io import (
     load_scenario,
-    required_fields,
     scenario_from_yaml,
     scenario_to_yaml,
 )
+from rmp_drake.scenario.model import (
+    DepthCamera,
+    Perception,
+    required_fields,
+)
+from rmp_drake.scenario.safe_yaml import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sims" / "scenarios"

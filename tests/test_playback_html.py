@@ -9,7 +9,7 @@ Colour tolerances, measured on screenshots of this scene (Debian Chromium 156, S
 WebGL, Meshcat's default lights and background), with ground-truth masks from renders of
 the same recording with the robot, or the cylinders, hidden:
 
-* Robot. :data:`~rmp_drake.yumi.YUMI_VISUAL_RGBA` is (204, 209, 219) in 8 bits, but lit
+* Robot. :data:`~rmp_drake.yumi.model.YUMI_VISUAL_RGBA` is (204, 209, 219) in 8 bits, but lit
   and shaded it renders as about (191, 194, 199) (median), from (57, 61, 66) in shadow to
   (223, 225, 228) in highlights, with the channel differences squeezed: g - r = 1..4 and
   b - g = 3..7 (1st..99th percentile of 7k-19k robot pixels). Meshcat's background gradient
@@ -20,7 +20,7 @@ the same recording with the robot, or the cylinders, hidden:
   ``1 <= g - r <= 6`` and ``1 <= b - g <= 11`` (the nominal differences are 5 and 10)
   and ``r >= 100``. It marks 84-88 % of the robot's pixels (the rest: amber accents and
   deep shadow) and at most 1 other pixel (in renders with the robot hidden).
-* Obstacles. :data:`~rmp_drake.yumi.OBSTACLE_RGBA` is (199, 56, 46), rendered darker and
+* Obstacles. :data:`~rmp_drake.yumi.model.OBSTACLE_RGBA` is (199, 56, 46), rendered darker and
   more saturated: median about (141-186, 5-34, 16-33), g/r below 0.33 and b/r below 0.26
   in 95 % of the pixels (the rest: whitish highlights). The control points of the nearest
   distance bin, Rgba(0.9, 0.1, 0.1), and the targets' x axes, Rgba(1, 0, 0), are red too
@@ -32,7 +32,7 @@ the same recording with the robot, or the cylinders, hidden:
   0.01-0.04 % of the screenshot (red control points), depending on camera and state.
 
 Measured fractions of a 1280 x 800 screenshot (demo scenario): robot 0.72 % with
-Meshcat's default camera (1.80 % with :func:`~rmp_drake.apps.browser.frame_camera`);
+Meshcat's default camera (1.80 % with :func:`~rmp_drake.visualization.browser.frame_camera`);
 obstacle red 0.10 % (0.45 %), of which the cylinders 0.09 % (0.44 %). The thresholds below
 keep a margin of 3.6x (robot) and 2x (obstacles) on the default camera.
 """
@@ -47,12 +47,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rmp_drake.apps.browser import (
+from rmp_drake.visualization.browser import (
     ChromiumNotFoundError,
     find_chromium,
     screenshot_html,
 )
-from rmp_drake.yumi import OBSTACLE_RGBA, YUMI_VISUAL_RGBA
+from rmp_drake.yumi.model import (
+    OBSTACLE_RGBA,
+    YUMI_VISUAL_RGBA,
+)
 
 #: Screenshot size (pixels).
 WIDTH, HEIGHT = 1280, 800
@@ -136,8 +139,11 @@ def chromium() -> str:
 @pytest.fixture(scope="module")
 def playback_html(tmp_path_factory) -> Path:
     """``playback.html`` of a short demo run (phase 0 only, 0.3 s)."""
-    from rmp_drake.apps.yumi_demo import default_scenario_path, run_scenario
-    from rmp_drake.scenario import load_scenario
+    from rmp_drake.scenario.io import load_scenario
+    from rmp_drake.simulation.runner import (
+        default_scenario_path,
+        run_scenario,
+    )
 
     scenario = load_scenario(default_scenario_path())
     scenario.duration = 0.3

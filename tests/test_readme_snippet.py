@@ -14,8 +14,8 @@ from drake_models import OBSTACLES, arm_control_points, make_arm_plant
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.drive import add_computed_torque_drive
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
+from rmp_drake.systems.drive import add_computed_torque_drive
 
 Q0 = np.array([0.0, 0.6, 0.0, 0.8, 0.0, 0.6, 0.0])
 #: The control period (s): the plant's discrete step, so q̈ is sampled every 4 ms.

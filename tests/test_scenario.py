@@ -8,31 +8,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rmp_drake.scenario import (
+from rmp_drake.benchmark.protocol import TARGET_MARGIN, check_phase_reachable, check_scenario
+from rmp_drake.scenario.io import (
+    load_scenario,
+    save_scenario,
+    scenario_from_yaml,
+    scenario_to_yaml,
+)
+from rmp_drake.scenario.model import (
     ARM_NAMES,
     CONTROLLER_KINDS,
     SCALINGS,
     ControllerConfig,
     Cylinder,
     Scenario,
-    ScenarioError,
     Target,
-    load_scenario,
     required_fields,
-    save_scenario,
-    scenario_from_yaml,
-    scenario_to_yaml,
     targets_by_phase,
-    validate_scenario,
 )
-from rmp_drake.scenario_check import (
-    TARGET_MARGIN,
-    check_phase_reachable,
-    check_scenario,
-    point_box_distance,
-    point_cylinder_distance,
+from rmp_drake.scenario.safe_yaml import ScenarioError
+from rmp_drake.scenario.validation import validate_scenario
+from rmp_drake.simulation.reachability import point_box_distance, point_cylinder_distance
+from rmp_drake.yumi.model import (
+    YUMI_Q0,
+    build_yumi_scene,
 )
-from rmp_drake.yumi import YUMI_Q0, build_yumi_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sims" / "scenarios"

@@ -1,5 +1,5 @@
 """Scenario loading limits (size, encoding, YAML budget, duplicate keys, quoting) and the
-pre-run validation :func:`rmp_drake.scenario_check.validate_for_run`, in process.
+pre-run validation :func:`rmp_drake.simulation.preflight.validate_for_run`, in process.
 
 The same cases through the ``rmp-drake`` entry point are in ``test_cli_errors.py``.
 """
@@ -16,26 +16,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rmp_drake.scenario import (
+from rmp_drake.scenario.io import (
+    load_scenario,
+    scenario_from_yaml,
+)
+from rmp_drake.scenario.model import Scenario
+from rmp_drake.scenario.safe_yaml import (
     MAX_QUOTED_CHARS,
     MAX_SCENARIO_BYTES,
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
-    Scenario,
     ScenarioError,
-    load_scenario,
     quote_value,
-    scenario_from_yaml,
 )
-from rmp_drake.scenario_check import (
+from rmp_drake.simulation.preflight import (
     MAX_EXTENT,
     MAX_LOGGED_SAMPLES,
-    Q0_CLEARANCE,
     Problem,
     arm_reach,
     validate_for_run,
 )
-from rmp_drake.yumi import build_yumi_scene, tcp_frame_name
+from rmp_drake.simulation.reachability import Q0_CLEARANCE
+from rmp_drake.yumi.model import (
+    build_yumi_scene,
+    tcp_frame_name,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "sims" / "scenarios"

@@ -1,4 +1,4 @@
-"""Tests of the Section 5.1 demonstrations (``rmp_drake.apps.section51``): the claims, measured.
+"""Tests of the Section 5.1 demonstrations (``rmp_drake.section51``): the claims, measured.
 
 Coarse settings (5 rays, ``rtol = 1e-7`` in 2-D, ``1e-9`` in 1-D, coarse output
 sampling) keep the whole file well under a minute; the figures use finer settings
@@ -11,16 +11,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rmp_drake.apps.section51 import (
+from rmp_drake.core.gds import (
+    curvature_terms,
+    curvature_xi,
+    gds_rmp,
+)
+from rmp_drake.core.leaves.attractor import AttractorRmp
+from rmp_drake.core.leaves.collision import D3CollisionRmp
+from rmp_drake.core.task_map import SphereDistanceMap
+from rmp_drake.section51.barrier_1d import (
     BARRIER_VARIANTS,
-    BREAK_FREE_VARIANTS,
-    FAN_VARIANTS,
     Barrier1D,
     Barrier1DConfig,
-    ConstantMetricRmp,
+    simulate_barrier_1d,
+)
+from rmp_drake.section51.integrator import integrate
+from rmp_drake.section51.particle_2d import (
+    BREAK_FREE_VARIANTS,
+    FAN_VARIANTS,
     CurvatureFreeAttractorRmp,
     CurvatureFreeCollisionRmp,
-    DroppedJdotMap,
     Particle2DConfig,
     ParticleFan,
     VelocityFreeCollisionRmp,
@@ -30,18 +40,16 @@ from rmp_drake.apps.section51 import (
     energy_ratio,
     fan_initial_state,
     goal_distance,
-    integrate,
     min_distance,
     oscillation,
-    simulate_barrier_1d,
     simulate_fan,
     time_near_obstacle,
     time_to_goal,
 )
-from rmp_drake.core.gds import curvature_terms, curvature_xi, gds_rmp
-from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.collision import D3CollisionRmp
-from rmp_drake.core.task_map import SphereDistanceMap
+from rmp_drake.section51.pieces import (
+    ConstantMetricRmp,
+    DroppedJdotMap,
+)
 
 BARRIER_TEST = Barrier1DConfig(t_end=10.0, dt_out=0.02, rtol=1e-9, atol=1e-11)
 FAN_TEST = Particle2DConfig(n_rays=5, dt_out=0.01, rtol=1e-7, atol=1e-9)

@@ -13,16 +13,27 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from rmp_drake.apps.dual_arm import RobotSelfDistance
-from rmp_drake.apps.yumi_demo import run_scenario
-from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, yumi_control_points
-from rmp_drake.drake.builder import RmpFlowBuilder
-from rmp_drake.drake.drive import add_kinematic_drive
-from rmp_drake.drake.kinematics import PlantTaskMaps
-from rmp_drake.drake.self_collision import REASONS, _samples, select_self_collision_pairs
-from rmp_drake.drake.subtrees import combine_subtree_controllers
-from rmp_drake.scenario import load_scenario
-from rmp_drake.yumi import YUMI_Q0, build_yumi_scene, load_control_points
+from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
+from rmp_drake.builder.subtrees import combine_subtree_controllers
+from rmp_drake.kinematics.self_collision import (
+    REASONS,
+    _samples,
+    select_self_collision_pairs,
+)
+from rmp_drake.kinematics.task_maps import PlantTaskMaps
+from rmp_drake.scenario.io import load_scenario
+from rmp_drake.simulation.runner import run_scenario
+from rmp_drake.systems.drive import add_kinematic_drive
+from rmp_drake.yumi.controller import (
+    YumiRmpParams,
+    yumi_control_points,
+)
+from rmp_drake.yumi.dual_arm import RobotSelfDistance
+from rmp_drake.yumi.model import (
+    YUMI_Q0,
+    build_yumi_scene,
+    load_control_points,
+)
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios"
 

@@ -1,4 +1,4 @@
-"""The voxel map (rmp_drake.drake.voxel_map) on depth images ray-cast in numpy: points
+"""The voxel map (rmp_drake.geometry.voxel_map) on depth images ray-cast in numpy: points
 from pixels, hits, free-space evidence, occlusion and ageing."""
 
 from __future__ import annotations
@@ -6,7 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rmp_drake.drake.voxel_map import DepthFrame, PinholeCamera, VoxelMap
+from rmp_drake.geometry.voxel_map import (
+    DepthFrame,
+    PinholeCamera,
+    VoxelMap,
+)
 
 VOXEL = 0.01
 

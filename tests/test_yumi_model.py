@@ -13,9 +13,13 @@ from pydrake.geometry import Box as DrakeBox
 from pydrake.geometry import Capsule, Cylinder, Role, Sphere
 from pydrake.multibody.plant import MultibodyPlant
 
-from rmp_drake.scenario import Box, Scenario, Target
-from rmp_drake.scenario import Cylinder as ScenarioCylinder
-from rmp_drake.yumi import (
+from rmp_drake.scenario.model import (
+    Box,
+    Scenario,
+    Target,
+)
+from rmp_drake.scenario.model import Cylinder as ScenarioCylinder
+from rmp_drake.yumi.model import (
     ARMS,
     OBSTACLE_PREFIX,
     TCP_OFFSET,
@@ -447,7 +451,10 @@ def test_load_control_points_rejects_bad_entries(tmp_path):
 def test_control_point_file_reads_as_with_drakes_yaml_loader():
     from pydrake.common.yaml import yaml_load
 
-    from rmp_drake.yumi import _read_yaml, control_points_path
+    from rmp_drake.yumi.model import (
+        _read_yaml,
+        control_points_path,
+    )
 
     path = control_points_path()
     assert _read_yaml(path) == yaml_load(filename=str(path))

@@ -25,9 +25,9 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 HERE = Path(__file__).resolve().parent
 PI = math.pi
 
-#: Main colour of the links and body (keep equal to rmp_drake.yumi.YUMI_VISUAL_RGBA).
+#: Main colour of the links and body (keep equal to rmp_drake.yumi.model.YUMI_VISUAL_RGBA).
 MAIN_RGBA = (0.80, 0.82, 0.86, 1.0)
-#: Accent colour of joint rings, flange and gripper (rmp_drake.yumi.YUMI_ACCENT_RGBA).
+#: Accent colour of joint rings, flange and gripper (rmp_drake.yumi.model.YUMI_ACCENT_RGBA).
 ACCENT_RGBA = (0.96, 0.60, 0.08, 1.0)
 #: Fingers.
 FINGER_RGBA = (0.25, 0.25, 0.28, 1.0)

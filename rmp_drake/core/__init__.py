@@ -26,7 +26,12 @@ from rmp_drake.core.gds import (
     potential_gradient,
     structured_curvature,
 )
-from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, check_finite, resolve
+from rmp_drake.core.rmp import (
+    RESOLVE_RCOND,
+    Rmp,
+    check_finite,
+    resolve,
+)
 from rmp_drake.core.task_map import (
     AffineMap,
     CallableMap,

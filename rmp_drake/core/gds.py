@@ -21,7 +21,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rmp_drake.core.derivatives import directional_derivative, gradient
+from rmp_drake.core.derivatives import (
+    directional_derivative,
+    gradient,
+)
 from rmp_drake.core.rmp import Rmp
 
 #: A metric (or damping) function ``(x, ẋ) -> (m, m)``.

@@ -16,7 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.derivatives import _CENTRAL_STEP, check_method, directional_derivative
+from rmp_drake.core.derivatives import (
+    _CENTRAL_STEP,
+    check_method,
+    directional_derivative,
+)
 
 
 @dataclass(frozen=True)

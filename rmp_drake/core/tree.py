@@ -20,8 +20,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.rmp import RESOLVE_RCOND, Rmp, _resolve_valid, check_finite
-from rmp_drake.core.task_map import AffineMap, TaskMap, TaskMapValue
+from rmp_drake.core.rmp import (
+    RESOLVE_RCOND,
+    Rmp,
+    _resolve_valid,
+    check_finite,
+)
+from rmp_drake.core.task_map import (
+    AffineMap,
+    TaskMap,
+    TaskMapValue,
+)
 
 #: A leaf policy: ``(x, ẋ)`` of shape ``(K, m)`` to the natural-form RMPs of the K instances.
 LeafPolicy = Callable[[np.ndarray, np.ndarray], Rmp]

@@ -3,7 +3,7 @@ rigid-body dynamics.
 
 Builds a 7-DOF arm from primitives (cylinder links with offset centres of mass) and, at
 random states, compares the RMP-tree of link-inertia and gravity leaves
-(:func:`rmp_drake.drake.dynamics.check_rigid_body_dynamics`) with Drake's
+(:func:`rmp_drake.evaluation.dynamics.check_rigid_body_dynamics`) with Drake's
 ``CalcMassMatrix``, ``CalcBiasTerm`` and ``CalcGravityGeneralizedForces``; prints the
 largest relative error of each.
 
@@ -24,7 +24,7 @@ from pydrake.all import (
     UnitInertia,
 )
 
-from rmp_drake.drake.dynamics import check_rigid_body_dynamics
+from rmp_drake.evaluation.dynamics import check_rigid_body_dynamics
 
 DOF = 7
 LINK_LENGTH = 0.15

@@ -32,13 +32,26 @@ Example::
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.attractor_original import OriginalAttractorRmp
-from rmp_drake.core.leaves.axis import AxisTargetRmp, AxisTargets, axis_targets
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
-from rmp_drake.core.leaves.collision import BarrierCollisionRmp, D3CollisionRmp
+from rmp_drake.core.leaves.axis import (
+    AxisTargetRmp,
+    AxisTargets,
+    axis_targets,
+)
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+)
+from rmp_drake.core.leaves.collision import (
+    BarrierCollisionRmp,
+    D3CollisionRmp,
+)
 from rmp_drake.core.leaves.collision_bounded import CollisionRmp
 from rmp_drake.core.leaves.generic import GdsLeafRmp
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
-from rmp_drake.core.leaves.posture import DampingRmp, PostureRmp
+from rmp_drake.core.leaves.posture import (
+    DampingRmp,
+    PostureRmp,
+)
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.renames import renamed_module_attributes
 

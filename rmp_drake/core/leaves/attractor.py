@@ -42,7 +42,10 @@ from rmp_drake.core.leaves.attractor_original import (
     OriginalAttractorRmp,
     attractor_parameters,
 )
-from rmp_drake.core.leaves.base import GdsSpec, checks_then_evaluates
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    checks_then_evaluates,
+)
 from rmp_drake.core.leaves.radial import (
     _GAUSS_CUT,
     _SERIES_BELOW,

@@ -19,7 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.leaves.attractor import RENAMED_PARAMETERS, AttractorRmp
+from rmp_drake.core.leaves.attractor import (
+    RENAMED_PARAMETERS,
+    AttractorRmp,
+)
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import check_finite
 

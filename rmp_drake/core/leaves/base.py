@@ -41,7 +41,7 @@ def checks_then_evaluates(call: Callable) -> Callable:
     """Marks a leaf's ``__call__`` as: validate ``(x, ẋ)``, then ``return self._evaluate(x, ẋ)``.
 
     A caller whose inputs are valid by construction (float ``(K, dim)`` arrays for the
-    leaf's ``K``, e.g. :class:`~rmp_drake.drake.systems.RmpLeafSystem`, which also checks
+    leaf's ``K``, e.g. :class:`~rmp_drake.systems.leaf_system.RmpLeafSystem`, which also checks
     every output) may then call ``_evaluate`` directly: :func:`evaluator`. A subclass
     that overrides ``__call__`` without the mark is always called through it.
     """

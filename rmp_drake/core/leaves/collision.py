@@ -27,7 +27,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates, take_parameters
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+    checks_then_evaluates,
+    take_parameters,
+)
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
@@ -35,7 +40,10 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
+from rmp_drake.core.renames import (
+    renamed_module_attributes,
+    renamed_parameters,
+)
 from rmp_drake.core.rmp import Rmp
 
 #: Old class names, rejected naming the new ones (rmp_drake.core.renames).

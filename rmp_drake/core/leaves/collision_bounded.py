@@ -41,7 +41,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates, take_parameters
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+    checks_then_evaluates,
+    take_parameters,
+)
 from rmp_drake.core.leaves.collision import log_series_tail
 from rmp_drake.core.leaves.generic import (
     check_instance,
@@ -50,7 +55,10 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_module_attributes, renamed_parameters
+from rmp_drake.core.renames import (
+    renamed_module_attributes,
+    renamed_parameters,
+)
 from rmp_drake.core.rmp import Rmp
 
 #: Old class names, rejected naming the new ones (rmp_drake.core.renames).
@@ -72,7 +80,7 @@ def _real_lt(v, bound) -> np.ndarray:
 class CollisionRmp(LeafRmp):
     """Collision avoidance on a distance space with bounded force and metric (module doc).
 
-    The default collision RMP of :class:`~rmp_drake.drake.builder.RmpFlowBuilder`: a GDS
+    The default collision RMP of :class:`~rmp_drake.builder.rmpflow_builder.RmpFlowBuilder`: a GDS
     whose force and metric vanish together at ``r_w``, bounded and continuous through
     contact, with velocity-gated approach braking, so a fixed control period can
     integrate it (see docs/policies.md for the evidence).

@@ -24,8 +24,14 @@ import numpy as np
 
 from rmp_drake.core.derivatives import check_method
 from rmp_drake.core.gds import gds_rmp
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
-from rmp_drake.core.rmp import Rmp, check_finite
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+)
+from rmp_drake.core.rmp import (
+    Rmp,
+    check_finite,
+)
 
 
 def leaf_parameter(

@@ -16,7 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, checks_then_evaluates
+from rmp_drake.core.leaves.base import (
+    GdsSpec,
+    LeafRmp,
+    checks_then_evaluates,
+)
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,

@@ -1,1 +1,0 @@
-"""Applications on top of the core and the Drake layer: demos and simulations."""

@@ -1,0 +1,1 @@
+"""The Appendix E benchmark: trials, their store, the protocol checks, the figures."""

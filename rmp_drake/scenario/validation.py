@@ -1,0 +1,345 @@
+"""Checks of a scenario: the raw YAML tree against the dataclass schema, then the values.
+
+The structural check (:func:`check_tree`) runs before pydrake's typed loader, which
+alone would fill a missing field silently with its default and fail without naming the
+field for some type mismatches; :func:`validate_scenario` checks the loaded values.
+Both raise a :class:`~rmp_drake.scenario.safe_yaml.ScenarioError` naming the field.
+"""
+
+import dataclasses
+import math
+import types
+import typing
+from typing import Any
+
+from rmp_drake.scenario.model import (
+    ARM_NAMES,
+    ARM_POSITIONS,
+    CIRCLE_PLANE_TOLERANCE,
+    CONTROLLER_KINDS,
+    MAX_CAMERA_RATE,
+    MAX_CONTROL_PERIOD,
+    MAX_IMAGE_SIZE,
+    MODES,
+    MOVING_PATHS,
+    NUM_POSITIONS,
+    PERCEPTION_REPRESENTATIONS,
+    PERCEPTION_TABLE_MODES,
+    SCALINGS,
+    VOXEL_SIZE_RANGE,
+    MovingSphere,
+    Perception,
+    Scenario,
+    _fail,
+    required_fields,
+)
+from rmp_drake.scenario.safe_yaml import (
+    ScenarioError,
+    cut_text,
+    quote_value,
+)
+
+# ----------------------------------------------------------------------------
+# Structural check of the raw YAML tree.
+
+
+def _type_name(value: Any) -> str:
+    return type(value).__name__
+
+
+def check_tree(value: Any, schema: Any, path: str) -> None:
+    """Raise ScenarioError if the raw YAML ``value`` does not fit ``schema``.
+
+    Args:
+        value: The raw YAML tree (dicts, lists, scalars) or a part of it.
+        schema: The type it must have: a scenario dataclass, ``list[...]``, an optional
+            type, ``str``, ``int`` or ``float``.
+        path: The field's path for the message (``""`` at the top, e.g. ``targets[3]``).
+    """
+    if schema is str:
+        if not isinstance(value, str):
+            _fail(path, f"expected a string, got {_type_name(value)} {quote_value(value)}")
+        return
+    if schema in (int, float):
+        ok = False
+        if isinstance(value, bool):
+            ok = False
+        elif isinstance(value, int):
+            ok = True
+        elif isinstance(value, float):
+            ok = schema is float or value.is_integer()
+        elif isinstance(value, str):
+            try:
+                schema(value)
+                ok = True
+            except ValueError:
+                ok = False
+        if not ok:
+            _fail(
+                path,
+                f"expected {'an integer' if schema is int else 'a number'},"
+                f" got {_type_name(value)} {quote_value(value)}",
+            )
+        return
+    origin = typing.get_origin(schema)
+    if origin in (typing.Union, types.UnionType):  # X | None: absent or null, else an X
+        (item,) = [a for a in typing.get_args(schema) if a is not type(None)]
+        if value is not None:
+            check_tree(value, item, path)
+        return
+    if origin is list:
+        (item,) = typing.get_args(schema)
+        if not isinstance(value, list):
+            _fail(path, f"expected a list, got {_type_name(value)} {quote_value(value)}")
+        for k, sub in enumerate(value):
+            check_tree(sub, item, f"{path}[{k}]")
+        return
+    if dataclasses.is_dataclass(schema):
+        if not isinstance(value, dict):
+            _fail(
+                path or "the document",
+                f"expected a mapping ({schema.__name__}),"
+                f" got {_type_name(value)} {quote_value(value)}",
+            )
+        hints = typing.get_type_hints(schema)
+        names = [f.name for f in dataclasses.fields(schema)]
+        prefix = f"{path}." if path else ""
+        for key in value:
+            if key not in names:
+                where = prefix + (key if isinstance(key, str) else quote_value(key))
+                _fail(
+                    cut_text(where),
+                    f"unknown field of {schema.__name__}; valid fields: {', '.join(names)}",
+                )
+        for name in required_fields(schema):
+            if name not in value:
+                _fail(
+                    f"{prefix}{name}",
+                    f"missing required field of {schema.__name__}"
+                    f" (required: {', '.join(required_fields(schema))})",
+                )
+        for key, sub in value.items():
+            check_tree(sub, hints[key], f"{prefix}{key}")
+        return
+    raise TypeError(f"unsupported schema type {schema!r} at {path}")  # pragma: no cover
+
+
+# ----------------------------------------------------------------------------
+# Semantic validation.
+
+
+def _finite_vector(values: list[float], n: int | tuple[int, ...], path: str) -> None:
+    sizes = (n,) if isinstance(n, int) else n
+    if len(values) not in sizes:
+        want = " or ".join(str(s) for s in sizes)
+        _fail(path, f"expected {want} values, got {len(values)}: {quote_value(values)}")
+    for k, v in enumerate(values):
+        if not math.isfinite(v):
+            _fail(f"{path}[{k}]", f"must be finite, got {v}")
+
+
+def _choice(value: str, valid: tuple[str, ...], path: str) -> None:
+    if value not in valid:
+        _fail(path, f"{quote_value(value)} is not valid; valid values: {list(valid)}")
+
+
+def _positive(value: float, path: str) -> None:
+    if not (math.isfinite(value) and value > 0):
+        _fail(path, f"must be a finite number > 0, got {value}")
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Check a scenario's values (not its geometry or reachability).
+
+    Checks: non-empty unique names; vector lengths (3 for positions and sizes,
+    0 or 3 for ``rpy_WT``, 0 or 7 for ``q_ik``, :data:`NUM_POSITIONS` for ``q0``;
+    a moving sphere's ``axis`` 3 for a circle, 0 for a line);
+    finite numbers;
+    radius, length, sizes, period, duration and time_step > 0 and time_step <= duration;
+    arm, controller kind, scaling, mode and path among their valid values; phase >= 0;
+    at most one target per arm and phase; at least one target; a moving sphere's ends
+    (or centre and start) distinct, a circle's axis not zero and normal to its radius;
+    moving spheres only with the ``rmpflow`` controller; and, with ``perception``, the
+    rmpflow controller, at least one camera, unique camera names, cameras not looking
+    straight up or down, image sizes, rates, fields of view, depth ranges, voxel size,
+    ``clear_after`` and ``max_age`` in range, ``table`` and ``representation`` among
+    their valid values.
+
+    Args:
+        scenario: the scenario.
+
+    Raises:
+        ScenarioError: naming the first offending field (e.g. ``targets[2].arm``)
+            and, for names, listing the valid values.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}")
+    if not scenario.name:
+        _fail("name", "must be a non-empty string")
+    if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int):
+        _fail("seed", f"expected an integer, got {quote_value(scenario.seed)}")
+    names: dict[str, str] = {}
+
+    def unique(name: str, path: str) -> None:
+        if not name:
+            _fail(path, "must be a non-empty string")
+        if "::" in name:
+            _fail(path, f"must not contain '::', got {quote_value(name)}")
+        if name in names:
+            _fail(path, f"duplicate name {quote_value(name)} (also {names[name]})")
+        names[name] = path
+
+    t = scenario.table
+    unique(t.name, "table.name")
+    _finite_vector(t.p_WB, 3, "table.p_WB")
+    _finite_vector(t.size, 3, "table.size")
+    for k, s in enumerate(t.size):
+        _positive(s, f"table.size[{k}]")
+    for k, c in enumerate(scenario.obstacles):
+        p = f"obstacles[{k}]"
+        unique(c.name, f"{p}.name")
+        _finite_vector(c.p_WC, 3, f"{p}.p_WC")
+        _positive(c.radius, f"{p}.radius")
+        _positive(c.length, f"{p}.length")
+    for k, m in enumerate(scenario.moving_obstacles):
+        _validate_moving_sphere(m, f"moving_obstacles[{k}]", unique)
+    if not scenario.targets:
+        _fail("targets", "at least one target is required")
+    target_names: dict[str, str] = {}
+    slots: dict[tuple[int, str], str] = {}
+    for k, tg in enumerate(scenario.targets):
+        p = f"targets[{k}]"
+        if not tg.name:
+            _fail(f"{p}.name", "must be a non-empty string")
+        if tg.name in target_names:
+            _fail(
+                f"{p}.name",
+                f"duplicate target name {quote_value(tg.name)} (also {target_names[tg.name]})",
+            )
+        target_names[tg.name] = p
+        _choice(tg.arm, ARM_NAMES, f"{p}.arm")
+        _finite_vector(tg.p_WT, 3, f"{p}.p_WT")
+        _finite_vector(tg.rpy_WT, (0, 3), f"{p}.rpy_WT")
+        _finite_vector(tg.q_ik, (0, ARM_POSITIONS), f"{p}.q_ik")
+        if isinstance(tg.phase, bool) or not isinstance(tg.phase, int) or tg.phase < 0:
+            _fail(f"{p}.phase", f"must be an integer >= 0, got {quote_value(tg.phase)}")
+        slot = (tg.phase, tg.arm)
+        if slot in slots:
+            _fail(
+                f"{p}.phase",
+                f"a second target for the {tg.arm} arm in phase {tg.phase}"
+                f" (also {slots[slot]}); at most one target per arm and phase",
+            )
+        slots[slot] = p
+    _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
+    _choice(scenario.controller.kind, CONTROLLER_KINDS, "controller.kind")
+    if scenario.moving_obstacles and scenario.controller.kind != "rmpflow":
+        _fail(
+            "moving_obstacles",
+            f"only the rmpflow controller reads moving obstacles; controller.kind is"
+            f" {quote_value(scenario.controller.kind)}",
+        )
+    _choice(scenario.controller.scaling, SCALINGS, "controller.scaling")
+    period = scenario.controller.control_period
+    if not (math.isfinite(period) and 0.0 <= period <= MAX_CONTROL_PERIOD):
+        _fail(
+            "controller.control_period",
+            f"must be in [0, {MAX_CONTROL_PERIOD}] s (0: continuous), got {period}",
+        )
+    _choice(scenario.mode, MODES, "mode")
+    _positive(scenario.duration, "duration")
+    _positive(scenario.time_step, "time_step")
+    if scenario.time_step > scenario.duration:
+        _fail("time_step", f"must be <= duration ({scenario.duration}), got {scenario.time_step}")
+    if scenario.perception is not None:
+        if scenario.controller.kind != "rmpflow":
+            _fail(
+                "perception",
+                f"only the rmpflow controller reads perceived obstacles; controller.kind is"
+                f" {quote_value(scenario.controller.kind)}",
+            )
+        _validate_perception(scenario.perception, "perception")
+
+
+def _integer(value: Any, low: int, high: float, path: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        _fail(path, f"must be an integer in [{low}, {high:g}], got {quote_value(value)}")
+
+
+def _validate_perception(perception: Perception, path: str) -> None:
+    if not perception.cameras:
+        _fail(f"{path}.cameras", "at least one camera is required")
+    names: dict[str, str] = {}
+    for k, camera in enumerate(perception.cameras):
+        p = f"{path}.cameras[{k}]"
+        if not camera.name or "::" in camera.name:
+            _fail(
+                f"{p}.name",
+                f"must be a non-empty string without '::', got {quote_value(camera.name)}",
+            )
+        if camera.name in names:
+            _fail(
+                f"{p}.name",
+                f"duplicate camera name {quote_value(camera.name)} (also {names[camera.name]})",
+            )
+        names[camera.name] = p
+        _finite_vector(camera.p_WC, 3, f"{p}.p_WC")
+        _finite_vector(camera.look_at, 3, f"{p}.look_at")
+        axis = [b - a for a, b in zip(camera.p_WC, camera.look_at, strict=True)]
+        length = math.sqrt(sum(c * c for c in axis))
+        if length == 0.0:
+            _fail(f"{p}.look_at", "equals p_WC; it must be a point the camera looks at")
+        if math.hypot(axis[0], axis[1]) < 1e-3 * length:
+            _fail(f"{p}.look_at", "is straight above or below p_WC; tilt the optical axis")
+        _integer(camera.width, 1, MAX_IMAGE_SIZE, f"{p}.width")
+        _integer(camera.height, 1, MAX_IMAGE_SIZE, f"{p}.height")
+        if not (math.isfinite(camera.fov_y) and 0.0 < camera.fov_y < math.pi):
+            _fail(f"{p}.fov_y", f"must be in (0, pi) rad, got {camera.fov_y}")
+        if not (math.isfinite(camera.rate) and 0.0 < camera.rate <= MAX_CAMERA_RATE):
+            _fail(f"{p}.rate", f"must be in (0, {MAX_CAMERA_RATE:g}] Hz, got {camera.rate}")
+        _finite_vector(camera.depth_range, 2, f"{p}.depth_range")
+        near, far = camera.depth_range
+        if not (0.02 <= near < far <= 20.0):
+            _fail(
+                f"{p}.depth_range",
+                f"must satisfy 0.02 <= min < max <= 20 m, got {quote_value(camera.depth_range)}",
+            )
+    _choice(perception.table, PERCEPTION_TABLE_MODES, f"{path}.table")
+    low, high = VOXEL_SIZE_RANGE
+    if not (math.isfinite(perception.voxel_size) and low <= perception.voxel_size <= high):
+        _fail(f"{path}.voxel_size", f"must be in [{low}, {high}] m, got {perception.voxel_size}")
+    _integer(perception.clear_after, 1, 1000, f"{path}.clear_after")
+    if not (math.isfinite(perception.max_age) and perception.max_age >= 0.0):
+        _fail(
+            f"{path}.max_age", f"must be a finite number >= 0 (0: never), got {perception.max_age}"
+        )
+    _choice(perception.representation, PERCEPTION_REPRESENTATIONS, f"{path}.representation")
+
+
+def _validate_moving_sphere(m: MovingSphere, p: str, unique) -> None:
+    unique(m.name, f"{p}.name")
+    _positive(m.radius, f"{p}.radius")
+    _choice(m.path, MOVING_PATHS, f"{p}.path")
+    _finite_vector(m.p_WA, 3, f"{p}.p_WA")
+    _finite_vector(m.p_WB, 3, f"{p}.p_WB")
+    _positive(m.period, f"{p}.period")
+    radius = [b - a for a, b in zip(m.p_WA, m.p_WB, strict=True)]
+    length = math.sqrt(sum(c * c for c in radius))
+    if length == 0.0:
+        what = "the line's other end" if m.path == "line" else "a point on the circle"
+        _fail(f"{p}.p_WB", f"equals p_WA; it must be {what}")
+    if m.path == "line":
+        if m.axis:
+            _fail(f"{p}.axis", f"must be empty for a line, got {quote_value(m.axis)}")
+        return
+    _finite_vector(m.axis, 3, f"{p}.axis")
+    norm = math.sqrt(sum(c * c for c in m.axis))
+    if norm == 0.0:
+        _fail(f"{p}.axis", "must not be zero")
+    off_plane = abs(sum(a * r for a, r in zip(m.axis, radius, strict=True))) / norm
+    if off_plane > CIRCLE_PLANE_TOLERANCE:
+        _fail(
+            f"{p}.p_WB",
+            f"is {off_plane:.3g} m off the circle's plane (normal to axis through p_WA);"
+            f" p_WB - p_WA must be normal to axis",
+        )

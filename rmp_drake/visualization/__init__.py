@@ -1,0 +1,1 @@
+"""Looking at a run: screenshots of saved Meshcat pages with headless Chromium."""

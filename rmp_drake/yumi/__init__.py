@@ -1,0 +1,1 @@
+"""The ABB YuMi (IRB 14000): its model and scene, its RMP-tree, its baseline controllers."""
