@@ -30,7 +30,7 @@ __version__ = "0.1.0"
 #: The names of the Drake layer importable from here: name -> the module defining it.
 _EXPORTS = {
     "ControlPoint": "rmp_drake.kinematics.control_point",
-    "Obstacle": "rmp_drake.kinematics.task_maps",
+    "Obstacle": "rmp_drake.kinematics.registrations",
     "PlantTaskMaps": "rmp_drake.kinematics.task_maps",
     "TaskSpaceBatch": "rmp_drake.kinematics.task_space",
     "RmpKinematics": "rmp_drake.systems.kinematics_system",

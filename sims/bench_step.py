@@ -68,11 +68,11 @@ from rmp_drake.yumi.controller import (
     add_joint_space_leaves,
     add_tcp_targets,
     build_yumi_rmpflow,
-    yumi_control_points,
 )
 from rmp_drake.yumi.model import (
     OBSTACLE_PREFIX,
     add_yumi_with_scene,
+    load_control_points,
 )
 
 DEMO = Path(__file__).resolve().parent / "scenarios" / "demo.yaml"
@@ -119,7 +119,7 @@ def build_controller(num_points: int | None = None, num_obstacles: int | None = 
 
 def _scaled_points(count: int) -> list[ControlPoint]:
     """``count`` of :data:`SCALING_POINTS` control points from the YuMi's 44."""
-    points = yumi_control_points()
+    points = load_control_points()
     if count == 88:  # every point twice, the copy shifted by 1 cm along the body's z
         shifted = [
             dataclasses.replace(c, p_BC=(c.p_BC[0], c.p_BC[1], c.p_BC[2] + 0.01)) for c in points

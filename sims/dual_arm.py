@@ -46,7 +46,6 @@ from rmp_drake.simulation.runner import (
 from rmp_drake.yumi.controller import (
     YumiRmpParams,
     build_yumi_rmpflow,
-    yumi_control_points,
 )
 from rmp_drake.yumi.dual_arm import RobotSelfDistance
 from rmp_drake.yumi.model import (
@@ -54,6 +53,7 @@ from rmp_drake.yumi.model import (
     add_yumi_with_scene,
     arm_position_indices,
     build_yumi_scene,
+    load_control_points,
 )
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -97,7 +97,7 @@ def scenarios(args) -> None:
 def _sphere_clearance(plant, scene_graph, q: np.ndarray) -> float:
     """Smallest control-point sphere distance to the scene obstacles over ``q`` (N, 14)."""
     rmp = RmpFlowBuilder(plant)
-    rmp.add_control_points(yumi_control_points())
+    rmp.add_control_points(load_control_points())
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
     maps = rmp.task_maps
     context = plant.CreateDefaultContext()

@@ -26,11 +26,9 @@ from pydrake.multibody.tree import (
 )
 
 import rmp_drake.kinematics.plan as kinematics_plan
-from rmp_drake.kinematics.task_maps import (
-    ControlPoint,
-    Obstacle,
-    PlantTaskMaps,
-)
+from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.kinematics.registrations import Obstacle
+from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.yumi.model import (
     add_yumi,
     load_control_points,
@@ -122,7 +120,7 @@ def yumi() -> tuple[MultibodyPlant, list[ControlPoint], list[str]]:
     plant = MultibodyPlant(0.0)
     add_yumi(plant)
     plant.Finalize()
-    points = [ControlPoint(p.body, tuple(p.p_BC), p.radius) for p in load_control_points()]
+    points = load_control_points()
     return plant, points, [tcp_frame_name("right"), tcp_frame_name("left")]
 
 
@@ -208,7 +206,7 @@ def test_analytic_and_general_paths_agree(monkeypatch):
     # Planned with no joint type eligible for the analytic path: Drake's Jacobians and
     # accelerations, the same registrations.
     monkeypatch.setattr(kinematics_plan, "_ANALYTIC_JOINTS", ())
-    general._plan = kinematics_plan.make_plan(general)
+    general._plan = kinematics_plan.make_plan(general.registrations)
     assert not general._plan.analytic
     other = general.compute(context)
     for key in ("point", "origin", "axis"):

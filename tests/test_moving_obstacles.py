@@ -17,7 +17,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import DiagramBuilder
 
 from rmp_drake.kinematics.obstacle_motion import ObstacleMotion
-from rmp_drake.kinematics.task_maps import Obstacle
+from rmp_drake.kinematics.registrations import Obstacle
 from rmp_drake.scenario.io import (
     load_scenario,
     save_scenario,

@@ -15,7 +15,6 @@ from pydrake.systems.framework import DiagramBuilder
 from rmp_drake import ControlPoint, RmpFlowBuilder
 from rmp_drake.core import AffineMap, RmpRoot, SphereDistanceMap, TargetOffsetMap
 from rmp_drake.core.leaves import AttractorRmp, CollisionRmp, JointLimitRmp, PostureRmp
-from rmp_drake.kinematics import task_maps as kinematics
 
 
 @pytest.fixture(scope="module")
@@ -99,12 +98,12 @@ def test_control_point_fields_are_normalized():
     assert point.p_BC == (0.0, 1.0, 2.0) and point.radius == 1.0
 
 
-def test_builder_checks_base_class_control_points_and_adds_nothing(arm):
+def test_builder_takes_only_control_points_and_adds_nothing(arm):
     plant, _ = arm
     rmp = RmpFlowBuilder(plant)
     good = ControlPoint("arm_link0", (0.0, 0.0, 0.0), 0.05)
-    bad = kinematics.ControlPoint("arm_link1", (0.0, 0.1), 0.05)  # unvalidated base class
-    with pytest.raises(ValueError, match=r"points\[1\].*p_BC must be 3 values"):
+    bad = ("arm_link1", (0.0, 0.1, 0.0), 0.05)  # the fields, not a ControlPoint
+    with pytest.raises(ValueError, match=r"points\[1\] is a tuple, not a ControlPoint"):
         rmp.add_control_points([good, bad])
     with pytest.raises(ValueError, match=r"'no_body'.*valid bodies.*arm_link0"):
         rmp.add_control_points([good, ControlPoint("no_body", (0.0, 0.0, 0.0), 0.1)])

@@ -20,10 +20,8 @@ from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 
-from rmp_drake.kinematics.task_maps import (
-    Obstacle,
-    PlantTaskMaps,
-)
+from rmp_drake.kinematics.registrations import Obstacle
+from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.systems.kinematics_system import RmpKinematics
 
 NV = 14

@@ -24,10 +24,7 @@ from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.scenario.io import load_scenario
 from rmp_drake.simulation.runner import run_scenario
 from rmp_drake.systems.drive import add_kinematic_drive
-from rmp_drake.yumi.controller import (
-    YumiRmpParams,
-    yumi_control_points,
-)
+from rmp_drake.yumi.controller import YumiRmpParams
 from rmp_drake.yumi.dual_arm import RobotSelfDistance
 from rmp_drake.yumi.model import (
     YUMI_Q0,
@@ -38,6 +35,16 @@ from rmp_drake.yumi.model import (
 SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios"
 
 NV = 2 * ARM_DOF
+
+
+def _arms(points: list) -> list[str]:
+    """The arm of each of the YuMi's control points (the file lists the right arm's, then
+    the left arm's)."""
+    right, left = load_control_points(arm="right"), load_control_points(arm="left")
+    assert points == right + left
+    return ["right"] * len(right) + ["left"] * len(left)
+
+
 ARMS = ("left", "right")
 
 
@@ -125,11 +132,11 @@ def test_rule_on_the_yumi():
     wrist's always-close pairs are left out."""
     scene = build_yumi_scene()
     rmp = RmpFlowBuilder(scene.plant)
-    points = yumi_control_points()
+    points = load_control_points()
     rmp.add_control_points(points)
     selection = rmp.add_self_collision(scene.scene_graph, YUMI_Q0)
     assert len(selection.pairs) == 22 * 22
-    side = [p.arm for p in load_control_points()]
+    side = _arms(points)
     assert all(side[a] != side[b] for a, b in selection.pairs)
     assert sorted({part.body for part in selection.parts}) == ["yumi_body"]
     assert len(selection.parts) == 3
@@ -368,10 +375,11 @@ def test_arm_distances_are_bounded_below_by_the_control_spheres():
     distance = RobotSelfDistance(scenario)
     scene = build_yumi_scene()
     maps = PlantTaskMaps(scene.plant)
-    points = yumi_control_points()
+    points = load_control_points()
     maps.add_control_points(points)
-    right = [k for k, p in enumerate(load_control_points()) if p.arm == "right"]
-    left = [k for k, p in enumerate(load_control_points()) if p.arm == "left"]
+    side = _arms(points)
+    right = [k for k, arm in enumerate(side) if arm == "right"]
+    left = [k for k, arm in enumerate(side) if arm == "left"]
     r = np.array([p.radius for p in points])
     rng = np.random.default_rng(5)
     lo, hi = scene.plant.GetPositionLowerLimits(), scene.plant.GetPositionUpperLimits()

@@ -4,6 +4,7 @@ Reference numbers are typed in from the ABB IRB 14000 kinematic data, independen
 generator (models/yumi/generate_model.py), so that a generator bug shows here.
 """
 
+import dataclasses
 import math
 import os
 
@@ -324,14 +325,14 @@ def test_control_points_reference_real_bodies(scene, points):
     assert len(points) == 44  # 22 per arm
     for cp in points:
         body = plant.GetBodyByName(cp.body)  # raises if missing
-        assert cp.body in arm_body_names(cp.arm)
-        assert cp.p_BC.shape == (3,) and 0.01 < cp.radius < 0.08
+        assert len(cp.p_BC) == 3 and 0.01 < cp.radius < 0.08
         assert plant.GetCollisionGeometriesForBody(body)
-    for arm in ARMS:
-        covered = {cp.body for cp in points if cp.arm == arm}
-        # Every link_1..link_7, the gripper base and both fingers have spheres.
-        assert covered == set(arm_body_names(arm))
-        assert len(load_control_points(arm=arm)) == 22
+    by_arm = {arm: load_control_points(arm=arm) for arm in ARMS}
+    assert points == by_arm["right"] + by_arm["left"]  # right arm first
+    for arm, arm_points in by_arm.items():
+        # Every link_1..link_7, the gripper base and both fingers have spheres, on its arm.
+        assert {cp.body for cp in arm_points} == set(arm_body_names(arm))
+        assert len(arm_points) == 22
 
 
 def test_control_points_cover_collision_geometry(scene, points):
@@ -398,7 +399,7 @@ def test_control_point_density(points):
             i = frontier.pop()
             for j in range(n):
                 if j not in reached:
-                    d = np.linalg.norm(spheres[i].p_BC - spheres[j].p_BC)
+                    d = np.linalg.norm(np.subtract(spheres[i].p_BC, spheres[j].p_BC))
                     if d <= spheres[i].radius + spheres[j].radius:
                         reached.add(j)
                         frontier.append(j)
@@ -407,7 +408,7 @@ def test_control_point_density(points):
             if n == 1:
                 break
             gaps = [
-                np.linalg.norm(spheres[i].p_BC - spheres[j].p_BC)
+                np.linalg.norm(np.subtract(spheres[i].p_BC, spheres[j].p_BC))
                 - spheres[i].radius
                 - spheres[j].radius
                 for j in range(n)
@@ -436,6 +437,16 @@ def test_control_points_chain_across_joints(scene, points):
                 assert gap < 2 * 0.02, (a, b, gap)
 
 
+def test_loaded_control_points_are_the_builders_class(scene):
+    from rmp_drake import ControlPoint, RmpFlowBuilder
+
+    points = load_control_points()
+    assert all(type(p) is ControlPoint for p in points)
+    rmp = RmpFlowBuilder(scene.plant)
+    rmp.add_control_points(points)
+    assert rmp.task_maps.control_points == points
+
+
 def test_load_control_points_rejects_bad_entries(tmp_path):
     bad = tmp_path / "cp.yaml"
     bad.write_text(
@@ -445,6 +456,11 @@ def test_load_control_points_rejects_bad_entries(tmp_path):
         load_control_points(bad)
     bad.write_text("control_points:\n  - {body: yumi_link_1_r, p_BC: [0, 0, 0], radius: 0.1}\n")
     with pytest.raises(ValueError, match=r"control_points\[0\]"):
+        load_control_points(bad)
+    bad.write_text(
+        "control_points:\n  - {body: yumi_link_1_r, p_BC: [0, .inf, 0], radius: 0.1, arm: right}\n"
+    )
+    with pytest.raises(ValueError, match=r"control_points\[0\]: ControlPoint .*p_BC\[1\] is inf"):
         load_control_points(bad)
 
 
@@ -466,8 +482,9 @@ def test_load_control_points_parses_once_and_rereads_a_changed_file(tmp_path):
     path.write_text(line % 1)
     first = load_control_points(path)
     again = load_control_points(path)
-    assert first[0].p_BC is not again[0].p_BC  # new objects from the cached parse
-    again[0].p_BC[2] = 7.0  # so a caller's changes do not leak into the next load
+    assert first == again and first is not again  # a new list from the cached parse
+    with pytest.raises(dataclasses.FrozenInstanceError):  # its points cannot be changed
+        again[0].p_BC = (0.0, 0.0, 7.0)
     assert load_control_points(path)[0].p_BC[2] == 1.0
     path.write_text(line % 2)  # the same size: the modification time tells the change
     stat = path.stat()

@@ -28,15 +28,18 @@ task spaces as external motion — the other arm's control points are moving obs
 its self-collision RMPs — and :func:`~rmp_drake.builder.subtrees.combine_subtree_controllers`
 assembles several such controllers into one with the plant-wide ports.
 
-Layout: this module declares the tree (targets, joint-space leaves, custom leaves, and
-through its base class :mod:`~rmp_drake.builder.collision` the collision
-leaves); :mod:`~rmp_drake.builder.assembly` completes the declared groups and
-wires the controller Diagram.
+Layout: this module declares the tree (targets, collision avoidance, joint-space
+leaves, custom leaves); the builder holds a
+:class:`~rmp_drake.builder.collision.CollisionDeclarations` that registers the obstacles
+and self-collision pairs; :mod:`~rmp_drake.builder.assembly` completes the declared
+groups and wires the controller Diagram.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
@@ -63,7 +66,11 @@ from rmp_drake.core.leaves.posture import (
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
 from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
-from rmp_drake.kinematics.self_collision import SelfCollisionPairs
+from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.kinematics.self_collision import (
+    DEFAULT_SAMPLES,
+    SelfCollisionPairs,
+)
 from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.systems.leaf_system import LeafGroup
 
@@ -74,7 +81,7 @@ def _leaf_name(leaf: object) -> str:
     return type(leaf).__name__
 
 
-class RmpFlowBuilder(CollisionDeclarations):
+class RmpFlowBuilder:
     """Declares an RMP-tree over a MultibodyPlant and builds it as a Drake Diagram.
 
     Leaves of one kind become one :class:`~rmp_drake.systems.leaf_system.RmpLeafSystem`
@@ -84,9 +91,8 @@ class RmpFlowBuilder(CollisionDeclarations):
     identity, so it pulls them back itself and outputs one configuration-space RMP (one
     system evaluation instead of four).
 
-    The collision declarations (:meth:`add_control_points`, :meth:`add_obstacle`,
-    :meth:`add_obstacles_from_scene_graph`, :meth:`add_self_collision`,
-    :meth:`add_perceived_obstacles`) come from its base class
+    The collision declarations (:meth:`add_obstacle`, :meth:`add_obstacles_from_scene_graph`,
+    :meth:`add_self_collision`) are registered by the part it holds, a
     :class:`~rmp_drake.builder.collision.CollisionDeclarations`.
 
     Every ``add_*`` method validates everything it is given before it registers
@@ -112,10 +118,7 @@ class RmpFlowBuilder(CollisionDeclarations):
         self.rcond = rcond
         self._groups: dict[str, list[LeafGroup]] = {}
         self._goal_ports: dict[str, dict[str, str]] = {}
-        self._collision_leaf: LeafRmp | None = None
-        self._self_collision: SelfCollisionPairs | None = None
-        # (control point, obstacle) distances left out of the collision kind.
-        self._excluded_distances: set[tuple[int, int]] = set()
+        self._collision = CollisionDeclarations(self.task_maps)
         self._target_names: set[str] = set()
         self._built = False
 
@@ -263,6 +266,156 @@ class RmpFlowBuilder(CollisionDeclarations):
         )
         self._target_names.add(name)
         return port
+
+    # ---- collision avoidance ------------------------------------------------------------
+    def add_control_points(self, points: list[ControlPoint], leaf: LeafRmp | None = None) -> None:
+        """Adds collision control points; ``leaf`` sets the collision RMP for all pairs.
+
+        Args:
+            points: Spheres fixed on bodies
+                (:class:`~rmp_drake.kinematics.control_point.ControlPoint`, checked at
+                construction).
+            leaf: 1-D collision RMP on every (control point, obstacle) distance (default
+                :func:`~rmp_drake.builder.defaults.default_collision`: a
+                :class:`CollisionRmp` whose radius of influence is each point's radius).
+                With per-instance parameters it needs one per pair, point-major
+                (checked by :meth:`build`).
+
+        Raises:
+            ValueError: naming a leaf that is not 1-D or the point (its index, when it is
+                not a ``ControlPoint``, or its unknown body, listing the plant's bodies);
+                nothing is added.
+        """
+        self._check_open("add_control_points")
+        if leaf is not None:
+            self._check_leaf("add_control_points", leaf, "distance")
+        self.task_maps.add_control_points(points)
+        if leaf is not None:
+            self._collision.leaf = leaf
+
+    def add_obstacle(self, name: str, shape: object, X_WO: RigidTransform | None = None) -> int:
+        """Adds an obstacle shape (its pose may be changed through ``obstacle_poses``).
+
+        Args:
+            name: A name unique among the obstacles.
+            shape: A ``pydrake.geometry`` Sphere, Capsule, Cylinder, Box or HalfSpace.
+            X_WO: Its default pose in world (identity when omitted).
+
+        Returns:
+            Its index in the ``obstacle_poses`` input.
+
+        Raises:
+            ValueError: for a taken name or an unsupported shape; nothing is added.
+        """
+        self._check_open("add_obstacle")
+        return self._collision.add_obstacle(name, shape, X_WO)
+
+    def add_obstacles_from_scene_graph(
+        self, scene_graph: SceneGraph, prefix: str = "", anchored_only: bool = True
+    ) -> list[str]:
+        """Adds SceneGraph proximity geometries as obstacles, at their current poses.
+
+        They are added in the order of their names (so ``obstacle_poses`` has the same
+        order in every process and every build).
+
+        Args:
+            scene_graph: The plant's SceneGraph (geometry already registered).
+            prefix: Only geometries whose name starts with this string are added.
+            anchored_only: Only geometries fixed to the world (welded to the world body
+                or anchored).
+
+        Returns:
+            The names of the obstacles added.
+
+        Raises:
+            ValueError: when nothing matches (listing the proximity geometries' names),
+                or for a name already taken or an unsupported shape; nothing is added.
+        """
+        self._check_open("add_obstacles_from_scene_graph")
+        found = self._collision.scene_graph_obstacles(scene_graph, prefix, anchored_only)
+        for name, shape, X_WO in found:
+            self.add_obstacle(name, shape, X_WO)
+        return [name for name, _, _ in found]
+
+    def add_self_collision(
+        self,
+        scene_graph: SceneGraph | None = None,
+        q0: np.ndarray | None = None,
+        *,
+        within_limbs: bool = False,
+        samples: int = DEFAULT_SAMPLES,
+        seed: int = 0,
+        margin: float = 0.0,
+        leaf: LeafRmp | None = None,
+        selection: SelfCollisionPairs | None = None,
+    ) -> SelfCollisionPairs:
+        """Adds robot-against-robot collision avoidance between the registered control points.
+
+        The watched pairs follow the exclusion rule of :mod:`rmp_drake.kinematics.self_collision`
+        (same or adjacent links, same limb unless ``within_limbs``, always close at ``q0``
+        and over ``samples`` random configurations), computed from the model. Each pair
+        ``(a, b)`` is a ``pair_distance`` space ``s = ‖p_WA − p_WB‖ − r_a − r_b`` under the
+        collision RMP (kind ``self_collision``). With ``scene_graph``, the proximity
+        geometries of bodies welded to the world (a fixed torso) become obstacles too,
+        appended to ``obstacle_poses`` in name order, watched by the ``collision``
+        kind for the points the rule keeps.
+
+        Register the control points first; points added later are not paired.
+
+        Args:
+            scene_graph: The plant's SceneGraph, to watch the fixed parts too.
+            q0: The reference configuration (default: the plant's default positions).
+            within_limbs: Also watch non-adjacent links of one limb (one arm).
+            samples: Random configurations of the always-close test.
+            seed: Their seed.
+            margin: The always-close threshold (m).
+            leaf: The 1-D collision RMP on every pair (default
+                :func:`~rmp_drake.builder.defaults.default_collision` with each pair's
+                larger radius, as for obstacles).
+            selection: A selection made before for the same control points and fixed
+                parts (e.g. on another plant of the same robot), used as it is instead
+                of applying the rule again (the rule's arguments are then ignored).
+
+        Returns:
+            The watched and excluded pairs.
+
+        Raises:
+            RuntimeError: after :meth:`build`.
+            ValueError: without control points, when called twice, or for a
+                ``selection`` made for another number of control points.
+        """
+        self._check_open("add_self_collision")
+        selection, group = self._collision.add_self_collision(
+            scene_graph,
+            q0,
+            selection,
+            leaf,
+            within_limbs=within_limbs,
+            samples=samples,
+            seed=seed,
+            margin=margin,
+        )
+        if group is not None:
+            self._add_group("self_collision", group, {})
+        return selection
+
+    def add_perceived_obstacles(self) -> None:
+        """Adds collision avoidance against a world seen by cameras.
+
+        Every control point (that the root moves) gets one distance ``s = φ(p_WC) − r_C`` to
+        the perceived world (the ``"perceived_distance"`` space), with the same collision
+        RMP as the known obstacles (:meth:`add_control_points`' ``leaf``, or
+        :func:`~rmp_drake.builder.defaults.default_collision`). The controller gets the input
+        ``perceived_obstacles``: connect it to a
+        :class:`~rmp_drake.perception.voxel_mapper.VoxelMapper`'s output of that name.
+
+        Raises:
+            RuntimeError: after :meth:`build`.
+            ValueError: at :meth:`build` when there are no control points, or when the
+                collision leaf has per-instance parameters for another number of instances.
+        """
+        self._check_open("add_perceived_obstacles")
+        self.task_maps.add_perceived_obstacles()
 
     # ---- joint space --------------------------------------------------------------------
     def _add_joint_group(self, method: str, kind: str, joints, make_leaf) -> None:
@@ -454,8 +607,8 @@ class RmpFlowBuilder(CollisionDeclarations):
             self.task_maps,
             self._groups,
             self._goal_ports,
-            self._collision_leaf,
-            self._excluded_distances,
+            self._collision.leaf,
+            self._collision.excluded_distances,
         )
         self._built = True
         diagram = assemble_controller(

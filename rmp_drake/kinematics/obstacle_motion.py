@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import LeafSystem
 
-from rmp_drake.kinematics.task_maps import Obstacle
+from rmp_drake.kinematics.registrations import Obstacle
 
 #: Render label of the moving geometry (a body index of no plant this size; the robot's
 #: labels are its bodies' indices).

@@ -1,8 +1,9 @@
 """The precomputed evaluation plan of :class:`~rmp_drake.kinematics.task_maps.PlantTaskMaps`
 and the batched forward kinematics of its points and directions.
 
-:func:`make_plan` turns the registrations (control points, frame origins and axes,
-obstacles, pairs, joints, the root) into an :class:`EvaluationPlan`: the bodies to pose,
+:func:`make_plan` turns the registrations
+(:class:`~rmp_drake.kinematics.registrations.Registrations`: control points, frame origins
+and axes, obstacles, pairs, joints, the root) into an :class:`EvaluationPlan`: the bodies to pose,
 their velocity masks, every item's offset and the constant outputs. The plan then
 evaluates every point and direction as a 3-D space (:meth:`EvaluationPlan.vector_spaces`)
 from the bodies' poses.
@@ -40,18 +41,14 @@ paths then share the vectorized evaluation above; both agree with Drake's
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from rmp_drake.geometry.obstacle_set import ObstacleSet
-
-if TYPE_CHECKING:
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from rmp_drake.kinematics.task_maps import PlantTaskMaps
+from rmp_drake.kinematics.registrations import Registrations
 
 #: The evaluated points and directions of one call: ``(y, ẏ, J, J̇v)``, ``N`` rows.
 Vectors = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -282,101 +279,113 @@ class EvaluationPlan:
         return y, yd, J, bias
 
 
-def registration_key(task_maps: PlantTaskMaps) -> tuple:
-    """What identifies ``task_maps``' registrations: a plan made for them is current while
-    this key is unchanged."""
-    # The registration lists only grow, so their lengths identify the registrations.
-    return (
-        len(task_maps.origin_frames),
-        len(task_maps.axis_frames),
-        len(task_maps.control_points),
-        len(task_maps.obstacles),
-        len(task_maps.joints),
-        len(task_maps.point_pairs),
-    )
+class _PosedBodies:
+    """The bodies a plan poses, each with its slot (its row in the plan's arrays).
 
+    Bodies welded together move as one: a point or frame on a welded body is evaluated
+    on its *carrier* (the body reached through weld joints toward the root), with its
+    offset mapped by the constant pose ``X_CB``. Fewer bodies, fewer Drake calls.
+    """
 
-def make_plan(task_maps: PlantTaskMaps) -> EvaluationPlan:
-    """Precomputes the bodies, masks, item offsets and constant outputs of ``task_maps``'
-    registrations."""
-    plant, nv = task_maps.plant, task_maps.nv
-    # Bodies welded together move as one: a point or frame on a welded body is
-    # evaluated on its carrier (the body reached through weld joints toward the
-    # root), with its offset mapped by the constant pose X_CB. Fewer bodies, fewer
-    # Drake calls.
-    joints = [plant.get_joint(j) for j in plant.GetJointIndices()]
-    welded_to = {
-        int(joint.child_body().index()): joint.parent_body()
-        for joint in joints
-        if joint.num_velocities() == 0
-    }
-    default_context = plant.CreateDefaultContext()
-    bodies, body_of = [], {}
+    def __init__(self, plant: MultibodyPlant, joints: list) -> None:
+        self._welded_to = {
+            int(joint.child_body().index()): joint.parent_body()
+            for joint in joints
+            if joint.num_velocities() == 0
+        }
+        self._context = plant.CreateDefaultContext()
+        #: The posed bodies in slot order.
+        self.bodies: list = []
+        self._slot_of: dict[int, int] = {}
 
-    def slot(body) -> int:
+    def slot(self, body) -> int:
+        """``body``'s slot (a new one the first time)."""
         index = int(body.index())
-        if index not in body_of:
-            body_of[index] = len(bodies)
-            bodies.append(body)
-        return body_of[index]
+        if index not in self._slot_of:
+            self._slot_of[index] = len(self.bodies)
+            self.bodies.append(body)
+        return self._slot_of[index]
 
-    def carrier(body) -> tuple[int, RigidTransform]:
+    def carrier(self, body) -> tuple[int, RigidTransform]:
         """The slot of ``body``'s carrier C and ``X_CB``."""
         C = body
-        while int(C.index()) in welded_to:
-            C = welded_to[int(C.index())]
-        X_WC = C.EvalPoseInWorld(default_context)
-        return slot(C), X_WC.InvertAndCompose(body.EvalPoseInWorld(default_context))
+        while int(C.index()) in self._welded_to:
+            C = self._welded_to[int(C.index())]
+        X_WC = C.EvalPoseInWorld(self._context)
+        return self.slot(C), X_WC.InvertAndCompose(body.EvalPoseInWorld(self._context))
 
-    vector_body, offsets = [], []  # offsets [p; 1] or [u; 0] in the carrier's frame
-    for point in task_maps.control_points:
-        u, X_CB = carrier(task_maps.control_point_body(point))
+
+def _vector_offsets(
+    registrations: Registrations, posed: _PosedBodies
+) -> tuple[list[int], list[list[float]], int]:
+    """Each vector's carrier slot and its offset ``[p; 1]`` (a point) or ``[u; 0]`` (a
+    direction) in the carrier's frame, in vector order, and the number of points ``P``."""
+    reg = registrations
+    vector_body, offsets = [], []
+    for point in reg.control_points:
+        u, X_CB = posed.carrier(reg.control_point_body(point))
         vector_body.append(u)
         offsets.append([*(X_CB @ np.asarray(point.p_BC, dtype=float)), 1.0])
-    for frame in task_maps.origin_frames:
-        u, X_CB = carrier(frame.body())
+    for frame in reg.origin_frames:
+        u, X_CB = posed.carrier(frame.body())
         vector_body.append(u)
         offsets.append([*(X_CB @ frame.GetFixedPoseInBodyFrame()).translation(), 1.0])
     P = len(vector_body)
-    for frame, i in task_maps.axis_frames:
-        u, X_CB = carrier(frame.body())
+    for frame, i in reg.axis_frames:
+        u, X_CB = posed.carrier(frame.body())
         vector_body.append(u)
         offsets.append([*(X_CB @ frame.GetFixedPoseInBodyFrame()).rotation().matrix()[:, i], 0.0])
-    N = len(vector_body)
-    carriers = list(bodies)
+    return vector_body, offsets, P
 
-    # affected[j]: the bodies joint j moves (topology, not a numerical test).
-    affected = {
+
+def _affected_bodies(plant: MultibodyPlant, joints: list) -> dict[int, set[int]]:
+    """Per joint with velocities, the indices of the bodies it moves (from the topology,
+    not a numerical test)."""
+    return {
         int(j.index()): {int(b) for b in plant.GetBodiesKinematicallyAffectedBy([j.index()])}
         for j in joints
         if j.num_velocities() > 0
     }
-    used = {int(b.index()) for b in carriers}
-    moving = [j for j in joints if j.num_velocities() > 0 and affected[int(j.index())] & used]
-    analytic = all(
+
+
+def _is_analytic(moving: list, affected: dict[int, set[int]]) -> bool:
+    """Whether the analytic path applies (module docstring): every moving joint is
+    revolute or prismatic and moves its child body but not its parent body."""
+    return all(
         j.type_name() in _ANALYTIC_JOINTS
         and int(j.child_body().index()) in affected[int(j.index())]
         and int(j.parent_body().index()) not in affected[int(j.index())]
         for j in moving
     )
-    # Analytic path: each moving joint's origin (a point) and axis (a direction),
-    # fixed in its child body (a moving body, so its own carrier).
+
+
+def _joint_items(moving: list, nv: int, posed: _PosedBodies):
+    """The analytic path's joint items: each moving joint's origin (a point) and axis (a
+    direction), fixed in its child body (a moving body, so its own carrier).
+
+    Returns:
+        ``(revolute (nv, 1), prismatic (nv, 1), joint_child (nv,), items)``: the
+        velocity-type indicators, the child body's slot per velocity (−1: none), and the
+        ``nv`` origins then the ``nv`` axes as ``(slot, offset)``.
+    """
     revolute, prismatic = np.zeros((nv, 1)), np.zeros((nv, 1))
     joint_child = np.full(nv, -1)
-    joint_items = [(0, [0.0, 0.0, 0.0, 1.0])] * nv, [(0, [0.0, 0.0, 0.0, 0.0])] * nv
-    if analytic:
-        for joint in moving:
-            i = joint.velocity_start()
-            X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
-            if joint.type_name() == "revolute":
-                axis, revolute[i] = joint.revolute_axis(), 1.0
-            else:
-                axis, prismatic[i] = joint.translation_axis(), 1.0
-            joint_child[i] = slot(joint.child_body())
-            joint_items[0][i] = (joint_child[i], [*X_BM.translation(), 1.0])
-            joint_items[1][i] = (joint_child[i], [*(X_BM.rotation().matrix() @ axis), 0.0])
+    origins, axes = [(0, [0.0, 0.0, 0.0, 1.0])] * nv, [(0, [0.0, 0.0, 0.0, 0.0])] * nv
+    for joint in moving:
+        i = joint.velocity_start()
+        X_BM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        if joint.type_name() == "revolute":
+            axis, revolute[i] = joint.revolute_axis(), 1.0
+        else:
+            axis, prismatic[i] = joint.translation_axis(), 1.0
+        joint_child[i] = posed.slot(joint.child_body())
+        origins[i] = (joint_child[i], [*X_BM.translation(), 1.0])
+        axes[i] = (joint_child[i], [*(X_BM.rotation().matrix() @ axis), 0.0])
+    return revolute, prismatic, joint_child, origins + axes
 
-    # body_masks[u, i] = 1 iff velocity i moves body u.
+
+def _body_masks(joints: list, bodies: list, affected: dict[int, set[int]], nv: int) -> np.ndarray:
+    """``(U, nv)``: ``[u, i] = 1`` iff velocity ``i`` moves posed body ``u``."""
     body_masks = np.zeros((len(bodies), nv))
     for joint in joints:
         if joint.num_velocities() == 0:
@@ -385,63 +394,100 @@ def make_plan(task_maps: PlantTaskMaps) -> EvaluationPlan:
         for u, body in enumerate(bodies):
             if int(body.index()) in affected[int(joint.index())]:
                 body_masks[u, columns] = 1.0
+    return body_masks
+
+
+def _representatives(body_masks: np.ndarray, bodies: list) -> tuple[list, list[np.ndarray]]:
+    """The general path's representatives: greedily the bodies moved by the most
+    velocities, until every velocity that moves some posed body is covered; each gives
+    its new columns of ``S``.
+
+    Returns:
+        ``(representatives, column_owner)``: ``(slot, body frame)`` of each, and its new
+        columns as a ``(1, nv)`` mask.
+    """
+    representatives, column_owner = [], []
+    covered = np.zeros(body_masks.shape[1], dtype=bool)
+    for u in np.argsort(-body_masks.sum(axis=1), kind="stable"):
+        new = (body_masks[u] > 0) & ~covered
+        if np.any(new):
+            representatives.append((int(u), bodies[int(u)].body_frame()))
+            column_owner.append(new[None, :])
+            covered |= new
+    return representatives, column_owner
+
+
+def _obstacle_set(registrations: Registrations) -> ObstacleSet | None:
+    """The obstacles' distances at their default poses (validated once, here), or
+    ``None`` without obstacles."""
+    reg = registrations
+    if not reg.obstacles:
+        return None
+    poses = [o.X_WO for o in reg.obstacles]
+    return ObstacleSet(
+        reg.distance_functions,
+        np.array([X.rotation().matrix() for X in poses]),
+        np.array([X.translation() for X in poses]),
+    )
+
+
+def _joint_jacobians(registrations: Registrations) -> tuple[np.ndarray, np.ndarray]:
+    """The joint spaces' velocity indices ``(Kj,)`` and Jacobians ``(Kj, 1, nr)``: each a
+    root joint (``add_joints`` checks), its column in the root."""
+    reg = registrations
+    joint_index = np.array([i for _, i in reg.joints], dtype=int)
+    Kj = joint_index.size
+    column = joint_index if reg.root is None else np.searchsorted(reg.root, joint_index)
+    joint_J = np.zeros((Kj, 1, reg.nr))
+    joint_J[np.arange(Kj), 0, column] = 1.0
+    return joint_index, joint_J
+
+
+def make_plan(registrations: Registrations) -> EvaluationPlan:
+    """Precomputes the bodies, masks, item offsets and constant outputs of the
+    registrations (their order: the vectors' carriers, then the joints' child bodies)."""
+    reg = registrations
+    plant, nv, nr = reg.plant, reg.nv, reg.nr
+    joints = [plant.get_joint(j) for j in plant.GetJointIndices()]
+    posed = _PosedBodies(plant, joints)
+    vector_body, offsets, P = _vector_offsets(reg, posed)
+    N = len(vector_body)
+    affected = _affected_bodies(plant, joints)
+    used = {int(b.index()) for b in posed.bodies}  # the vectors' carriers
+    moving = [j for j in joints if j.num_velocities() > 0 and affected[int(j.index())] & used]
+    analytic = _is_analytic(moving, affected)
+    revolute, prismatic, joint_child, joint_items = _joint_items(
+        moving if analytic else [], nv, posed
+    )
+    bodies = posed.bodies
+    body_masks = _body_masks(joints, bodies, affected, nv)
     vector_body = np.array(vector_body, dtype=int)
     vector_masks = body_masks[vector_body]
-    child_masks = np.where(joint_child[:, None] >= 0, body_masks[joint_child], 0.0)
-
-    # General path: representatives, greedily the bodies moved by the most velocities,
-    # until every velocity that moves some used body is covered; each gives its new
-    # columns of S.
-    representatives, column_owner = [], []
-    if not analytic:
-        covered = np.zeros(nv, dtype=bool)
-        for u in np.argsort(-body_masks.sum(axis=1), kind="stable"):
-            new = (body_masks[u] > 0) & ~covered
-            if np.any(new):
-                representatives.append((int(u), bodies[int(u)].body_frame()))
-                column_owner.append(new[None, :])
-                covered |= new
-
+    representatives, column_owner = ([], []) if analytic else _representatives(body_masks, bodies)
     item_body = np.array(
-        list(vector_body) + ([b for b, _ in joint_items[0] + joint_items[1]] if analytic else []),
-        dtype=int,
+        list(vector_body) + ([b for b, _ in joint_items] if analytic else []), dtype=int
     )
-    item_offsets = offsets + ([o for _, o in joint_items[0] + joint_items[1]] if analytic else [])
-    poses = [o.X_WO for o in task_maps.obstacles]
-    obstacle_set = None
-    if task_maps.obstacles:  # default poses validated once, here
-        obstacle_set = ObstacleSet(
-            task_maps.distance_functions,
-            np.array([X.rotation().matrix() for X in poses]),
-            np.array([X.translation() for X in poses]),
-        )
-    joint_index = np.array([i for _, i in task_maps.joints], dtype=int)
-    Kj = joint_index.size
-    nr, root = task_maps.nr, task_maps.root
-    # Joint spaces are root joints (add_joints checks): their column in the root.
-    column = joint_index if root is None else np.searchsorted(root, joint_index)
-    joint_J = np.zeros((Kj, 1, nr))
-    joint_J[np.arange(Kj), 0, column] = 1.0
-    radii = np.array([p.radius for p in task_maps.control_points], dtype=float)
-    a, b = np.array(task_maps.point_pairs, dtype=int).reshape(-1, 2).T
-    pair_radii = (radii[a] + radii[b])[:, None]
+    item_offsets = np.array(
+        offsets + ([o for _, o in joint_items] if analytic else []), dtype=float
+    ).reshape(-1, 4)
+    joint_index, joint_J = _joint_jacobians(reg)
+    radii = np.array([p.radius for p in reg.control_points], dtype=float)
+    a, b = np.array(reg.point_pairs, dtype=int).reshape(-1, 2).T
     all_revolute = bool(np.all(revolute == 1.0))
     return EvaluationPlan(
-        key=registration_key(task_maps),
+        key=reg.key(),
         analytic=analytic,
         nv=nv,
         bodies=bodies,
         num_points=P,
         num_vectors=N,
         item_body=item_body,
-        item_offsets=np.array(item_offsets, dtype=float).reshape(-1, 4, 1),
-        **_item_products(
-            item_body, np.array(item_offsets, dtype=float).reshape(-1, 4), len(bodies)
-        ),
+        item_offsets=item_offsets.reshape(-1, 4, 1),
+        **_item_products(item_body, item_offsets, len(bodies)),
         is_point=np.array([[1.0]] * P + [[0.0]] * (N - P)).reshape(N, 1),
         vector_masks=vector_masks,
         vector_masks3=vector_masks[:, None, :].copy(),
-        child_masks=child_masks,
+        child_masks=np.where(joint_child[:, None] >= 0, body_masks[joint_child], 0.0),
         revolute=None if all_revolute else revolute,
         prismatic=None if all_revolute else prismatic,
         body_masks=body_masks,
@@ -449,15 +495,15 @@ def make_plan(task_maps: PlantTaskMaps) -> EvaluationPlan:
         body_indices=[int(b.index()) for b in bodies],
         representatives=representatives,
         column_owner=column_owner[1:],
-        obstacle_set=obstacle_set,
+        obstacle_set=_obstacle_set(reg),
         radii=radii,
         pair_a=a,
         pair_b=b,
-        pair_radii=pair_radii,
-        root=root,
+        pair_radii=(radii[a] + radii[b])[:, None],
+        root=reg.root,
         joint_index=joint_index,
         joint_J=_read_only(joint_J),
-        joint_bias=_read_only(np.zeros((Kj, 1))),
+        joint_bias=_read_only(np.zeros((joint_index.size, 1))),
         eye=_read_only(np.eye(nr)[None]),
         configuration_bias=_read_only(np.zeros((1, nr))),
         zero_vdot=np.zeros(nv),

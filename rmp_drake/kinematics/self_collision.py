@@ -1,6 +1,6 @@
 """Which robot-against-robot distances a self-collision tree watches, from the model.
 
-A robot's control points (spheres fixed on bodies, :class:`~rmp_drake.kinematics.task_maps.
+A robot's control points (spheres fixed on bodies, :class:`~rmp_drake.kinematics.control_point.
 ControlPoint`) give the candidate pairs: every two points, and every point against every
 *fixed part* — a proximity geometry of a body welded to the world other than the world
 body itself (the YuMi's torso; scene geometry lives on the world body and is handled as
@@ -37,12 +37,10 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 
+from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.kinematics.registrations import Obstacle
 from rmp_drake.kinematics.scene_geometry import proximity_geometry_ids
-from rmp_drake.kinematics.task_maps import (
-    ControlPoint,
-    Obstacle,
-    PlantTaskMaps,
-)
+from rmp_drake.kinematics.task_maps import PlantTaskMaps
 
 #: The exclusion reasons, in the order the rule tests them.
 REASONS: tuple[str, ...] = (

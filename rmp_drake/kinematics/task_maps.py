@@ -41,16 +41,15 @@ robot): the other velocities are *external* — their motion still enters every 
 only the root's columns, the joint spaces must be root joints and the configuration
 space is the root's coordinates (docs/math.md §1.8).
 
-Evaluation (:mod:`rmp_drake.kinematics.plan`): the registrations are precomputed
-once into an evaluation plan; each step is one Drake call per body (its cached pose
+Evaluation (:mod:`rmp_drake.kinematics.plan`): the registrations
+(:class:`~rmp_drake.kinematics.registrations.Registrations`) are precomputed once into an
+evaluation plan; each step is one Drake call per body (its cached pose
 ``X_WB``) and one vectorized numpy pass for every point and direction. The distance kinds
 are assembled from the control points' space by :mod:`rmp_drake.kinematics.distance_kinds`
 (obstacle distances: one call per shape type for all (point, obstacle) pairs).
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -59,49 +58,21 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, Frame, FrameIndex, RigidBody
 
 from rmp_drake.geometry.shapes import from_drake_shape
+from rmp_drake.kinematics.control_point import ControlPoint
 from rmp_drake.kinematics.distance_kinds import DistanceKinds
 from rmp_drake.kinematics.plan import (
     EvaluationPlan,
     make_plan,
-    registration_key,
+)
+from rmp_drake.kinematics.registrations import (
+    Obstacle,
+    Registrations,
 )
 from rmp_drake.kinematics.task_space import TaskSpaceBatch
 
-__all__ = ["ControlPoint", "Obstacle", "PlantTaskMaps", "TaskSpaceBatch"]
+__all__ = ["PlantTaskMaps"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
-
-
-@dataclass(frozen=True)
-class ControlPoint:
-    """A sphere fixed on a body: a collision-avoidance control point.
-
-    Attributes:
-        body: Name of the body it is fixed to.
-        p_BC: Centre in the body frame, 3 values (m).
-        radius: Sphere radius (m), ≥ 0.
-        model_instance: Optional model-instance name, when body names are ambiguous.
-    """
-
-    body: str
-    p_BC: tuple[float, float, float]
-    radius: float
-    model_instance: str | None = None
-
-
-@dataclass
-class Obstacle:
-    """An obstacle shape with a default pose (the pose may come from an input instead).
-
-    Attributes:
-        name: Unique name.
-        shape: A ``pydrake.geometry`` shape (Sphere, Capsule, Cylinder, Box, HalfSpace).
-        X_WO: Default pose in world.
-    """
-
-    name: str
-    shape: object
-    X_WO: RigidTransform = field(default_factory=RigidTransform)
 
 
 class PlantTaskMaps:
@@ -129,28 +100,58 @@ class PlantTaskMaps:
                 "joints); RMPflow here needs q̇ = v"
             )
         self.plant = plant
+        #: The plant's velocities.
         self.nv = plant.num_velocities()
-        self.origin_frames: list[Frame] = []
-        self.axis_frames: list[tuple[Frame, int]] = []
-        self.control_points: list[ControlPoint] = []
-        self.obstacles: list[Obstacle] = []
-        self.joints: list[tuple[str, int]] = []  # (name, velocity index)
-        self.point_pairs: list[tuple[int, int]] = []  # (a, b) control-point indices
-        #: The obstacles' analytic distances (:mod:`rmp_drake.geometry.shapes`), in
-        #: registration order.
-        self.distance_functions: list = []
-        self._plan: EvaluationPlan | None = None
-        #: The distance kinds' evaluation and their active-set cut-offs.
-        self.distance_kinds = DistanceKinds(self.obstacles)
-        #: Whether the control points have perceived-distance spaces
-        #: (:meth:`add_perceived_obstacles`).
-        self.perceived_obstacles = False
         #: Root velocity indices (increasing), or ``None``: every velocity.
         self.root: np.ndarray | None = None
         if root_joints is not None:
             self.root = self._root_velocities(list(root_joints))
         #: Root dimension.
         self.nr = self.nv if self.root is None else int(self.root.size)
+        #: The registered spaces (what the evaluation plan is made from).
+        self.registrations = Registrations(plant, self.root)
+        self._plan: EvaluationPlan | None = None
+        #: The distance kinds' evaluation and their active-set cut-offs.
+        self.distance_kinds = DistanceKinds(self.registrations.obstacles)
+        #: Whether the control points have perceived-distance spaces
+        #: (:meth:`add_perceived_obstacles`).
+        self.perceived_obstacles = False
+
+    # ---- the registrations (lists in registration order) --------------------------------
+    @property
+    def origin_frames(self) -> list[Frame]:
+        """The frames whose origin is a space."""
+        return self.registrations.origin_frames
+
+    @property
+    def axis_frames(self) -> list[tuple[Frame, int]]:
+        """``(frame, axis index)`` of each frame-axis space."""
+        return self.registrations.axis_frames
+
+    @property
+    def control_points(self) -> list[ControlPoint]:
+        """The control points."""
+        return self.registrations.control_points
+
+    @property
+    def obstacles(self) -> list[Obstacle]:
+        """The obstacles, in the order of the obstacle-pose input."""
+        return self.registrations.obstacles
+
+    @property
+    def distance_functions(self) -> list:
+        """The obstacles' analytic distances (:mod:`rmp_drake.geometry.shapes`)."""
+        return self.registrations.distance_functions
+
+    @property
+    def joints(self) -> list[tuple[str, int]]:
+        """``(name, velocity index)`` of each joint-coordinate space."""
+        return self.registrations.joints
+
+    @property
+    def point_pairs(self) -> list[tuple[int, int]]:
+        """``(a, b)`` control-point indices of each pair-distance space."""
+        return self.registrations.point_pairs
 
     def _root_velocities(self, names: list[str]) -> np.ndarray:
         plant = self.plant
@@ -217,15 +218,21 @@ class PlantTaskMaps:
         """Adds control points (spheres fixed on bodies).
 
         Raises:
-            ValueError: naming an unknown body (listing valid ones) or a negative radius.
+            ValueError: naming an entry that is not a
+                :class:`~rmp_drake.kinematics.control_point.ControlPoint` (its index) or
+                an unknown body (listing valid ones); nothing is added then.
         """
         plant = self.plant
         body_names = sorted(
             {plant.get_body(BodyIndex(i)).name() for i in range(plant.num_bodies())}
         )
-        for point in points:
-            if point.radius < 0 or not np.isfinite(point.radius):
-                raise ValueError(f"control point on {point.body!r}: radius must be ≥ 0")
+        points = list(points)
+        for i, point in enumerate(points):
+            if not isinstance(point, ControlPoint):
+                raise ValueError(
+                    f"add_control_points: points[{i}] is a {type(point).__name__}, not a "
+                    f"ControlPoint (rmp_drake.ControlPoint): {point!r}"
+                )
             try:
                 self.control_point_body(point)
             except RuntimeError as error:
@@ -237,10 +244,7 @@ class PlantTaskMaps:
 
     def control_point_body(self, point: ControlPoint) -> RigidBody:
         """The plant body a registered control point is fixed to."""
-        if point.model_instance is None:
-            return self.plant.GetBodyByName(point.body)
-        instance = self.plant.GetModelInstanceByName(point.model_instance)
-        return self.plant.GetBodyByName(point.body, instance)
+        return self.registrations.control_point_body(point)
 
     def add_obstacle(self, obstacle: Obstacle) -> int:
         """Adds an obstacle; returns its index (the order of the obstacle-pose input)."""
@@ -367,8 +371,8 @@ class PlantTaskMaps:
     # ---- evaluation ---------------------------------------------------------------------
     def _current_plan(self) -> EvaluationPlan:
         plan = self._plan
-        if plan is None or plan.key != registration_key(self):
-            plan = self._plan = make_plan(self)
+        if plan is None or plan.key != self.registrations.key():
+            plan = self._plan = make_plan(self.registrations)
         return plan
 
     def compute(
@@ -415,30 +419,30 @@ class PlantTaskMaps:
         self, context, q: np.ndarray, v: np.ndarray, X_WO, V_WO=None, active_only: bool = False
     ) -> dict[str, TaskSpaceBatch]:
         """:meth:`compute` with the context's (full) ``q`` and ``v`` given."""
-        plan = self._current_plan()
+        plan, reg = self._current_plan(), self.registrations
         out: dict[str, TaskSpaceBatch] = {}
-        C, P = len(self.control_points), plan.num_points
+        C, P = len(reg.control_points), plan.num_points
         if plan.num_vectors:
             y, yd, J, Jdot_v = plan.vector_spaces(self.plant, context, v)
 
             def rows(k: slice) -> TaskSpaceBatch:
                 return TaskSpaceBatch(y[k], yd[k], J[k], Jdot_v[k])
 
-            if self.origin_frames:
+            if reg.origin_frames:
                 out["origin"] = rows(slice(C, P))
-            if self.axis_frames:
+            if reg.axis_frames:
                 out["axis"] = rows(slice(P, None))
             if C:
                 out["point"] = rows(slice(0, C))
             distances = self.distance_kinds
             active = distances.active(plan) if active_only else None
-            if C and self.obstacles:
+            if C and reg.obstacles:
                 out["distance"] = distances.obstacle_distances(
                     plan, out["point"], X_WO, V_WO, active
                 )
-            if self.point_pairs:
+            if reg.point_pairs:
                 out["pair_distance"] = distances.pair_distances(plan, out["point"], active)
-        if self.joints:
+        if reg.joints:
             idx = plan.joint_index
             out["joint"] = TaskSpaceBatch(
                 q[idx][:, None], v[idx][:, None], plan.joint_J, plan.joint_bias

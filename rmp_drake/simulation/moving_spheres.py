@@ -22,7 +22,7 @@ from rmp_drake.kinematics.obstacle_motion import (
     ObstacleMotion,
     add_obstacle_motion,
 )
-from rmp_drake.kinematics.task_maps import Obstacle
+from rmp_drake.kinematics.registrations import Obstacle
 from rmp_drake.scenario.model import (
     MovingSphere,
     Scenario,

@@ -58,11 +58,11 @@ from rmp_drake.yumi.controller import (
     YumiRmpParams,
     arm_obstructions,
     build_yumi_rmpflow,
-    yumi_control_points,
 )
 from rmp_drake.yumi.model import (
     OBSTACLE_PREFIX,
     add_yumi_with_scene,
+    load_control_points,
     tcp_frame_name,
 )
 
@@ -499,7 +499,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     for arm, points in result.tcp.items():
         meshcat.SetLine(f"trails/{arm}", points.T.copy(), 2.0, Rgba(0.1, 0.3, 0.9, 1))
     # Control points, one sphere per distance bin; the visible one shows the bin.
-    points = yumi_control_points()
+    points = load_control_points()
     bodies = [plant.GetBodyByName(p.body) for p in points]
     for i, p in enumerate(points):
         for b, (_, rgba) in enumerate(_CP_BINS):
@@ -533,7 +533,7 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
 def _control_point_distances(plant, scene_graph):
     """Returns ``plant_context -> (C,)``: each control point's distance to its nearest obstacle."""
     rmp = RmpFlowBuilder(plant)
-    rmp.add_control_points(yumi_control_points())
+    rmp.add_control_points(load_control_points())
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
     maps = rmp.task_maps
     C, O = len(maps.control_points), len(maps.obstacles)

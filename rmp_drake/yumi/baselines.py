@@ -53,9 +53,11 @@ from rmp_drake.yumi.controller import (
     add_joint_space_leaves,
     add_tcp_targets,
     check_one_target_per_arm,
-    yumi_control_points,
 )
-from rmp_drake.yumi.model import OBSTACLE_PREFIX
+from rmp_drake.yumi.model import (
+    OBSTACLE_PREFIX,
+    load_control_points,
+)
 
 #: (obstacle metric scale, C-space posture metric scale) per scaling name (docs/math.md §6).
 SCALINGS: dict[str, tuple[float, float]] = {
@@ -239,7 +241,7 @@ def build_baseline(
         blend_length=0.5,
     )
     add_tcp_targets(rmp, targets, attractor, axis)
-    points = yumi_control_points()
+    points = load_control_points()
     rmp.add_control_points(points)
     obstacle_leaf = PotentialFieldObstacleRmp(
         _scene_obstacles(plant, scene_graph),

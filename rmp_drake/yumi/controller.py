@@ -30,14 +30,14 @@ from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.axis import AxisTargetRmp
 from rmp_drake.core.leaves.base import LeafRmp
 from rmp_drake.core.leaves.collision_bounded import CollisionRmp
-from rmp_drake.kinematics.control_point import ControlPoint
+from rmp_drake.kinematics.registrations import Obstacle
 from rmp_drake.kinematics.self_collision import SelfCollisionPairs
-from rmp_drake.kinematics.task_maps import Obstacle
 from rmp_drake.scenario.model import Target
 from rmp_drake.yumi.model import (
     ARMS,
     OBSTACLE_PREFIX,
     add_yumi,
+    arm_body_names,
     arm_joint_names,
     arm_position_indices,
     load_control_points,
@@ -146,14 +146,6 @@ class YumiRmpParams:
             repulsion=self.collision_alpha,
             damping=self.collision_damping,
         )
-
-
-def yumi_control_points() -> list[ControlPoint]:
-    """The YuMi's collision control points (``models/yumi/control_points.yaml``)."""
-    return [
-        ControlPoint(p.body, tuple(float(c) for c in p.p_BC), float(p.radius))
-        for p in load_control_points()
-    ]
 
 
 def check_one_target_per_arm(targets: list[Target]) -> None:
@@ -282,7 +274,7 @@ def _yumi_tree(
     rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
     add_tcp_targets(rmp, targets, p.attractor_leaf(), p.axis_leaf())
     collision = p.collision_leaf()
-    rmp.add_control_points(yumi_control_points(), leaf=collision)
+    rmp.add_control_points(load_control_points(), leaf=collision)
     if known_prefix is not None:
         rmp.add_obstacles_from_scene_graph(scene_graph, prefix=known_prefix)
     if perceived:
@@ -307,7 +299,7 @@ def _cached_pairs(q0: tuple[float, ...], arm: str | None) -> SelfCollisionPairs:
     add_yumi(plant)
     plant.Finalize()
     rmp = RmpFlowBuilder(plant, root_joints=None if arm is None else arm_joint_names(arm))
-    rmp.add_control_points(yumi_control_points())
+    rmp.add_control_points(load_control_points())
     return rmp.add_self_collision(scene_graph, np.asarray(q0))
 
 
@@ -348,7 +340,7 @@ def arm_obstructions(
     p = params or YumiRmpParams()
     points = load_control_points()
     rmp = RmpFlowBuilder(plant)
-    rmp.add_control_points(yumi_control_points())
+    rmp.add_control_points(points)
     rmp.add_obstacles_from_scene_graph(scene_graph, prefix=OBSTACLE_PREFIX)
     maps = rmp.task_maps
     context = plant.CreateDefaultContext()
@@ -358,7 +350,8 @@ def arm_obstructions(
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     out: dict[str, list[str]] = {"right": [], "left": []}
     for arm in out:
-        rows = [c for c, point in enumerate(points) if point.arm == arm]
+        bodies = set(arm_body_names(arm))
+        rows = [c for c, point in enumerate(points) if point.body in bodies]
         c, o = np.unravel_index(np.argmin(s[rows]), (len(rows), O))
         if s[rows][c, o] < p.collision_r_w:
             obstacle = maps.obstacles[o].name.removeprefix(OBSTACLE_PREFIX)

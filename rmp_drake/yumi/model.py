@@ -38,12 +38,13 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
+from rmp_drake.kinematics.control_point import ControlPoint
+
 if TYPE_CHECKING:  # pragma: no cover
     from rmp_drake.scenario.model import Scenario
 
 __all__ = [
     "ARMS",
-    "ControlPoint",
     "OBSTACLE_PREFIX",
     "OBSTACLE_RGBA",
     "TABLE_RGBA",
@@ -313,23 +314,6 @@ def arm_position_indices(plant: MultibodyPlant, arm: str) -> list[int]:
     return [plant.GetJointByName(n, model).position_start() for n in arm_joint_names(arm)]
 
 
-@dataclass(eq=False)
-class ControlPoint:
-    """A control-point sphere for collision RMPs.
-
-    Attributes:
-        body: name of the plant body that carries the sphere.
-        p_BC: sphere centre C in the body frame B (m), shape (3,).
-        radius: sphere radius (m).
-        arm: ``"right"`` or ``"left"``.
-    """
-
-    body: str
-    p_BC: np.ndarray
-    radius: float
-    arm: str
-
-
 #: Parsed YAML files by path, with the (modification time, size) they were read at.
 _YAML_CACHE: dict[str, tuple[tuple[int, int], object]] = {}
 
@@ -357,6 +341,10 @@ def load_control_points(
     path: Path | str | None = None, arm: str | None = None
 ) -> list[ControlPoint]:
     """Load the control-point spheres (``models/yumi/control_points.yaml``).
+
+    Each entry names its arm (``arm: right`` or ``left``); the points are returned as
+    :class:`~rmp_drake.kinematics.control_point.ControlPoint` (what
+    :meth:`~rmp_drake.builder.rmpflow_builder.RmpFlowBuilder.add_control_points` takes).
 
     Args:
         path: the file to read; defaults to :func:`control_points_path`.
@@ -387,7 +375,10 @@ def load_control_points(
             raise ValueError(f"{where}.radius: must be > 0, got {radius}")
         _suffix(entry["arm"])
         if arm is None or entry["arm"] == arm:
-            points.append(ControlPoint(str(entry["body"]), p, radius, entry["arm"]))
+            try:
+                points.append(ControlPoint(str(entry["body"]), tuple(p), radius))
+            except ValueError as error:
+                raise ValueError(f"{where}: {error}") from None
     return points
 
 
