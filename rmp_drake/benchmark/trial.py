@@ -247,51 +247,45 @@ def _cached(cache: OrderedDict, key, make):
     return value
 
 
-def run_trial(
-    spec: TrialSpec, max_steps: int | None = None, params: YumiRmpParams | None = None
-) -> TrialResult:
-    """Runs one trial (see the module docstring) and measures it.
+@dataclass
+class _Drive:
+    """What the drive loop of one trial recorded (:func:`_drive`).
 
-    Args:
-        spec: The trial.
-        max_steps: Stop after this many control steps (default: the time-out).
-        params: Leaf parameters (default :class:`YumiRmpParams`, the frozen tuning; other
-            values only for diagnostics, e.g. ``sims/bench_failures.py``).
-
-    Returns:
-        Its measures.
-
-    Raises:
-        ValueError: if the phase has more than one target or the scenario's drive is
-            not fixed-rate.
+    Attributes:
+        states: Positions of every step, ``(steps + 1, n)``.
+        distance: TCP–target distance per step (m).
+        path: ``∫‖q̇‖dt`` up to each step (rad).
+        steps: Control steps run.
+        converged_at: The step the convergence window started at (``None``: none).
+        diverged: The controller raised, the state became non-finite or a joint was too
+            fast.
+        error: The divergence message (empty otherwise).
+        max_tcp_step: Largest TCP displacement between two steps (m).
+        max_speed_ratio: Largest ``|q̇_i| / q̇_max,i``.
+        limit_excess: Largest joint-limit excess (rad; ``-inf`` before the first step).
     """
-    cpu0 = time.process_time()
-    scene = _cached(_SCENES, (spec.path, spec.scene_hash), lambda: _Scene(spec.path))
-    scenario = scene.scenario
-    targets = scene.phases[spec.trial]
-    if len(targets) != 1:
-        raise ValueError(f"{spec.env}: trial {spec.trial} has {len(targets)} targets, expected 1")
-    target = targets[0]
-    h = float(scenario.controller.control_period)
-    if not h > 0:
-        raise ValueError(
-            f"{spec.env}: controller.control_period = {h}: the benchmark needs the fixed-rate"
-            " drive (a period > 0)"
-        )
-    ctrl = _cached(
-        _CONTROLLERS,
-        (spec.path, spec.scene_hash, spec.controller, target.arm, params),
-        lambda: _Controller(spec.controller, scenario, targets, params),
-    )
-    context = ctrl.context
+
+    states: np.ndarray
+    distance: np.ndarray
+    path: np.ndarray
+    steps: int
+    converged_at: int | None
+    diverged: bool
+    error: str
+    max_tcp_step: float
+    max_speed_ratio: float
+    limit_excess: float
+
+
+def _drive(scene: _Scene, ctrl: _Controller, target: Target, h: float, steps_max: int) -> _Drive:
+    """Runs the fixed-rate drive from ``q0`` at rest until convergence, divergence or
+    ``steps_max`` steps (module docstring)."""
+    scenario, context = scene.scenario, ctrl.context
     p_WT = np.asarray(target.p_WT, dtype=float)
     ctrl.diagram.GetInputPort(f"p_WT_{target.arm}").FixValue(context, p_WT)
     plant, pctx = scene.scene.plant, scene.plant_context
     tcp = plant.GetFrameByName(tcp_frame_name(target.arm))
     n = plant.num_positions()
-    steps_max = int(round(scenario.duration / h))
-    if max_steps is not None:
-        steps_max = min(steps_max, max_steps)
     window = int(round(CONVERGENCE_WINDOW / h))
     qs = np.empty((steps_max + 1, n))
     dist = np.empty(steps_max + 1)
@@ -343,15 +337,34 @@ def run_trial(
             if slow and dist[start] - dist[k] < CONVERGED_PROGRESS:
                 converged_at = start
                 break
-    states = qs[: k + 1]
-    clearance = scene.checker.clearances(states)
+    return _Drive(
+        qs[: k + 1],
+        dist,
+        path,
+        k,
+        converged_at,
+        diverged,
+        error,
+        max_tcp_step,
+        max_speed_ratio,
+        limit_excess,
+    )
+
+
+def _measure(
+    spec: TrialSpec, scene: _Scene, target: Target, h: float, drive: _Drive, cpu0: float
+) -> TrialResult:
+    """The trial's measures from its drive and the exact clearance of every state."""
+    scenario, k, dist, error = scene.scenario, drive.steps, drive.distance, drive.error
+    clearance = scene.checker.clearances(drive.states)
     if clearance.uncertified:
         note = f"{clearance.uncertified} exact clearances uncertified (lower bounds)"
         error = f"{error}; {note}" if error else note
     d = clearance.obstacle
     in_collision = d < 0.0
+    converged_at = drive.converged_at
     t_goal = converged_at * h if converged_at is not None else scenario.duration
-    length = path[converged_at] if converged_at is not None else path[k]
+    length = drive.path[converged_at] if converged_at is not None else drive.path[k]
     return TrialResult(
         controller=spec.controller,
         env=spec.env,
@@ -370,16 +383,59 @@ def run_trial(
         min_distance=float(d.min()),
         self_collision=bool((clearance.robot < 0.0).any()),
         min_self_distance=float(clearance.robot.min()),
-        diverged=diverged,
+        diverged=drive.diverged,
         error=error,
         steps=k,
         control_period=h,
-        max_tcp_step=max_tcp_step,
-        max_limit_excess=limit_excess if k else 0.0,
-        max_speed_ratio=max_speed_ratio,
+        max_tcp_step=drive.max_tcp_step,
+        max_limit_excess=drive.limit_excess if k else 0.0,
+        max_speed_ratio=drive.max_speed_ratio,
         cpu_time=time.process_time() - cpu0,
-        q_final=[float(x) for x in states[-1]],
+        q_final=[float(x) for x in drive.states[-1]],
     )
+
+
+def run_trial(
+    spec: TrialSpec, max_steps: int | None = None, params: YumiRmpParams | None = None
+) -> TrialResult:
+    """Runs one trial (see the module docstring) and measures it.
+
+    Args:
+        spec: The trial.
+        max_steps: Stop after this many control steps (default: the time-out).
+        params: Leaf parameters (default :class:`YumiRmpParams`, the frozen tuning; other
+            values only for diagnostics, e.g. ``sims/bench_failures.py``).
+
+    Returns:
+        Its measures.
+
+    Raises:
+        ValueError: if the phase has more than one target or the scenario's drive is
+            not fixed-rate.
+    """
+    cpu0 = time.process_time()
+    scene = _cached(_SCENES, (spec.path, spec.scene_hash), lambda: _Scene(spec.path))
+    scenario = scene.scenario
+    targets = scene.phases[spec.trial]
+    if len(targets) != 1:
+        raise ValueError(f"{spec.env}: trial {spec.trial} has {len(targets)} targets, expected 1")
+    target = targets[0]
+    h = float(scenario.controller.control_period)
+    if not h > 0:
+        raise ValueError(
+            f"{spec.env}: controller.control_period = {h}: the benchmark needs the fixed-rate"
+            " drive (a period > 0)"
+        )
+    ctrl = _cached(
+        _CONTROLLERS,
+        (spec.path, spec.scene_hash, spec.controller, target.arm, params),
+        lambda: _Controller(spec.controller, scenario, targets, params),
+    )
+    steps_max = int(round(scenario.duration / h))
+    if max_steps is not None:
+        steps_max = min(steps_max, max_steps)
+    drive = _drive(scene, ctrl, target, h, steps_max)
+    return _measure(spec, scene, target, h, drive, cpu0)
 
 
 def scenario_hash(path: str | Path) -> str:
