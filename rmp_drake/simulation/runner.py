@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Cylinder as DrakeCylinder
 from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
+from pydrake.visualization import AddFrameTriadIllustration
 
 from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
 from rmp_drake.evaluation.clearance import CLEARANCE_MARGIN
@@ -89,6 +89,8 @@ _CP_BINS = (
     (0.12, Rgba(0.95, 0.9, 0.1, 0.35)),
     (math.inf, Rgba(0.2, 0.75, 0.3, 0.3)),
 )
+#: Axis length and radius of the target and camera triads in the playback (m).
+TRIAD_LENGTH, TRIAD_RADIUS = 0.06, 0.004
 
 
 def default_scenario_path() -> Path:
@@ -193,18 +195,12 @@ def target_pose(target: Target) -> RigidTransform:
     return RigidTransform(R, np.asarray(target.p_WT, dtype=float))
 
 
-def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None):
-    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states).
-
-    With ``scenario.perception``, the obstacles are seen through its cameras and
-    ``perception`` (a :class:`PerceptionLog`) collects the maps; a sequence's phase
-    starts from the previous phase's map.
-    """
-    builder = DiagramBuilder()
-    plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
+def _add_phase_controller(builder, plant, scene_graph, scenario, targets, params, perception):
+    """Adds the scenario's controller for ``targets`` (and, for rmpflow, the moving spheres
+    and the cameras); returns ``(controller, mapper)``, the mapper ``None`` without
+    perception."""
     q0 = np.asarray(scenario.q0, dtype=float)
     kind = scenario.controller.kind
-    mapper = None
     if kind == "rmpflow" and scenario.perception is not None:
         # Seen, not given: the controller knows at most the table; the moving spheres'
         # geometry is posed (rendered) but not fed to the controller.
@@ -223,35 +219,24 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
         mapper = add_yumi_perception(
             builder, plant, scene_graph, scenario, controller, initial_map=initial
         )
-    elif kind == "rmpflow":
+        return controller, mapper
+    if kind == "rmpflow":
         rmp, controller = build_yumi_rmpflow(
             plant, scene_graph, targets, q0, params, builder, moving_sphere_obstacles(scenario)
         )
         # The moving spheres' poses and velocities (time-parameterized) feed the
         # controller's obstacle inputs and pose their SceneGraph geometry.
         add_moving_spheres(builder, scene_graph, scenario, rmp.task_maps.obstacles, controller)
-    else:
-        from rmp_drake.yumi.baselines import build_baseline
+        return controller, None
+    from rmp_drake.yumi.baselines import build_baseline
 
-        scaling = scenario.controller.scaling
-        _, controller = build_baseline(
-            kind, scaling, plant, scene_graph, targets, q0, params, builder
-        )
-    # The fixed-rate drive (q̈ sampled and held for one control period) logged once per
-    # control step, or, with control_period 0, the continuous closed loop with an
-    # error-controlled integrator logged every time_step (see KinematicIntegrator).
-    period = scenario.controller.control_period
-    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, period)
-    log_period = period if period > 0 else scenario.time_step
-    logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, log_period)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    if period == 0:
-        simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
-    context = simulator.get_mutable_context()
-    context.SetTime(t0)
-    integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
-    controller_context = controller.GetMyContextFromRoot(context)
+    scaling = scenario.controller.scaling
+    _, controller = build_baseline(kind, scaling, plant, scene_graph, targets, q0, params, builder)
+    return controller, None
+
+
+def _fix_targets(controller, controller_context, targets: list[Target]) -> None:
+    """Fixes each target's goal input: ``X_WT_<arm>`` for a pose, ``p_WT_<arm>`` else."""
     for target in targets:
         if target.rpy_WT:
             controller.GetInputPort(f"X_WT_{target.arm}").FixValue(
@@ -261,6 +246,11 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
             controller.GetInputPort(f"p_WT_{target.arm}").FixValue(
                 controller_context, np.asarray(target.p_WT, dtype=float)
             )
+
+
+def _settled_monitor(diagram, plant, integrator, targets: list[Target], t0: float, progress):
+    """The simulator monitor of a phase: advances ``progress`` and ends the phase once
+    every target is within tolerance and its TCP is still (from 0.2 s into the phase)."""
     plant_context = plant.CreateDefaultContext()
     frames = {t.name: plant.GetFrameByName(tcp_frame_name(t.arm)) for t in targets}
     poses = {t.name: target_pose(t) for t in targets}
@@ -290,7 +280,37 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
                 return succeeded
         return EventStatus.ReachedTermination(diagram, "all targets reached")
 
-    simulator.set_monitor(monitor)
+    return monitor
+
+
+def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None):
+    """Simulates one phase from state ``x0`` at time ``t0``; returns (times, states).
+
+    With ``scenario.perception``, the obstacles are seen through its cameras and
+    ``perception`` (a :class:`PerceptionLog`) collects the maps; a sequence's phase
+    starts from the previous phase's map.
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = add_yumi_with_scene(builder, scenario, plant_in_diagram=False)
+    controller, mapper = _add_phase_controller(
+        builder, plant, scene_graph, scenario, targets, params, perception
+    )
+    # The fixed-rate drive (q̈ sampled and held for one control period) logged once per
+    # control step, or, with control_period 0, the continuous closed loop with an
+    # error-controlled integrator logged every time_step (see KinematicIntegrator).
+    period = scenario.controller.control_period
+    integrator = add_kinematic_drive(builder, plant, scene_graph, controller, period)
+    log_period = period if period > 0 else scenario.time_step
+    logger = LogVectorOutput(integrator.GetOutputPort("state"), builder, log_period)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    if period == 0:
+        simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
+    context = simulator.get_mutable_context()
+    context.SetTime(t0)
+    integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
+    _fix_targets(controller, controller.GetMyContextFromRoot(context), targets)
+    simulator.set_monitor(_settled_monitor(diagram, plant, integrator, targets, t0, progress))
     simulator.AdvanceTo(t0 + scenario.duration)
     log = logger.FindLog(context)
     if mapper is not None:
@@ -347,6 +367,89 @@ def _batch_errors(R_WF: np.ndarray, p_WF: np.ndarray, target: Target) -> np.ndar
     return out
 
 
+def _simulate_phases(scenario: Scenario, params, quiet: bool):
+    """Simulates the phases in order (see :func:`run_scenario`).
+
+    Returns:
+        ``(times, states, phase_of, wall, cpu, perception)``: the logged times and
+        states of every phase, each sample's phase, the wall-clock and CPU seconds, and
+        the perception log (``None`` without ``scenario.perception``).
+    """
+    phases = targets_by_phase(scenario)
+    progress = None
+    if not quiet:
+        from tqdm import tqdm
+
+        total_time = scenario.duration * len(phases)
+        progress = tqdm(total=total_time, unit="sim s", desc=scenario.name, leave=False)
+    x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
+    t = 0.0
+    all_t, all_x, phase_of = [], [], []
+    start, start_cpu = time.perf_counter(), time.process_time()
+    start_state = x.copy()
+    perception = PerceptionLog() if scenario.perception is not None else None
+    for phase, targets in phases.items():
+        if scenario.mode == "trials":
+            x = start_state  # every trial starts from q0 at rest; time runs on
+        times, states = _simulate_phase(scenario, targets, x, t, params, progress, perception)
+        all_t.append(times)
+        all_x.append(states)
+        phase_of.append(np.full(times.size, phase))
+        x, t = states[-1], float(times[-1])
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    if progress is not None:
+        progress.close()
+    times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
+    return times, states, phase_of, wall, cpu, perception
+
+
+def _target_reports(
+    scenario: Scenario,
+    checker: _Checker,
+    poses: dict[str, tuple[np.ndarray, np.ndarray]],
+    times: np.ndarray,
+    q: np.ndarray,
+    phase_of: np.ndarray,
+    params,
+) -> tuple[dict[str, np.ndarray], list[TargetReport]]:
+    """Each target's errors at every logged step of its phase (from the TCP ``poses``,
+    :meth:`_Checker.tcp_poses`), and its report."""
+    phases = targets_by_phase(scenario)
+    errors = {t.name: np.full((times.size, 2), np.nan) for t in scenario.targets}
+    for phase, targets in phases.items():
+        in_phase = phase_of == phase
+        for target in targets:
+            R_WF, p_WF = poses[target.arm]
+            errors[target.name][in_phase] = _batch_errors(R_WF[in_phase], p_WF[in_phase], target)
+    reports = []
+    for phase, targets in phases.items():
+        in_phase = phase_of == phase
+        t_phase = times[in_phase]
+        blocked = arm_obstructions(checker.plant, checker.scene_graph, q[in_phase][-1], params)
+        for target in targets:
+            e = errors[target.name][in_phase]
+            ok = (e[:, 0] <= POSITION_TOLERANCE) & (e[:, 1] <= ANGLE_TOLERANCE)
+            reached = bool(ok[-1])
+            # Time to reach: the first time after which the target stays within tolerance.
+            bad = np.flatnonzero(~ok)
+            first_ok = 0 if bad.size == 0 else bad[-1] + 1
+            ttr = float(t_phase[first_ok] - t_phase[0]) if reached else math.nan
+            angle = float(e[-1, 1]) if target.rpy_WT else math.nan
+            reports.append(
+                TargetReport(
+                    target.name,
+                    target.arm,
+                    phase,
+                    reached,
+                    ttr,
+                    float(e[-1, 0]),
+                    angle,
+                    blocked[target.arm],
+                )
+            )
+    return errors, reports
+
+
 def run_scenario(
     scenario: Scenario,
     out_dir: Path | str = "out/demo",
@@ -385,34 +488,8 @@ def run_scenario(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    phases = targets_by_phase(scenario)
-    total_time = scenario.duration * len(phases)
-    progress = None
-    if not quiet:
-        from tqdm import tqdm
-
-        progress = tqdm(total=total_time, unit="sim s", desc=scenario.name, leave=False)
-    x = np.concatenate([np.asarray(scenario.q0, dtype=float), np.zeros(14)])
-    t = 0.0
-    all_t, all_x, phase_of = [], [], []
-    start, start_cpu = time.perf_counter(), time.process_time()
-    start_state = x.copy()
-    perception = PerceptionLog() if scenario.perception is not None else None
-    for phase, targets in phases.items():
-        if scenario.mode == "trials":
-            x = start_state  # every trial starts from q0 at rest; time runs on
-        times, states = _simulate_phase(scenario, targets, x, t, params, progress, perception)
-        all_t.append(times)
-        all_x.append(states)
-        phase_of.append(np.full(times.size, phase))
-        x, t = states[-1], float(times[-1])
-    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
-    if progress is not None:
-        progress.close()
-    times, states, phase_of = np.concatenate(all_t), np.concatenate(all_x), np.concatenate(phase_of)
-
+    times, states, phase_of, wall, cpu, perception = _simulate_phases(scenario, params, quiet)
     checker = _Checker(scenario)
-    plant = checker.plant
     q = states[:, :14]
     clearance = summarize_clearance(
         checker.clearance,
@@ -423,38 +500,7 @@ def run_scenario(
     )
     poses = checker.tcp_poses(q)
     tcp = {arm: p for arm, (_, p) in poses.items()}
-    errors = {t.name: np.full((times.size, 2), np.nan) for t in scenario.targets}
-    for phase, targets in phases.items():
-        in_phase = phase_of == phase
-        for target in targets:
-            R_WF, p_WF = poses[target.arm]
-            errors[target.name][in_phase] = _batch_errors(R_WF[in_phase], p_WF[in_phase], target)
-    reports = []
-    for phase, targets in phases.items():
-        in_phase = phase_of == phase
-        t_phase = times[in_phase]
-        blocked = arm_obstructions(plant, checker.scene_graph, q[in_phase][-1], params)
-        for target in targets:
-            e = errors[target.name][in_phase]
-            ok = (e[:, 0] <= POSITION_TOLERANCE) & (e[:, 1] <= ANGLE_TOLERANCE)
-            reached = bool(ok[-1])
-            # Time to reach: the first time after which the target stays within tolerance.
-            bad = np.flatnonzero(~ok)
-            first_ok = 0 if bad.size == 0 else bad[-1] + 1
-            ttr = float(t_phase[first_ok] - t_phase[0]) if reached else math.nan
-            angle = float(e[-1, 1]) if target.rpy_WT else math.nan
-            reports.append(
-                TargetReport(
-                    target.name,
-                    target.arm,
-                    phase,
-                    reached,
-                    ttr,
-                    float(e[-1, 0]),
-                    angle,
-                    blocked[target.arm],
-                )
-            )
+    errors, reports = _target_reports(scenario, checker, poses, times, q, phase_of, params)
     min_distance = clearance.series("robot–obstacle")
     if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
         # (SceneGraph's sphere distances are exact; the exact checker sees static geometry).
@@ -475,7 +521,7 @@ def run_scenario(
     if plots:
         from rmp_drake.simulation.plots import write_plots
 
-        result.plots = write_plots(result, plant, out)
+        result.plots = write_plots(result, checker.plant, out)
     if html:
         result.html = _record_html(scenario, result, checker, out / "playback.html", meshcat)
     return result
@@ -488,13 +534,24 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
     builder = DiagramBuilder()
     plant, scene_graph = add_yumi_with_scene(builder, scenario)
     add_moving_spheres(builder, scene_graph, scenario)  # posed by the context's time
+    # Targets (and the cameras) as frame triads, fixed in world.
+    triads = [(f"targets/{t.name}", target_pose(t)) for t in scenario.targets]
+    if scenario.perception is not None:
+        triads += [(f"cameras/{c.name}", c.X_WC) for c in camera_specs(scenario.perception)]
+    for name, X_WF in triads:
+        AddFrameTriadIllustration(
+            scene_graph=scene_graph,
+            body=plant.world_body(),
+            name=name,
+            length=TRIAD_LENGTH,
+            radius=TRIAD_RADIUS,
+            opacity=1.0,
+            X_FT=X_WF,
+        )
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyContextFromRoot(context)
-    # Targets as frames (triads).
-    for target in scenario.targets:
-        _triad(meshcat, f"targets/{target.name}", target_pose(target))
     # End-effector trails.
     for arm, points in result.tcp.items():
         meshcat.SetLine(f"trails/{arm}", points.T.copy(), 2.0, Rgba(0.1, 0.3, 0.9, 1))
@@ -506,10 +563,8 @@ def _record_html(scenario, result: DemoResult, checker: _Checker, path: Path, me
             meshcat.SetObject(f"control_points/{i}/bin{b}", Sphere(p.radius), rgba)
     rmp_task_maps = _control_point_distances(plant, scene_graph)
     visualizer.StartRecording(False)
-    if result.perception is not None:  # the perceived voxels, and the cameras as triads
+    if result.perception is not None:  # the perceived voxels
         show_voxel_history(meshcat, result.perception, scenario.perception.voxel_size)
-        for spec in camera_specs(scenario.perception):
-            _triad(meshcat, f"perception/cameras/{spec.name}", spec.X_WC)
     stride = max(1, int(round((1 / 30) / scenario.time_step)))  # ~30 frames per second
     for k in range(0, result.times.size, stride):
         t = float(result.times[k])
@@ -542,19 +597,6 @@ def _control_point_distances(plant, scene_graph):
         return maps.compute(plant_context)["distance"].y.reshape(C, O).min(axis=1)
 
     return distances
-
-
-def _triad(meshcat: Meshcat, path: str, X_WT: RigidTransform, length=0.06, radius=0.004):
-    colors = (Rgba(1, 0, 0, 1), Rgba(0, 0.8, 0, 1), Rgba(0, 0, 1, 1))
-    rotations = (
-        RotationMatrix.MakeYRotation(np.pi / 2),
-        RotationMatrix.MakeXRotation(-np.pi / 2),
-        RotationMatrix(),
-    )
-    for name, color, R in zip("xyz", colors, rotations, strict=True):
-        meshcat.SetObject(f"{path}/{name}", DrakeCylinder(radius, length), color)
-        offset = R.matrix()[:, 2] * length / 2
-        meshcat.SetTransform(f"{path}/{name}", X_WT @ RigidTransform(R, offset))
 
 
 def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = False) -> None:
