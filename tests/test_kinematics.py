@@ -262,3 +262,19 @@ def test_point_positions_and_distances_are_computes_values():
         p_W, s = maps.point_positions_and_distances(context)
         np.testing.assert_array_equal(p_W, spaces["point"].y)
         np.testing.assert_array_equal(s, spaces["distance"].y.reshape(len(points), 2))
+
+
+def test_joint_spaces_alone_need_no_posed_body():
+    # Only joint and configuration spaces: the plan poses no body at all.
+    plant, _, _ = chain_arm()
+    maps = PlantTaskMaps(plant)
+    maps.add_joints()
+    context = plant.CreateDefaultContext()
+    q = np.linspace(-0.5, 0.5, plant.num_positions())
+    v = np.linspace(1.0, 2.0, plant.num_velocities())
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    spaces = maps.compute(context)
+    assert maps._plan.bodies == []
+    np.testing.assert_array_equal(spaces["joint"].y[:, 0], q)
+    np.testing.assert_array_equal(spaces["configuration"].yd[0], v)

@@ -285,3 +285,14 @@ def test_scene_graph_obstacles_come_in_name_order():
         names = rmp.add_obstacles_from_scene_graph(scene_graph, prefix="obstacle")
         assert names == ["obstacle_a", "obstacle_m", "obstacle_z"]
         assert [o.name for o in rmp.task_maps.obstacles] == names
+
+
+def test_add_self_collision_after_build_is_refused_and_registers_nothing(arm):
+    plant, scene_graph = arm
+    rmp = RmpFlowBuilder(plant)
+    rmp.add_control_points(arm_control_points())
+    rmp.add_damping()
+    rmp.build()
+    with pytest.raises(RuntimeError, match=r"add_self_collision: build\(\) was called already"):
+        rmp.add_self_collision(scene_graph)
+    assert rmp.task_maps.obstacles == [] and rmp.task_maps.point_pairs == []

@@ -397,6 +397,15 @@ def _body_masks(joints: list, bodies: list, affected: dict[int, set[int]], nv: i
     return body_masks
 
 
+def _child_masks(body_masks: np.ndarray, joint_child: np.ndarray) -> np.ndarray:
+    """``(nv, nv)``: each velocity's joint child body's row of ``body_masks`` (zeros for a
+    velocity without one, ``joint_child < 0``; all zeros when no body is posed)."""
+    child_masks = np.zeros((joint_child.size, body_masks.shape[1]))
+    has_child = joint_child >= 0
+    child_masks[has_child] = body_masks[joint_child[has_child]]
+    return child_masks
+
+
 def _representatives(body_masks: np.ndarray, bodies: list) -> tuple[list, list[np.ndarray]]:
     """The general path's representatives: greedily the bodies moved by the most
     velocities, until every velocity that moves some posed body is covered; each gives
@@ -487,7 +496,7 @@ def make_plan(registrations: Registrations) -> EvaluationPlan:
         is_point=np.array([[1.0]] * P + [[0.0]] * (N - P)).reshape(N, 1),
         vector_masks=vector_masks,
         vector_masks3=vector_masks[:, None, :].copy(),
-        child_masks=np.where(joint_child[:, None] >= 0, body_masks[joint_child], 0.0),
+        child_masks=_child_masks(body_masks, joint_child),
         revolute=None if all_revolute else revolute,
         prismatic=None if all_revolute else prismatic,
         body_masks=body_masks,
