@@ -351,6 +351,76 @@ def _check_poses(R: np.ndarray, p: np.ndarray, M: int, name: str) -> None:
         raise ValueError(f"signed_distance: the poses of {name} must be finite")
 
 
+def _check_query(primitives: PrimitiveSet, a, R_WA, p_WA, b, R_WB, p_WB, tolerance: float):
+    """The indices and poses of :func:`signed_distance` as arrays, checked (its errors)."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.asarray(b, dtype=np.int64)
+    M = a.shape[0]
+    if a.shape != (M,) or b.shape != (M,):
+        raise ValueError(
+            f"signed_distance: a and b must be 1-D of one length; got {a.shape}, {b.shape}"
+        )
+    G = len(primitives)
+    for name, idx in (("a", a), ("b", b)):
+        if M and (idx.min() < 0 or idx.max() >= G):
+            raise ValueError(f"signed_distance: {name} holds an index outside [0, {G})")
+    R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
+    R_WB, p_WB = np.asarray(R_WB, dtype=float), np.asarray(p_WB, dtype=float)
+    _check_poses(R_WA, p_WA, M, "A")
+    _check_poses(R_WB, p_WB, M, "B")
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"signed_distance: tolerance must be finite and > 0; got {tolerance}")
+    return a, R_WA, p_WA, b, R_WB, p_WB
+
+
+def _core_pairs(
+    primitives: PrimitiveSet,
+    ga: np.ndarray,
+    R_WA: np.ndarray,
+    p_WA: np.ndarray,
+    gb: np.ndarray,
+    R_WB: np.ndarray,
+    p_WB: np.ndarray,
+    ball: np.ndarray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs that are neither sphere–anything nor capsule–capsule: GJK on the cores, then
+    the depth of the overlapping ones.
+
+    Returns:
+        Their ``(distance, upper, certified, method, iterations)`` (see
+        :class:`PairDistance`).
+    """
+    core = (
+        R_WA,
+        p_WA,
+        primitives.half_extents[ga],
+        primitives.disk_radius[ga],
+        R_WB,
+        p_WB,
+        primitives.half_extents[gb],
+        primitives.disk_radius[gb],
+    )
+    low, up, touching, iterations = gjk_cores(*core, tolerance, max_iterations)
+    distance = low - ball
+    upper = up - ball
+    certified = up - low <= tolerance
+    method = np.full(ga.size, _GJK, dtype=np.int8)
+    if touching.any():
+        t = np.flatnonzero(touching)
+        value, exact = core_penetration(*(c[t] for c in core))
+        # ``up`` (an achieved distance, 0 when the origin is inside a simplex) bounds
+        # φ_core from above; the separating-axis value is exact when the cores overlap.
+        up_t = up[t]
+        core_upper = np.where(exact & (up_t <= 0.0), value, np.maximum(value, up_t))
+        distance[t] = value - ball[t]
+        upper[t] = core_upper - ball[t]
+        certified[t] = core_upper - value <= tolerance
+        method[t] = np.where(exact, _SAT, _SEARCH)
+    return distance, upper, certified, method, iterations
+
+
 def signed_distance(
     primitives: PrimitiveSet,
     a: np.ndarray,
@@ -383,24 +453,8 @@ def signed_distance(
         ValueError: naming the argument with a wrong shape, non-finite poses, an index out
             of range, or a tolerance that is not > 0.
     """
-    a = np.asarray(a, dtype=np.int64)
-    b = np.asarray(b, dtype=np.int64)
+    a, R_WA, p_WA, b, R_WB, p_WB = _check_query(primitives, a, R_WA, p_WA, b, R_WB, p_WB, tolerance)
     M = a.shape[0]
-    if a.shape != (M,) or b.shape != (M,):
-        raise ValueError(
-            f"signed_distance: a and b must be 1-D of one length; got {a.shape}, {b.shape}"
-        )
-    G = len(primitives)
-    for name, idx in (("a", a), ("b", b)):
-        if M and (idx.min() < 0 or idx.max() >= G):
-            raise ValueError(f"signed_distance: {name} holds an index outside [0, {G})")
-    R_WA, p_WA = np.asarray(R_WA, dtype=float), np.asarray(p_WA, dtype=float)
-    R_WB, p_WB = np.asarray(R_WB, dtype=float), np.asarray(p_WB, dtype=float)
-    _check_poses(R_WA, p_WA, M, "A")
-    _check_poses(R_WB, p_WB, M, "B")
-    if not (math.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"signed_distance: tolerance must be finite and > 0; got {tolerance}")
-
     distance = np.empty(M)
     upper = np.empty(M)
     certified = np.ones(M, dtype=bool)
@@ -431,35 +485,11 @@ def signed_distance(
     # The rest: GJK on the cores, then the depth of the overlapping ones.
     rest = np.flatnonzero(~(sphere_a | sphere_b | seg))
     if rest.size:
-        ga, gb = a[rest], b[rest]
-        core = (
-            R_WA[rest],
-            p_WA[rest],
-            primitives.half_extents[ga],
-            primitives.disk_radius[ga],
-            R_WB[rest],
-            p_WB[rest],
-            primitives.half_extents[gb],
-            primitives.disk_radius[gb],
-        )
-        low, up, touching, its = gjk_cores(*core, tolerance, max_iterations)
-        iterations[rest] = its
-        distance[rest] = low - ball[rest]
-        upper[rest] = up - ball[rest]
-        certified[rest] = up - low <= tolerance
-        method[rest] = _GJK
-        if touching.any():
-            t = np.flatnonzero(touching)
-            value, exact = core_penetration(*(c[t] for c in core))
-            rows = rest[t]
-            # ``up`` (an achieved distance, 0 when the origin is inside a simplex) bounds
-            # φ_core from above; the separating-axis value is exact when the cores overlap.
-            up_t = up[t]
-            core_upper = np.where(exact & (up_t <= 0.0), value, np.maximum(value, up_t))
-            distance[rows] = value - ball[rows]
-            upper[rows] = core_upper - ball[rows]
-            certified[rows] = core_upper - value <= tolerance
-            method[rows] = np.where(exact, _SAT, _SEARCH)
+        pairs = (a[rest], R_WA[rest], p_WA[rest], b[rest], R_WB[rest], p_WB[rest])
+        found = _core_pairs(primitives, *pairs, ball[rest], tolerance, max_iterations)
+        outputs = (distance, upper, certified, method, iterations)
+        for out, values in zip(outputs, found, strict=True):
+            out[rest] = values
     if not np.isfinite(distance).all():  # (a bug, not an input error: say so)
         raise RuntimeError("signed_distance: a non-finite distance was computed")
     return PairDistance(distance, distance.copy(), upper, certified, method, iterations)
