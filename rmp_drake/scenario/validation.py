@@ -178,6 +178,14 @@ def validate_scenario(scenario: Scenario) -> None:
         _fail("name", "must be a non-empty string")
     if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int):
         _fail("seed", f"expected an integer, got {quote_value(scenario.seed)}")
+    _validate_scene(scenario)
+    _validate_targets(scenario.targets)
+    _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
+    _validate_run(scenario)
+
+
+def _validate_scene(scenario: Scenario) -> None:
+    """The table, the obstacles and the moving spheres; their names unique among them."""
     names: dict[str, str] = {}
 
     def unique(name: str, path: str) -> None:
@@ -203,11 +211,16 @@ def validate_scenario(scenario: Scenario) -> None:
         _positive(c.length, f"{p}.length")
     for k, m in enumerate(scenario.moving_obstacles):
         _validate_moving_sphere(m, f"moving_obstacles[{k}]", unique)
-    if not scenario.targets:
+
+
+def _validate_targets(targets: list) -> None:
+    """At least one target; unique names; valid arms, vectors and phases; at most one
+    target per arm and phase."""
+    if not targets:
         _fail("targets", "at least one target is required")
     target_names: dict[str, str] = {}
     slots: dict[tuple[int, str], str] = {}
-    for k, tg in enumerate(scenario.targets):
+    for k, tg in enumerate(targets):
         p = f"targets[{k}]"
         if not tg.name:
             _fail(f"{p}.name", "must be a non-empty string")
@@ -231,7 +244,10 @@ def validate_scenario(scenario: Scenario) -> None:
                 f" (also {slots[slot]}); at most one target per arm and phase",
             )
         slots[slot] = p
-    _finite_vector(scenario.q0, NUM_POSITIONS, "q0")
+
+
+def _validate_run(scenario: Scenario) -> None:
+    """The controller, the mode, the durations and the perception settings."""
     _choice(scenario.controller.kind, CONTROLLER_KINDS, "controller.kind")
     if scenario.moving_obstacles and scenario.controller.kind != "rmpflow":
         _fail(
