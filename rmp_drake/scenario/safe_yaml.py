@@ -271,6 +271,119 @@ class _OpenCollection:
     index: int = 0
 
 
+class _EventScan:
+    """The state of :func:`_check_yaml_events`' pass over the events of one text.
+
+    Args:
+        source: The file name for the messages.
+    """
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+        self.nodes = 0
+        self.anchors: dict[str, int] = {}  # finished anchor -> expanded node count
+        self.open_anchors: set[str] = set()
+        self.stack: list[_OpenCollection] = []
+        self.documents = 0
+
+    def event(self, event: yaml.Event) -> None:
+        """Checks one event (in stream order)."""
+        source = self.source
+        line = event.start_mark.line + 1 if event.start_mark is not None else 0
+        if isinstance(event, yaml.DocumentStartEvent):
+            self.documents += 1
+            if self.documents > 1:
+                raise ScenarioError(
+                    f"{source}:{line}: holds more than one YAML document ('---');"
+                    " a scenario file is one document"
+                )
+            return
+        if isinstance(event, yaml.CollectionEndEvent):
+            done = self.stack.pop()
+            if done.anchor is not None:
+                self.anchors[done.anchor] = self.nodes - done.nodes_before
+                self.open_anchors.discard(done.anchor)
+            return
+        if not isinstance(event, yaml.NodeEvent):
+            return
+        where = self._place(event, line)
+        if isinstance(event, yaml.AliasEvent):
+            self._alias(event.anchor, line)
+        else:
+            self._node(event, where, line)
+        if self.nodes > MAX_YAML_NODES:
+            where = cut_text(where or "the document", 60)
+            raise ScenarioError(
+                f"{source}:{line}: {where}: the document expands to more than"
+                f" {MAX_YAML_NODES} YAML nodes (aliases counted expanded); refused"
+                " before expanding it (an alias bomb?)",
+                field=where,
+            )
+
+    def _place(self, event: yaml.NodeEvent, line: int) -> str:
+        """The node's place: its field path, or ``"<key>"`` for a mapping key (checked
+        against the mapping's earlier keys)."""
+        if not self.stack:
+            return ""
+        top = self.stack[-1]
+        if not top.is_mapping:
+            path = f"{top.path}[{top.index}]"
+            top.index += 1
+            return path
+        if not top.expect_key:
+            top.expect_key = True
+            return _key_path(top.path, top.key)
+        top.expect_key = False
+        key = event.value if isinstance(event, yaml.ScalarEvent) else None
+        top.key = "?" if key is None else key
+        if key is not None:
+            if key in top.keys:
+                key_path = _key_path(top.path, key)
+                raise ScenarioError(
+                    f"{self.source}:{line}: {key_path}: duplicate key"
+                    f" (first on line {top.keys[key]})",
+                    field=key_path,
+                )
+            top.keys[key] = line
+        return "<key>"
+
+    def _alias(self, anchor: str, line: int) -> None:
+        """An alias counts as its anchored node's size; it must be defined and finished."""
+        if anchor in self.open_anchors:
+            raise ScenarioError(f"{self.source}:{line}: alias *{cut_name(anchor)} is recursive")
+        if anchor not in self.anchors:
+            raise ScenarioError(f"{self.source}:{line}: alias *{cut_name(anchor)} is not defined")
+        self.nodes += self.anchors[anchor]
+
+    def _node(self, event: yaml.NodeEvent, where: str, line: int) -> None:
+        """A scalar or the start of a collection at ``where``."""
+        source, anchor = self.source, event.anchor
+        self.nodes += 1
+        if anchor is not None and (anchor in self.anchors or anchor in self.open_anchors):
+            raise ScenarioError(f"{source}:{line}: anchor &{cut_name(anchor)} is defined twice")
+        if isinstance(event, yaml.ScalarEvent):
+            if anchor is not None:
+                self.anchors[anchor] = 1
+            value = event.value
+            if (
+                len(value) > _MAX_INT_DIGITS
+                and not event.style  # plain (None, or "" from libyaml)
+                and value.lstrip("+-").replace("_", "").isdigit()
+            ):  # Python refuses to convert it (and would take long to)
+                raise ScenarioError(
+                    f"{source}:{line}: {where}: a {len(value)}-digit integer"
+                    f" (more than {_MAX_INT_DIGITS} digits)",
+                    field=where,
+                )
+            return
+        if len(self.stack) >= MAX_YAML_DEPTH:
+            raise ScenarioError(f"{source}:{line}: YAML nested deeper than {MAX_YAML_DEPTH} levels")
+        is_mapping = isinstance(event, yaml.MappingStartEvent)
+        self.stack.append(_OpenCollection(is_mapping, where, self.nodes - 1, anchor))
+        if anchor is not None:
+            self.open_anchors.add(anchor)
+
+
 def _check_yaml_events(text: str, source: str) -> None:
     """Check the YAML event stream before anything is built from it.
 
@@ -283,99 +396,10 @@ def _check_yaml_events(text: str, source: str) -> None:
     Raises:
         ScenarioError: naming the file, the line, and the field path where known.
     """
-    nodes = 0
-    anchors: dict[str, int] = {}  # finished anchor -> expanded node count
-    open_anchors: set[str] = set()
-    stack: list[_OpenCollection] = []
-    documents = 0
+    scan = _EventScan(source)
     try:
         for event in yaml.parse(text, Loader=_LOADER):
-            line = event.start_mark.line + 1 if event.start_mark is not None else 0
-            if isinstance(event, yaml.DocumentStartEvent):
-                documents += 1
-                if documents > 1:
-                    raise ScenarioError(
-                        f"{source}:{line}: holds more than one YAML document ('---');"
-                        " a scenario file is one document"
-                    )
-                continue
-            if isinstance(event, yaml.CollectionEndEvent):
-                done = stack.pop()
-                if done.anchor is not None:
-                    anchors[done.anchor] = nodes - done.nodes_before
-                    open_anchors.discard(done.anchor)
-                continue
-            if not isinstance(event, yaml.NodeEvent):
-                continue
-            # The node's place: its field path, and whether it is a mapping key.
-            path, is_key = "", False
-            if stack:
-                top = stack[-1]
-                if not top.is_mapping:
-                    path = f"{top.path}[{top.index}]"
-                    top.index += 1
-                elif top.expect_key:
-                    is_key, top.expect_key = True, False
-                    key = event.value if isinstance(event, yaml.ScalarEvent) else None
-                    top.key = "?" if key is None else key
-                    if key is not None:
-                        if key in top.keys:
-                            key_path = _key_path(top.path, key)
-                            raise ScenarioError(
-                                f"{source}:{line}: {key_path}: duplicate key"
-                                f" (first on line {top.keys[key]})",
-                                field=key_path,
-                            )
-                        top.keys[key] = line
-                else:
-                    path, top.expect_key = _key_path(top.path, top.key), True
-            where = "<key>" if is_key else path
-            anchor = event.anchor
-            if isinstance(event, yaml.AliasEvent):
-                if anchor in open_anchors:
-                    raise ScenarioError(f"{source}:{line}: alias *{cut_name(anchor)} is recursive")
-                if anchor not in anchors:
-                    raise ScenarioError(
-                        f"{source}:{line}: alias *{cut_name(anchor)} is not defined"
-                    )
-                nodes += anchors[anchor]
-            else:
-                nodes += 1
-                if anchor is not None and (anchor in anchors or anchor in open_anchors):
-                    raise ScenarioError(
-                        f"{source}:{line}: anchor &{cut_name(anchor)} is defined twice"
-                    )
-                if isinstance(event, yaml.ScalarEvent):
-                    if anchor is not None:
-                        anchors[anchor] = 1
-                    value = event.value
-                    if (
-                        len(value) > _MAX_INT_DIGITS
-                        and not event.style  # plain (None, or "" from libyaml)
-                        and value.lstrip("+-").replace("_", "").isdigit()
-                    ):  # Python refuses to convert it (and would take long to)
-                        raise ScenarioError(
-                            f"{source}:{line}: {where}: a {len(value)}-digit integer"
-                            f" (more than {_MAX_INT_DIGITS} digits)",
-                            field=where,
-                        )
-                else:
-                    if len(stack) >= MAX_YAML_DEPTH:
-                        raise ScenarioError(
-                            f"{source}:{line}: YAML nested deeper than {MAX_YAML_DEPTH} levels"
-                        )
-                    is_mapping = isinstance(event, yaml.MappingStartEvent)
-                    stack.append(_OpenCollection(is_mapping, where, nodes - 1, anchor))
-                    if anchor is not None:
-                        open_anchors.add(anchor)
-            if nodes > MAX_YAML_NODES:
-                where = cut_text(where or "the document", 60)
-                raise ScenarioError(
-                    f"{source}:{line}: {where}: the document expands to more than"
-                    f" {MAX_YAML_NODES} YAML nodes (aliases counted expanded); refused"
-                    " before expanding it (an alias bomb?)",
-                    field=where,
-                )
+            scan.event(event)
     except yaml.YAMLError as e:
         raise _yaml_error(source, e) from None
 
