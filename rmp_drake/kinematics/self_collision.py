@@ -184,6 +184,70 @@ def _samples(plant: MultibodyPlant, q0: np.ndarray, count: int, seed: int) -> np
     return np.vstack([q0[None], rng.uniform(lower, upper, size=(count, lower.size))])
 
 
+def _distance_ranges(
+    task_maps: PlantTaskMaps, parts: list[FixedPart], q0: np.ndarray, samples: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The smallest and largest distance of every point pair ``(C, C)`` and point–part pair
+    ``(C, P)`` over ``q₀`` and the samples: ``(point_min, point_max, part_min, part_max)``.
+
+    Evaluated on a full-root copy of the registrations (:meth:`PlantTaskMaps.
+    point_positions_and_distances`, :meth:`PlantTaskMaps.compute`'s values).
+    """
+    plant, points = task_maps.plant, task_maps.control_points
+    probe = PlantTaskMaps(plant)
+    probe.add_control_points(points)
+    for part in parts:
+        probe.add_obstacle(part.obstacle)
+    context = plant.CreateDefaultContext()
+    C, Pn = len(points), len(parts)
+    radii = np.array([p.radius for p in points])
+    point_min = np.full((C, C), np.inf)
+    point_max = np.full((C, C), -np.inf)
+    part_min = np.full((C, Pn), np.inf)
+    part_max = np.full((C, Pn), -np.inf)
+    for q in _samples(plant, q0, samples, seed):
+        plant.SetPositions(context, q)
+        p_W, part_s = probe.point_positions_and_distances(context)  # compute()'s values
+        s = np.linalg.norm(p_W[:, None] - p_W[None], axis=2) - radii[:, None] - radii[None]
+        point_min, point_max = np.minimum(point_min, s), np.maximum(point_max, s)
+        if Pn:
+            part_min, part_max = np.minimum(part_min, part_s), np.maximum(part_max, part_s)
+    return point_min, point_max, part_min, part_max
+
+
+def _checked_q0(
+    plant: MultibodyPlant, points: list[ControlPoint], q0: np.ndarray | None, samples: int
+) -> np.ndarray:
+    """``q0`` (the default positions when ``None``), with the arguments of
+    :func:`select_self_collision_pairs` checked (its errors)."""
+    if not points:
+        raise ValueError("self-collision: register control points first")
+    if samples < 0:
+        raise ValueError(f"self-collision: samples must be ≥ 0, got {samples}")
+    q0 = plant.GetDefaultPositions() if q0 is None else np.asarray(q0, dtype=float)
+    if q0.shape != (plant.num_positions(),):
+        raise ValueError(f"self-collision: q0 must have shape ({plant.num_positions()},)")
+    return q0
+
+
+def _exclusion(
+    topology: _Topology, a: int, b: int, moved: bool, same_limb: bool, always_close: bool
+) -> str | None:
+    """The first reason of the rule (:data:`REASONS`) that excludes a candidate between
+    groups ``a`` and ``b``, or ``None`` when it is watched."""
+    if a == b:
+        return "same link"
+    if topology.adjacent(a, b):
+        return "adjacent links"
+    if not moved:
+        return "not moved by the root"
+    if same_limb:
+        return "same limb"
+    if always_close:
+        return "always close"
+    return None
+
+
 def select_self_collision_pairs(
     task_maps: PlantTaskMaps,
     parts: list[FixedPart] = (),
@@ -214,13 +278,7 @@ def select_self_collision_pairs(
     """
     plant = task_maps.plant
     points: list[ControlPoint] = task_maps.control_points
-    if not points:
-        raise ValueError("self-collision: register control points first")
-    if samples < 0:
-        raise ValueError(f"self-collision: samples must be ≥ 0, got {samples}")
-    q0 = plant.GetDefaultPositions() if q0 is None else np.asarray(q0, dtype=float)
-    if q0.shape != (plant.num_positions(),):
-        raise ValueError(f"self-collision: q0 must have shape ({plant.num_positions()},)")
+    q0 = _checked_q0(plant, points, q0, samples)
     bodies = [int(task_maps.control_point_body(p).index()) for p in points]
     part_bodies = [int(plant.GetBodyByName(part.body).index()) for part in parts]
     topology = _Topology(plant, set(bodies) | set(part_bodies))
@@ -228,58 +286,34 @@ def select_self_collision_pairs(
     limbs = [topology.limb(g) for g in groups]
     part_groups = [topology.group[b] for b in part_bodies]
     moved = task_maps.points_moved_by_root()
+    point_min, point_max, part_min, part_max = _distance_ranges(task_maps, parts, q0, samples, seed)
 
-    # Distances over q0 and the samples, from a full-root copy of the registrations.
-    probe = PlantTaskMaps(plant)
-    probe.add_control_points(points)
-    for part in parts:
-        probe.add_obstacle(part.obstacle)
-    context = plant.CreateDefaultContext()
     C, Pn = len(points), len(parts)
-    radii = np.array([p.radius for p in points])
-    point_min = np.full((C, C), np.inf)
-    point_max = np.full((C, C), -np.inf)
-    part_min = np.full((C, Pn), np.inf)
-    part_max = np.full((C, Pn), -np.inf)
-    for q in _samples(plant, q0, samples, seed):
-        plant.SetPositions(context, q)
-        p_W, part_s = probe.point_positions_and_distances(context)  # compute()'s values
-        s = np.linalg.norm(p_W[:, None] - p_W[None], axis=2) - radii[:, None] - radii[None]
-        point_min, point_max = np.minimum(point_min, s), np.maximum(point_max, s)
-        if Pn:
-            part_min, part_max = np.minimum(part_min, part_s), np.maximum(part_max, part_s)
-
     excluded: dict[str, list[tuple[str, int, int]]] = {r: [] for r in REASONS}
     pairs, point_parts = [], []
     for a in range(C):
         for b in range(a + 1, C):
-            if groups[a] == groups[b]:
-                reason = "same link"
-            elif topology.adjacent(groups[a], groups[b]):
-                reason = "adjacent links"
-            elif not (moved[a] or moved[b]):
-                reason = "not moved by the root"
-            elif limbs[a] == limbs[b] and not within_limbs:
-                reason = "same limb"
-            elif point_max[a, b] < margin:
-                reason = "always close"
-            else:
+            reason = _exclusion(
+                topology,
+                groups[a],
+                groups[b],
+                moved[a] or moved[b],
+                limbs[a] == limbs[b] and not within_limbs,
+                point_max[a, b] < margin,
+            )
+            if reason is None:
                 pairs.append((a, b))
-                continue
-            excluded[reason].append(("points", a, b))
-        for p in range(Pn):
-            if groups[a] == part_groups[p]:
-                reason = "same link"
-            elif topology.adjacent(groups[a], part_groups[p]):
-                reason = "adjacent links"
-            elif not moved[a]:
-                reason = "not moved by the root"
-            elif part_max[a, p] < margin:
-                reason = "always close"
             else:
+                excluded[reason].append(("points", a, b))
+        for p in range(Pn):
+            # Fixed parts are on the trunk: never on a point's limb.
+            reason = _exclusion(
+                topology, groups[a], part_groups[p], moved[a], False, part_max[a, p] < margin
+            )
+            if reason is None:
                 point_parts.append((a, p))
-                continue
-            excluded[reason].append(("part", a, p))
+            else:
+                excluded[reason].append(("part", a, p))
     return SelfCollisionPairs(
         pairs,
         point_parts,
