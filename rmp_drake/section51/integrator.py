@@ -44,6 +44,48 @@ class Trajectory:
     frozen_at: np.ndarray
 
 
+def _dormand_prince_step(
+    rhs: Callable[[np.ndarray], np.ndarray],
+    y: np.ndarray,
+    h: float,
+    k1: np.ndarray,
+    frozen: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """One Dormand–Prince 5(4) step of size ``h`` from ``y`` (first stage ``k1``), the
+    frozen components' derivatives 0.
+
+    Returns:
+        ``(y_new, err, ks)``: the 5th-order state, the embedded error estimate and the
+        seven stages (the last is the next step's first).
+    """
+    ks = [k1]
+    for a_row in _DP_A[1:]:
+        stage = y + h * sum(a * k for a, k in zip(a_row, ks, strict=False) if a)
+        ks.append(np.where(frozen, 0.0, rhs(stage)))
+    y_new = y + h * sum(b * k for b, k in zip(_DP_B5, ks, strict=True) if b)
+    err = h * sum(e * k for e, k in zip(_DP_E, ks, strict=True) if e)
+    return y_new, err, ks
+
+
+def _error_norm(
+    err: np.ndarray, y: np.ndarray, y_new: np.ndarray, frozen: np.ndarray, atol: float, rtol: float
+) -> float:
+    """The RMS of ``err / (atol + rtol·max(|y|, |y_new|))`` over the non-frozen components
+    (0 when every component is frozen)."""
+    scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
+    live = ~frozen
+    return float(np.sqrt(np.mean((err[live] / scale[live]) ** 2))) if live.any() else 0.0
+
+
+def _progress_bar(description: str | None, total: float):
+    """A tqdm bar over ``total`` seconds, or ``None`` without a description."""
+    if description is None:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=description, unit="s", leave=False)
+
+
 def integrate(
     rhs: Callable[[np.ndarray], np.ndarray],
     y0: np.ndarray,
@@ -89,24 +131,13 @@ def integrate(
     out[0] = y
     t, h, j = float(t_out[0]), float(h0), 1
     steps = rejected = 0
-    bar = None
-    if progress is not None:
-        from tqdm import tqdm
-
-        bar = tqdm(total=float(t_out[-1] - t_out[0]), desc=progress, unit="s", leave=False)
+    bar = _progress_bar(progress, float(t_out[-1] - t_out[0]))
     k1 = np.where(frozen, 0.0, rhs(y))
     while j < t_out.size:
         limit = t_out[j] - t
         h_try = min(h, h_max, limit)
-        ks = [k1]
-        for a_row in _DP_A[1:]:
-            stage = y + h_try * sum(a * k for a, k in zip(a_row, ks, strict=False) if a)
-            ks.append(np.where(frozen, 0.0, rhs(stage)))
-        y_new = y + h_try * sum(b * k for b, k in zip(_DP_B5, ks, strict=True) if b)
-        err = h_try * sum(e * k for e, k in zip(_DP_E, ks, strict=True) if e)
-        scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-        live = ~frozen
-        norm = float(np.sqrt(np.mean((err[live] / scale[live]) ** 2))) if live.any() else 0.0
+        y_new, err, ks = _dormand_prince_step(rhs, y, h_try, k1, frozen)
+        norm = _error_norm(err, y, y_new, frozen, atol, rtol)
         factor = 5.0 if norm == 0.0 else min(5.0, max(0.2, 0.9 * norm**-0.2))
         if norm > 1.0:
             rejected += 1

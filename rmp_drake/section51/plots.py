@@ -12,6 +12,7 @@ from rmp_drake.section51.particle_2d import (
     BREAK_FREE_VARIANTS,
     FAN_VARIANTS,
     FanRun,
+    FanVariant,
     Particle2DConfig,
     _before_contact,
     break_free_config,
@@ -90,6 +91,89 @@ def _draw_fan(ax, run: FanRun, style: dict | None = None) -> None:
             ax.plot(xc[0], xc[1], "rx", ms=6)
 
 
+def _fan_panel(ax, run: FanRun, variant: FanVariant, config: Particle2DConfig) -> None:
+    """One variant's fan of rays with its summary (contacts, distances, goal or energy,
+    oscillation near the obstacle)."""
+    _draw_obstacle(ax, config)
+    _draw_fan(ax, run)
+    ax.plot(*config.start, "ko", ms=5)
+    summary = summarize_fan(run, config)
+    n = run.x.shape[1]
+    text = f"contacts {summary['contacts']}/{n}, min s {min(summary['min_distance']):.2g}"
+    if variant.attractor:
+        ax.plot(*config.goal, "k*", ms=12)
+        text += f"\nmax final goal dist {max(summary['final_goal_distance']):.1e}"
+        ttg = np.asarray(time_to_goal(run, config.goal))
+        text += f", mean t(1 cm) {np.mean(ttg):.2f} s"
+    else:
+        text += f"\nmax V/V(0) {max(summary['energy_ratio_max']):.3g}"
+    flips, tv = oscillation(run, config.r_w)
+    text += f"\nnear obstacle: ṡ sign changes {int(np.sum(flips))}, TV(ṡ) {np.sum(tv):.0f}"
+    ax.set_title(variant.title, fontsize=10)
+    ax.text(0.02, 0.02, text, transform=ax.transAxes, fontsize=7.5, va="bottom")
+    ax.set_aspect("equal")
+    ax.set_xlim(-3.5, 3.5)
+    ax.set_ylim(-3.0, 3.0)
+
+
+def _break_free_panel(ax, config: Particle2DConfig, break_free: dict[str, FanRun]) -> None:
+    """The break-free scene: the D.3 and the velocity-free metric side by side."""
+    ax.axis("on")
+    scene = break_free_config(config)
+    _draw_obstacle(ax, scene)
+    labels = []
+    for name, color in zip(BREAK_FREE_VARIANTS, ("C0", "C3"), strict=True):
+        run = break_free[name]
+        _draw_fan(ax, run, dict(color=color))
+        ttg = time_to_goal(run, scene.goal)
+        near = time_near_obstacle(run, scene.r_w)
+        labels.append(
+            f"{'D.3 g=w u(ṡ)' if name == 'attractor' else 'velocity-free g=w'}: "
+            f"t(1 cm) {np.mean(ttg):.2f} s, t(s<r_w) {np.mean(near):.2f} s"
+        )
+    ax.plot(*scene.start, "ko", ms=5)
+    ax.plot(*scene.goal, "k*", ms=12)
+    ax.set_title("(v') breaking free: blue D.3, red velocity-free", fontsize=10)
+    ax.text(0.02, 0.02, "\n".join(labels), transform=ax.transAxes, fontsize=7.5)
+    ax.set_aspect("equal")
+    ax.set_xlim(-4.0, 1.5)
+    ax.set_ylim(-2.0, 2.5)
+
+
+def _distance_rate_panel(ax, runs: dict[str, FanRun], config: Particle2DConfig) -> None:
+    """(iii) against (iv): the obstacle distance rate of the middle ray near the obstacle."""
+    ax.axis("on")
+    k = runs["attractor"].x.shape[1] // 2
+    for name, color in (("attractor", "C0"), ("attractor_no_curvature", "C3")):
+        run = runs[name]
+        near = run.s[:, k] < config.r_w
+        ax.plot(run.t, np.where(near, run.sd[:, k], np.nan), color=color, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"ṡ while s < r_w (ray {k})")
+    ax.set_title("(iii) vs (iv): obstacle distance rate", fontsize=10)
+    ax.legend(fontsize=8)
+
+
+def _energy_panel(ax, runs: dict[str, FanRun]) -> None:
+    """The GDS energy ratio ``V(t)/V(0)`` of every ray, with and without curvature."""
+    ax.axis("on")
+    for name, color in (
+        ("curvature_only", "C2"),
+        ("curvature_barrier", "C0"),
+        ("barrier_no_curvature", "C3"),
+    ):
+        if name not in runs:
+            continue
+        run = runs[name]
+        ratio = np.where(_before_contact(run), run.energy / run.energy[:1], np.nan)
+        ax.semilogy(run.t, ratio, color=color, lw=0.8)
+        ax.plot([], [], color=color, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("V(t) / V(0), every ray")
+    ax.set_title("GDS energy: conserved with curvature, not without", fontsize=10)
+    ax.legend(fontsize=8)
+
+
 def plot_particle_2d(
     runs: dict[str, FanRun],
     config: Particle2DConfig,
@@ -115,83 +199,16 @@ def plot_particle_2d(
     rows = int(np.ceil(len(names) / cols)) + 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.0 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
-        run = runs[name]
-        variant = FAN_VARIANTS[name]
-        _draw_obstacle(ax, config)
-        _draw_fan(ax, run)
-        ax.plot(*config.start, "ko", ms=5)
-        summary = summarize_fan(run, config)
-        n = run.x.shape[1]
-        text = f"contacts {summary['contacts']}/{n}, min s {min(summary['min_distance']):.2g}"
-        if variant.attractor:
-            ax.plot(*config.goal, "k*", ms=12)
-            text += f"\nmax final goal dist {max(summary['final_goal_distance']):.1e}"
-            ttg = np.asarray(time_to_goal(run, config.goal))
-            text += f", mean t(1 cm) {np.mean(ttg):.2f} s"
-        else:
-            text += f"\nmax V/V(0) {max(summary['energy_ratio_max']):.3g}"
-        flips, tv = oscillation(run, config.r_w)
-        text += f"\nnear obstacle: ṡ sign changes {int(np.sum(flips))}, TV(ṡ) {np.sum(tv):.0f}"
-        ax.set_title(variant.title, fontsize=10)
-        ax.text(0.02, 0.02, text, transform=ax.transAxes, fontsize=7.5, va="bottom")
-        ax.set_aspect("equal")
-        ax.set_xlim(-3.5, 3.5)
-        ax.set_ylim(-3.0, 3.0)
+        _fan_panel(ax, runs[name], FAN_VARIANTS[name], config)
     extra = list(axes.flat)[len(names) :]
     for ax in extra:
         ax.axis("off")
     if break_free is not None and extra:
-        ax = extra[0]
-        ax.axis("on")
-        scene = break_free_config(config)
-        _draw_obstacle(ax, scene)
-        labels = []
-        for name, color in zip(BREAK_FREE_VARIANTS, ("C0", "C3"), strict=True):
-            run = break_free[name]
-            _draw_fan(ax, run, dict(color=color))
-            ttg = time_to_goal(run, scene.goal)
-            near = time_near_obstacle(run, scene.r_w)
-            labels.append(
-                f"{'D.3 g=w u(ṡ)' if name == 'attractor' else 'velocity-free g=w'}: "
-                f"t(1 cm) {np.mean(ttg):.2f} s, t(s<r_w) {np.mean(near):.2f} s"
-            )
-        ax.plot(*scene.start, "ko", ms=5)
-        ax.plot(*scene.goal, "k*", ms=12)
-        ax.set_title("(v') breaking free: blue D.3, red velocity-free", fontsize=10)
-        ax.text(0.02, 0.02, "\n".join(labels), transform=ax.transAxes, fontsize=7.5)
-        ax.set_aspect("equal")
-        ax.set_xlim(-4.0, 1.5)
-        ax.set_ylim(-2.0, 2.5)
+        _break_free_panel(extra[0], config, break_free)
     if len(extra) > 1 and "attractor" in runs and "attractor_no_curvature" in runs:
-        ax = extra[1]
-        ax.axis("on")
-        k = runs["attractor"].x.shape[1] // 2
-        for name, color in (("attractor", "C0"), ("attractor_no_curvature", "C3")):
-            run = runs[name]
-            near = run.s[:, k] < config.r_w
-            ax.plot(run.t, np.where(near, run.sd[:, k], np.nan), color=color, label=name)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"ṡ while s < r_w (ray {k})")
-        ax.set_title("(iii) vs (iv): obstacle distance rate", fontsize=10)
-        ax.legend(fontsize=8)
+        _distance_rate_panel(extra[1], runs, config)
     if len(extra) > 2:
-        ax = extra[2]
-        ax.axis("on")
-        for name, color in (
-            ("curvature_only", "C2"),
-            ("curvature_barrier", "C0"),
-            ("barrier_no_curvature", "C3"),
-        ):
-            if name not in runs:
-                continue
-            run = runs[name]
-            ratio = np.where(_before_contact(run), run.energy / run.energy[:1], np.nan)
-            ax.semilogy(run.t, ratio, color=color, lw=0.8)
-            ax.plot([], [], color=color, label=name)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("V(t) / V(0), every ray")
-        ax.set_title("GDS energy: conserved with curvature, not without", fontsize=10)
-        ax.legend(fontsize=8)
+        _energy_panel(extra[2], runs)
     fig.suptitle(
         "Fig. 3 — 2-D particle, one obstacle, D.3 collision RMP g = w(s)u(ṡ) "
         f"(+ regularizer [0, {config.epsilon:g} I]); x: contact (s ≤ s_min)"
