@@ -135,26 +135,36 @@ def screenshot_html(
             f"--screenshot={png}",
             html.as_uri(),
         ]
-        # Own process group: on a timeout, the browser and its helpers are killed together.
-        with subprocess.Popen(
-            command,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        ) as process:
-            try:
-                _, stderr = process.communicate(timeout=timeout_s)
-            except subprocess.TimeoutExpired as error:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.communicate()
-                raise RuntimeError(f"Chromium timed out after {timeout_s:g} s on {html}") from error
-    if process.returncode != 0 or not png.is_file() or png.stat().st_size == 0:
+        returncode, stderr = _run_browser(command, html, timeout_s)
+    if returncode != 0 or not png.is_file() or png.stat().st_size == 0:
         tail = "\n".join(stderr.strip().splitlines()[-15:])
         raise RuntimeError(
-            f"Chromium (exit code {process.returncode}) wrote no screenshot of {html}:\n{tail}"
+            f"Chromium (exit code {returncode}) wrote no screenshot of {html}:\n{tail}"
         )
     return png
+
+
+def _run_browser(command: list[str], html: Path, timeout_s: float) -> tuple[int, str]:
+    """Runs the browser ``command`` on ``html``; returns its exit code and stderr.
+
+    Raises:
+        RuntimeError: when it runs longer than ``timeout_s`` (it is killed then).
+    """
+    # Own process group: on a timeout, the browser and its helpers are killed together.
+    with subprocess.Popen(
+        command,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    ) as process:
+        try:
+            _, stderr = process.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired as error:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            raise RuntimeError(f"Chromium timed out after {timeout_s:g} s on {html}") from error
+    return process.returncode, stderr
 
 
 def frame_camera(
