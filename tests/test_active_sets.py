@@ -26,6 +26,7 @@ import pytest
 from drake_models import make_two_arm_plant, two_arm_control_points
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding
 from pydrake.geometry import Box, Capsule, Cylinder, HalfSpace, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
@@ -35,7 +36,7 @@ from rmp_drake import RmpFlowBuilder
 from rmp_drake.apps.yumi_demo import default_scenario_path, target_pose
 from rmp_drake.apps.yumi_rmpflow import YumiRmpParams, build_yumi_rmpflow
 from rmp_drake.core.leaves import BarrierCollisionRmp, CollisionRmp, D3CollisionRmp
-from rmp_drake.core.leaves.base import GdsSpec, LeafRmp
+from rmp_drake.core.leaves.base import GdsSpec, LeafRmp, evaluator
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.drake.active_sets import MARGIN, instance_cutoffs, leaf_cutoffs
 from rmp_drake.drake.obstacle_distance import (
@@ -145,13 +146,13 @@ def test_chosen_pairs_give_the_full_evaluation(seed, moving):
     # last bits (numpy's vectorized hypot/sqrt on contiguous arrays and its scalar libm
     # path on gathered ones may round differently by an ulp or two; the world gradient is
     # one 3-term product per entry, written with another einsum).
-    np.testing.assert_allclose(phi_at, phi[point, obstacle], rtol=1e-14, atol=1e-15)
+    assert_equal_to_rounding(phi_at, phi[point, obstacle])
     # The curvature sums terms of size ~‖u‖²/distance that may cancel (seed 18, moving:
     # 0.0077 off by 3e-14), so its rounding is relative to ‖u‖² as well as to itself.
     u2 = np.sum(u_O[:, obstacle, point] ** 2, axis=0)
     scale = np.maximum(np.maximum(1.0, np.abs(curvature[point, obstacle])), u2)
     assert np.all(np.abs(curvature_at - curvature[point, obstacle]) <= 1e-13 * scale)
-    np.testing.assert_allclose(grad_at, grad[point, obstacle], rtol=0, atol=1e-15)
+    assert_equal_to_rounding(grad_at, grad[point, obstacle])
 
 
 def _degenerate_points(rng, obstacle) -> np.ndarray:
@@ -200,9 +201,10 @@ def test_scalar_rates_are_the_vectorized_rates(seed):
         scalar = np.array([form(*q_k, *v_k, *floats) for q_k, v_k in pairs])
         name = type(obstacle).__name__
         # The same expressions in the same order; only hypot and sqrt (libm against
-        # numpy's vectorized loops) may round differently, by an ulp.
-        np.testing.assert_allclose(scalar[:, 0], phi, rtol=1e-15, atol=1e-16, err_msg=name)
-        np.testing.assert_allclose(scalar[:, 1:4], g.T, rtol=0, atol=1e-15, err_msg=name)
+        # numpy's vectorized loops) may round differently, by an ulp of the terms
+        # (coordinates of O(1) m: phi = |q| − r cancels them, so not of phi itself).
+        assert_equal_to_rounding(scalar[:, 0], phi, err_msg=name)
+        assert_equal_to_rounding(scalar[:, 1:4], g.T, err_msg=name)
         # The curvature is a sum of terms of size ~‖v‖²/distance that may cancel (a box
         # point with ‖v‖ ≈ 20 m/s: terms ~400, sum 0.03), so its rounding is relative to
         # ‖v‖² as well as to its own size.
@@ -247,10 +249,10 @@ def test_collision_leaves_vanish_beyond_their_cutoff(seed, K):
         cutoff = leaf.vanishes_beyond()
         beyond = cutoff + rng.choice([0.0, 1e-12, 1e-3, 10.0], K) * rng.random(K)
         xd = rng.normal(size=(K, 1)) * rng.choice([0.0, 0.1, 10.0, 1e3], (K, 1))
-        rmp = leaf._evaluate(beyond[:, None], xd)
+        rmp = leaf(beyond[:, None], xd)
         assert np.all(rmp.f == 0.0) and np.all(rmp.M == 0.0), type(leaf).__name__
         # Just inside and approaching, the metric is not zero: the cut-off is tight.
-        inside = leaf._evaluate((0.99 * cutoff)[:, None], -np.ones((K, 1)))
+        inside = leaf((0.99 * cutoff)[:, None], -np.ones((K, 1)))
         assert np.all(inside.M > 0.0), type(leaf).__name__
     assert BarrierCollisionRmp().vanishes_beyond() is None
     assert CollisionRmp(influence_radius=0.07).vanishes_beyond() == 0.07
@@ -264,13 +266,15 @@ def test_take_gives_the_rows_of_the_full_leaf(seed, K):
     xd = rng.normal(size=(K, 1))
     indices = rng.choice(K, size=rng.integers(0, K + 1), replace=bool(rng.integers(2)))
     for leaf in _collision_leaves(rng, K):
-        full = leaf._evaluate(x, xd)
+        full = evaluator(leaf)(x, xd)
         part = leaf.take(indices)
         assert part.batch_size == indices.size and leaf.batch_size == K
-        rows = part._evaluate(x[indices], xd[indices])
-        np.testing.assert_array_equal(rows.f, full.f[indices])
-        np.testing.assert_array_equal(rows.M, full.M[indices])
-        checked = part(x[indices], xd[indices])  # the checked call agrees
+        rows = evaluator(part)(x[indices], xd[indices])
+        # The same formulas on a subset of the rows: numpy's loops over arrays of another
+        # length may round differently, by a few ulps of the entries.
+        assert_equal_to_rounding(rows.f, full.f[indices])
+        assert_equal_to_rounding(rows.M, full.M[indices])
+        checked = part(x[indices], xd[indices])  # the checked call: the same evaluation
         np.testing.assert_array_equal(checked.f, rows.f)
     shared = CollisionRmp()
     assert shared.take(np.array([3, 1])) is shared

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.core import RmpRoot, SphereDistanceMap, TargetOffsetMap
 from rmp_drake.core.leaves import AttractorRmp, BarrierCollisionRmp
@@ -96,9 +97,17 @@ def test_normalized_distance_is_the_metric_one_over_R():
     metric = SphereDistanceMap(centers, radii)(x, xd)
     normalized = SphereDistanceMap(centers, radii, normalized=True)(x, xd)
     np.testing.assert_allclose(normalized.y, (metric.y + radii[:, None]) / radii[:, None] - 1.0)
-    np.testing.assert_allclose(normalized.y, metric.y / radii[:, None], rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(normalized.J, metric.J / radii[:, None, None], rtol=1e-15)
-    np.testing.assert_allclose(normalized.Jdot_xdot, metric.Jdot_xdot / radii[:, None], rtol=1e-15)
+    # The same closed forms with the division by R in another place: they agree to a few
+    # ulps of their largest terms, ‖x − c‖/R in y (which cancels to y) and
+    # ‖ẋ‖²/(‖x − c‖ R) in J̇ẋ; J's entries are products (no cancellation).
+    rho = np.linalg.norm(x - centers, axis=1)
+    y_scale = float(np.max(rho / radii))
+    jdot_scale = max(1.0, float(np.max(np.sum(xd**2) / (rho * radii))))
+    assert_equal_to_rounding(normalized.y, metric.y / radii[:, None], scale=y_scale)
+    assert_equal_to_rounding(normalized.J, metric.J / radii[:, None, None])
+    assert_equal_to_rounding(
+        normalized.Jdot_xdot, metric.Jdot_xdot / radii[:, None], scale=jdot_scale
+    )
 
 
 @pytest.mark.parametrize("R", [0.05, 0.4, 1.0, 3.0])
@@ -136,5 +145,8 @@ def test_barrier_conversion_to_metric_distances(R, cutoff):
             q = center + R * (1.0 + gap) * direction / np.linalg.norm(direction)
             qd = rng.normal(size=2) * R
             a, b = (tree.solve(q, qd) for tree in trees)
+            # Parameters converted by powers of R (ε R², α R⁸) and closed forms evaluated
+            # in other units: rounding of each, grown near the floor by the barrier's
+            # s⁻⁴; 1e-12 of the largest entry (~4500 ulps) bounds it with margin.
             np.testing.assert_allclose(a.f, b.f, rtol=1e-12, atol=1e-12 * np.abs(a.f).max())
             np.testing.assert_allclose(a.M, b.M, rtol=1e-12, atol=1e-12 * np.abs(a.M).max())

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numerics import assert_equal_to_rounding
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -263,9 +264,12 @@ def test_checker_gives_the_exact_minimum_over_every_pair():
     category = np.array([p.category for p in checker.clearance.pairs])
     obstacle = category == OBSTACLE_CATEGORY
     assert obstacle.any() and (~obstacle).any()
-    # Same exact evaluations of the same pairs: equal to the last bit.
-    np.testing.assert_array_equal(got.obstacle, every[:, obstacle].min(axis=1))
-    np.testing.assert_array_equal(got.robot, every[:, ~obstacle].min(axis=1))
+    # The same exact formulas on the same pairs, vectorized over other batches (the
+    # checker evaluates only the pairs it cannot prune): equal to a few ulps of the
+    # distances (m); a pruned pair that was the closest would be off by millimetres.
+    assert_equal_to_rounding(got.obstacle, every[:, obstacle].min(axis=1))
+    assert_equal_to_rounding(got.robot, every[:, ~obstacle].min(axis=1))
+    # The same call twice: the same bits.
     np.testing.assert_array_equal(checker.min_signed_distance(qs), got.obstacle)
     assert got.uncertified == 0
     # The sample covers clearance, contact and collision (counts of this seed).

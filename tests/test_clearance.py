@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numerics import assert_equal_to_rounding
 from pydrake.geometry import Box, Ellipsoid, GeometrySet, Role
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -341,7 +342,9 @@ def test_pruning_loses_nothing(demo_checker):
     category = np.array([p.category for p in demo_checker.pairs])
     for c in demo_checker.categories:
         expected = full[:, category == c].min(axis=1)
-        np.testing.assert_array_equal(result.minimum[c], expected)
+        # The same exact formulas vectorized over other batches of pairs: a few ulps of
+        # the distances (m); a lost pair that was the closest would be off by mm.
+        assert_equal_to_rounding(result.minimum[c], expected)
     s, k = np.nonzero(full < margin)
     assert set(zip(result.below_state, result.below_pair, strict=True)) == set(
         zip(s, k, strict=True)
@@ -389,6 +392,8 @@ def test_batched_kinematics_match_the_plant(demo_checker):
         plant.SetPositions(context, q[i])
         for j, name in enumerate(batch.body_names):
             X = plant.GetBodyByName(name).EvalPoseInWorld(context)
+            # Two implementations of the chain of joint transforms (entries ≤ 1, metres of
+            # O(1)): rounding of a few products each, ~1e-15; 1e-13 leaves a margin.
             np.testing.assert_allclose(R[i, j], X.rotation().matrix(), atol=1e-13)
             np.testing.assert_allclose(p[i, j], X.translation(), atol=1e-13)
     with pytest.raises(ValueError, match="shape"):

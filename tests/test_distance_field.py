@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding, rounding_atol
 
 from rmp_drake.drake.distance_field import (
     GridDistance,
@@ -49,10 +50,12 @@ def test_point_set_derivatives_match_finite_differences():
         np.testing.assert_allclose((phi_p - phi_m) / (2 * h), grad[:, a], atol=1e-8)
         # The Hessian entries are ~1/τ = 500: rounding/h gives ~1e-7 relative.
         np.testing.assert_allclose((grad_p - grad_m) / (2 * h), hess[:, a, :], atol=1e-5)
-    np.testing.assert_allclose(hess, np.swapaxes(hess, 1, 2), atol=1e-12)
+    # Symmetric to rounding of its entries (~500), and the gradient of the curvature
+    # path is the distance path's, to rounding.
+    assert_equal_to_rounding(hess, np.swapaxes(hess, 1, 2))
     v = np.random.default_rng(2).normal(size=p.shape)
     _, grad2, curvature = field.distance_and_curvature(p, v)
-    np.testing.assert_allclose(grad2, grad, atol=1e-15)
+    assert_equal_to_rounding(grad2, grad)
     np.testing.assert_allclose(curvature, np.einsum("ka,kab,kb->k", v, hess, v), atol=1e-9)
 
 
@@ -164,7 +167,7 @@ def test_perceived_distance_space_second_derivative_is_J_a_plus_bias():
     y, yd, J, bias = perceived_distance_space(
         p0, v, np.eye(3)[None], np.zeros((1, 3)), radii, field
     )
-    assert y[0, 0] == pytest.approx(s_of(0.0), abs=1e-15)
+    assert y[0, 0] == pytest.approx(s_of(0.0), abs=rounding_atol())  # rounding of O(1) m
     h = 1e-4
     assert yd[0, 0] == pytest.approx((s_of(h) - s_of(-h)) / (2 * h), abs=1e-7)
     s_dd = (s_of(h) - 2 * s_of(0.0) + s_of(-h)) / h**2

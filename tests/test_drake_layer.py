@@ -74,6 +74,7 @@ def test_task_map_jacobians_and_bias_match_finite_differences(arm):
         # Central differences with h = 1e-5 on O(1) kinematics: error ~h² ≈ 1e-10 plus
         # rounding ε/h ≈ 1e-11, so 1e-7 is a safe bound.
         np.testing.assert_allclose(batch.J, J_fd, atol=1e-7, err_msg=key)
+        # ẏ computed by the map against J v (another product of the same O(1) terms).
         np.testing.assert_allclose(batch.yd, batch.J @ v, atol=1e-12, err_msg=key)
         H = 1e-4
         second = (spaces(q + H * v, v)[key].y - 2 * batch.y + spaces(q - H * v, v)[key].y) / H**2
@@ -194,7 +195,11 @@ def test_diagram_equals_pure_core_tree(arm):
     node("damping", "configuration", 0).policy = DampingRmp(0.01 * np.ones(ARM_DOF), damping=0.5)
     reference = root.solve(q, v)
     root_rmp = controller.GetOutputPort("root_rmp").Eval(context)
-    np.testing.assert_allclose(root_rmp.M, reference.M, rtol=1e-12, atol=1e-10)
+    # The same tree assembled twice (Drake systems and the core RmpRoot): the same terms
+    # summed in other orders, to rounding of the largest entry (1e-12 of it ≈ 4500 ulps,
+    # for sums of tens of pullbacks); q̈ to that through the solve.
+    M_scale = max(1.0, np.abs(reference.M).max())
+    np.testing.assert_allclose(root_rmp.M, reference.M, rtol=0, atol=1e-12 * M_scale)
     np.testing.assert_allclose(qdd, reference.qdd, rtol=0, atol=1e-10 * max(1, np.abs(qdd).max()))
 
 

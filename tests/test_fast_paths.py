@@ -1,11 +1,17 @@
 """The speed paths give the RMPs of the straightforward computations they replace.
 
-- each leaf's unchecked ``_evaluate`` (what the Drake layer calls) against ``__call__``,
-  and the rewritten fast forms against a transcription of the formulas as the leaf's own
-  complex-safe hooks state them (bit for bit where the arithmetic is the same);
-- the joint-limit leaf's per-joint float path against its numpy path (bit for bit);
+- each leaf's unchecked evaluation (``evaluator(leaf)``, what the Drake layer calls)
+  against ``__call__`` (bit for bit: the same code on the same inputs), and the rewritten
+  fast forms against a transcription of the formulas as the leaf's own complex-safe
+  hooks state them;
+- the joint-limit leaf's per-joint float path against its numpy path;
 - the joint-space system's in-place pullback against the explicit ``Σ Jᵀ f``, ``Σ JᵀMJ``;
 - a subclass that overrides ``__call__`` is always called through it.
+
+Two code paths (a fast form and its reference, Python floats and numpy, per instance and
+vectorized) agree to rounding (:func:`_close`: libm and numpy's vectorized loops may
+differ by an ulp, on another CPU or numpy build); the same code run twice on the same
+inputs agrees bit for bit (:func:`_same`).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import pytest
 from drake_models import ARM_DOF, arm_control_points, make_arm_plant
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding, rounding_atol
 
 from rmp_drake import RmpFlowBuilder
 from rmp_drake.core.leaves import (
@@ -35,8 +42,15 @@ seeds = st.integers(0, 2**32 - 1)
 
 
 def _same(a: Rmp, b: Rmp) -> None:
+    """Bit for bit: the same evaluation."""
     np.testing.assert_array_equal(a.f, b.f)
     np.testing.assert_array_equal(a.M, b.M)
+
+
+def _close(a: Rmp, b: Rmp) -> None:
+    """To rounding: a few ulps of each output's largest entry."""
+    assert_equal_to_rounding(a.f, b.f)
+    assert_equal_to_rounding(a.M, b.M)
 
 
 def _collision_reference(leaf: CollisionRmp, x, xd) -> Rmp:
@@ -57,7 +71,7 @@ def _collision_reference(leaf: CollisionRmp, x, xd) -> Rmp:
 @SETTINGS
 @given(seeds, st.integers(1, 40))
 def test_collision_fast_form_is_the_hooks_formula(seed, K):
-    """Bit for bit, inside and outside contact and r_w, approaching and receding."""
+    """To rounding, inside and outside contact and r_w, approaching and receding."""
     rng = np.random.default_rng(seed)
     leaf = CollisionRmp(
         influence_radius=rng.uniform(0.02, 0.2, K),
@@ -71,8 +85,8 @@ def test_collision_fast_form_is_the_hooks_formula(seed, K):
     x = rng.choice([-1.0, 1.0], (K, 1)) * rng.uniform(0.0, 0.3, (K, 1))
     x[rng.random(K) < 0.2] = 0.0
     xd = rng.normal(size=(K, 1)) * rng.choice([0.0, 0.1, 2.0], (K, 1))
-    _same(leaf._evaluate(x, xd), _collision_reference(leaf, x, xd))
-    _same(leaf(x, xd), leaf._evaluate(x, xd))
+    _close(evaluator(leaf)(x, xd), _collision_reference(leaf, x, xd))
+    _same(leaf(x, xd), evaluator(leaf)(x, xd))
 
 
 @pytest.mark.parametrize("barrier", [False, True])
@@ -89,27 +103,28 @@ def test_joint_limit_per_joint_path_equals_the_numpy_path(barrier, literal, K):
     qd = rng.normal(size=K) * rng.choice([0.0, 0.05, 1.0, 5.0], K)
     x, xd = q[:, None], qd[:, None]
     per_joint = leaf._evaluate_per_joint(q, qd)
-    _same(per_joint, leaf._evaluate_vectorized(x, xd))
-    _same(leaf(x, xd), leaf._evaluate(x, xd))
+    _close(per_joint, leaf._evaluate_vectorized(x, xd))
+    _same(leaf(x, xd), evaluator(leaf)(x, xd))
 
 
 def test_joint_limit_shared_parameters_per_joint():
     leaf = JointLimitRmp(-1.0, 1.0, speed_scale=0.2, barrier_force=10.0)
     q, qd = np.array([-1.05, -0.95, 0.0, 0.97]), np.array([-0.5, 0.3, 0.0, 2.0])
-    _same(leaf._evaluate_per_joint(q, qd), leaf._evaluate_vectorized(q[:, None], qd[:, None]))
+    _close(leaf._evaluate_per_joint(q, qd), leaf._evaluate_vectorized(q[:, None], qd[:, None]))
 
 
 def test_velocity_limit_zero_path_is_exactly_zero_and_shared():
     leaf = VelocityLimitRmp(np.full(5, 2.0), onset=0.8)
     slow = np.full((5, 1), 1.5)  # below 0.8 · 2 on every joint
-    a, b = leaf._evaluate(np.zeros((5, 1)), slow), leaf._evaluate(np.zeros((5, 1)), -slow)
+    unchecked = evaluator(leaf)
+    a, b = unchecked(np.zeros((5, 1)), slow), unchecked(np.zeros((5, 1)), -slow)
     assert a is b and not a.f.flags.writeable
     np.testing.assert_array_equal(a.f, 0.0)
     np.testing.assert_array_equal(a.M, 0.0)
     # One joint above the onset: the general formula, zeros elsewhere.
     fast = slow.copy()
     fast[2] = 1.9
-    rmp = leaf._evaluate(np.zeros((5, 1)), fast)
+    rmp = unchecked(np.zeros((5, 1)), fast)
     assert rmp.f[2, 0] < 0 and rmp.M[2, 0, 0] > 0
     np.testing.assert_array_equal(np.delete(rmp.f, 2), 0.0)
 
@@ -123,11 +138,14 @@ def test_posture_and_damping_cached_metrics(K):
     damping = DampingRmp(rng.uniform(0, 1, n), damping=np.full(K, 1.5))
     x, xd = rng.normal(size=(K, n)), rng.normal(size=(K, n))
     for _ in range(2):  # the second call reuses the cached metrics
-        rmp = posture._evaluate(x, xd)
-        np.testing.assert_array_equal(rmp.f, 0.3 * (2.0 * (q0 - x) - 0.5 * xd))
+        rmp = evaluator(posture)(x, xd)
+        assert_equal_to_rounding(rmp.f, 0.3 * (2.0 * (q0 - x) - 0.5 * xd))
+        # The cached metrics are the constants themselves.
         np.testing.assert_array_equal(rmp.M, np.broadcast_to(0.3 * np.eye(n), (K, n, n)))
-        d = damping._evaluate(x, xd)
-        np.testing.assert_allclose(d.f, -1.5 * xd @ damping.B, rtol=1e-15, atol=1e-15)
+        d = evaluator(damping)(x, xd)
+        # A product with B in another order: ulps of its largest term, |1.5 ẋ_i B_ij|.
+        terms = 1.5 * np.abs(xd).max() * np.abs(damping.B).max()
+        assert_equal_to_rounding(d.f, -1.5 * xd @ damping.B, scale=max(1.0, n * terms))
         np.testing.assert_array_equal(d.M, np.broadcast_to(damping.B, (K, n, n)))
     assert not rmp.M.flags.writeable and not d.M.flags.writeable
 
@@ -137,7 +155,7 @@ def test_attractor_unchecked_evaluation_equals_the_call():
     for K in (2, 20):
         leaf = AttractorRmp(3, sharpness=5.0)
         x, xd = rng.normal(size=(K, 3)), rng.normal(size=(K, 3))
-        _same(leaf._evaluate(x, xd), leaf(x, xd))
+        _same(evaluator(leaf)(x, xd), leaf(x, xd))
 
 
 def test_subclasses_that_override_call_are_called_through_it():
@@ -200,11 +218,14 @@ def test_joint_space_system_is_the_explicit_pullback():
     st.lists(st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=False), min_size=3, max_size=3)
 )
 def test_demo_monitor_norm_is_numpys(v):
-    """The demo's settle test takes its speeds with numpy's norm formula, the same value."""
+    """The demo's settle test takes its speeds with numpy's norm formula: the same value
+    to rounding (a dot product through another entry point, then a correctly rounded
+    square root)."""
     from rmp_drake.apps.yumi_demo import _norm
 
     v = np.array(v)
-    assert _norm(v) == np.linalg.norm(v)
+    reference = np.linalg.norm(v)
+    assert abs(_norm(v) - reference) <= rounding_atol(scale=reference)
 
 
 @SETTINGS
@@ -217,8 +238,8 @@ def test_demo_monitor_norm_is_numpys(v):
 )
 def test_attractor_per_instance_assembly_equals_the_numpy_path(seed, K, m, metric, shared):
     """The per-instance path's float assembly of ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ``
-    gives the numpy path's bits, for shared and per-instance parameters, on states with
-    zero offsets, radial and zero velocities."""
+    gives the numpy path's values to rounding, for shared and per-instance parameters, on
+    states with zero offsets, radial and zero velocities."""
     import rmp_drake.core.leaves.attractor as attractor
 
     rng = np.random.default_rng(seed)
@@ -235,11 +256,11 @@ def test_attractor_per_instance_assembly_equals_the_numpy_path(seed, K, m, metri
     xd = rng.normal(size=(K, m)) * rng.choice([0.0, 0.3, 3.0], size=(K, 1))
     xd[::3] = 2.0 * x[::3]  # radial velocities
     assert K <= attractor.SCALAR_MAX_INSTANCES
-    per_instance = leaf._evaluate(x, xd)
+    per_instance = evaluator(leaf)(x, xd)
     vectorized = leaf._scalars_vectorized(x, xd, leaf._params.broadcast())
     a, b, cx, cv = vectorized
     M = a[:, :, None] * np.eye(m)[None]
     if metric == "stretch":
         M = M + b[:, :, None] * (x[:, :, None] * x[:, None, :])
-    np.testing.assert_array_equal(per_instance.f, cx * x + cv * xd)
-    np.testing.assert_array_equal(per_instance.M, M)
+    assert_equal_to_rounding(per_instance.f, cx * x + cv * xd)
+    assert_equal_to_rounding(per_instance.M, M)

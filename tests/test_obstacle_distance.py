@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.drake.obstacle_distance import (
     DEGENERATE_DISTANCE,
@@ -435,8 +436,11 @@ def test_batch_matches_single_points_and_empty_batch(name: str) -> None:
     assert batch.hess.shape == (20, 3, 3)
     for k in range(20):
         single = obstacle.distance(p_WQ[k], R, p)
+        # The same formulas on one point and on 20: numpy's vectorized loops and its
+        # one-element path may round differently (seen: 1.3e-15 on a Hessian entry of
+        # ~4), so each output agrees to a few ulps of the point's largest entry.
         for a, b in zip(single, batch, strict=True):
-            np.testing.assert_allclose(a[0], b[k], rtol=0, atol=1e-15)
+            assert_equal_to_rounding(a[0], b[k])
     empty = obstacle.distance(np.zeros((0, 3)), R, p)
     assert empty.phi.shape == (0,) and empty.grad.shape == (0, 3)
     assert empty.hess.shape == (0, 3, 3)
