@@ -1,7 +1,7 @@
 """Shared checks of the leaf tests: the GDS natural form, Theorem 2's metric condition,
 batched against single instances, and integrating a leaf alone with an energy check.
 
-Imported by the ``test_leaves_*.py`` modules (pytest puts ``tests/`` on the path).
+Imported by the ``test_leaves_*.py`` modules (tests/conftest.py says how).
 """
 
 from __future__ import annotations
@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.core.derivatives import directional_derivative
 from rmp_drake.core.gds import gds_rmp
@@ -204,7 +205,10 @@ def metric_and_rate(leaf, x: np.ndarray, xd: np.ndarray, k: int) -> tuple[float,
 
 
 def assert_batch_equals_single(make, params: dict, x: np.ndarray, xd: np.ndarray) -> None:
-    """``make(**params)`` on ``K`` instances equals, bit for bit, ``K`` one-instance leaves.
+    """``make(**params)`` on ``K`` instances equals ``K`` one-instance leaves, to rounding:
+    the same formulas, but numpy's loops over ``K`` values and over one may round
+    differently (by an ulp, on another CPU or numpy build), so each instance's ``f`` and
+    ``M`` agree to a few ulps of their largest entry (:mod:`numerics`).
 
     Args:
         make: The leaf's constructor (per-instance parameters as arrays of length ``K``).
@@ -215,4 +219,5 @@ def assert_batch_equals_single(make, params: dict, x: np.ndarray, xd: np.ndarray
     batch = make(**params)(x, xd)
     for k in range(x.shape[0]):
         one = make(**{n: v[k] for n, v in params.items()})(x[k : k + 1], xd[k : k + 1])
-        assert np.array_equal(one.f[0], batch.f[k]) and np.array_equal(one.M[0], batch.M[k])
+        assert_equal_to_rounding(one.f[0], batch.f[k])
+        assert_equal_to_rounding(one.M[0], batch.M[k])

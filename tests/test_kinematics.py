@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from drake_models import add_arm
+from numerics import assert_equal_to_rounding
 from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
@@ -233,15 +234,15 @@ def test_item_products_agree_with_per_item_products(monkeypatch):
     assert maps._plan.item_entries is None
     for key in ("point", "origin", "axis"):
         for field in ("y", "yd", "J", "Jdot_v"):
-            # 4-term dot products summed in another order: a few ulps of ~1 m, 1/s.
-            np.testing.assert_allclose(
-                getattr(fast[key], field), getattr(slow[key], field), rtol=0, atol=1e-14
-            )
+            # 4-term dot products summed in another order: a few ulps of the largest
+            # entry (~1 m, 1/s).
+            assert_equal_to_rounding(getattr(fast[key], field), getattr(slow[key], field))
 
 
 def test_point_positions_and_distances_are_computes_values():
-    """The sampler's query gives compute()'s point positions and obstacle distances, bit for
-    bit, at any velocity (distances do not depend on it)."""
+    """The sampler's query gives compute()'s point positions and obstacle distances at any
+    velocity (distances do not depend on it), to rounding: another entry point to the
+    same formulas."""
     plant, points, _ = yumi()
     maps = PlantTaskMaps(plant)
     maps.add_control_points(points)
@@ -254,5 +255,5 @@ def test_point_positions_and_distances_are_computes_values():
         plant.SetVelocities(context, rng.normal(size=14))
         spaces = maps.compute(context)
         p_W, s = maps.point_positions_and_distances(context)
-        np.testing.assert_array_equal(p_W, spaces["point"].y)
-        np.testing.assert_array_equal(s, spaces["distance"].y.reshape(len(points), 2))
+        assert_equal_to_rounding(p_W, spaces["point"].y)
+        assert_equal_to_rounding(s, spaces["distance"].y.reshape(len(points), 2))

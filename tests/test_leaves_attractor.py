@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import EPS, assert_equal_to_rounding
 
 from rmp_drake.core import RmpRoot, TargetOffsetMap
 from rmp_drake.core.derivatives import directional_derivative
@@ -112,7 +113,7 @@ def test_natural_form_matches_helper_at_the_goal(metric):
     for xd in (np.zeros(3), np.array([0.3, -1.0, 2.0])):
         rmp = check_against_helper(leaf, np.zeros(3), xd)
         w0 = 7.0 * (1.2 if metric == "stretch" else 1.0)
-        assert np.array_equal(rmp.M[0], w0 * np.eye(3))
+        assert_equal_to_rounding(rmp.M[0], w0 * np.eye(3))  # the leaf's w_u(1 + ε), rounded
         assert np.allclose(rmp.f[0], -2.5 * w0 * xd, rtol=1e-15, atol=0)
 
 
@@ -157,7 +158,9 @@ def test_tanh_ratio_series():
     """T(u) = tanh(√u)/√u on both sides of the series switch (u = 0.01), complex-safe."""
     u = np.concatenate([np.geomspace(1e-12, 1e2, 400), [0.0, 1e-2, 1e-2 * (1 - 1e-12)]])
     z = np.sqrt(np.maximum(u, 1e-300))
-    assert np.allclose(_tanh_ratio(u), np.where(u > 0, np.tanh(z) / z, 1.0), rtol=2e-16, atol=0)
+    # The series against tanh(z)/z (tanh's own rounding and a division): a few ulps.
+    reference = np.where(u > 0, np.tanh(z) / z, 1.0)
+    assert np.allclose(_tanh_ratio(u), reference, rtol=4 * EPS, atol=0)
     # Complex step of T (what gds() metrics rely on) against the analytic derivative
     # T′ = (sech²z · z − tanh z)/(2z³), evaluated where it has no cancellation.
     big = u[(u >= 1e-2) & (u < 50)]
@@ -444,7 +447,8 @@ def test_original_uniform_attractor_is_not_a_gds():
     seeds,
 )
 def test_vectorized_equals_single(param_list, metric, seed):
-    """K instances with per-instance parameters equal K single evaluations exactly."""
+    """K instances with per-instance parameters equal K single evaluations, to rounding
+    (numpy's loops over K instances and over one may round differently)."""
     K = len(param_list)
     rng = np.random.default_rng(seed)
     x = rng.normal(size=(K, 3)) * rng.choice([0.0, 1e-4, 1.0, 5.0], size=(K, 1))
@@ -458,15 +462,15 @@ def test_vectorized_equals_single(param_list, metric, seed):
     for k, p in enumerate(param_list):
         single = AttractorRmp(3, metric=metric, **p)
         one = single(x[k : k + 1], xd[k : k + 1])
-        assert np.array_equal(rmp.f[k], one.f[0])
-        assert np.array_equal(rmp.M[k], one.M[0])
-        assert np.array_equal(phi[k], single.potential(x[k : k + 1])[0])
-        assert np.array_equal(batched.gds(k).grad_Phi(x[k]), single.gds().grad_Phi(x[k]))
-    # Scalar parameters broadcast to any K, row by row identical.
+        assert_equal_to_rounding(rmp.f[k], one.f[0])
+        assert_equal_to_rounding(rmp.M[k], one.M[0])
+        assert_equal_to_rounding(phi[k], single.potential(x[k : k + 1])[0])
+        assert_equal_to_rounding(batched.gds(k).grad_Phi(x[k]), single.gds().grad_Phi(x[k]))
+    # Scalar parameters broadcast to any K, row by row the same to rounding.
     scalar = AttractorRmp(3, metric=metric, **param_list[0])
     all_rows = scalar(x, xd)
     for k in range(K):
-        assert np.array_equal(all_rows.f[k], scalar(x[k : k + 1], xd[k : k + 1]).f[0])
+        assert_equal_to_rounding(all_rows.f[k], scalar(x[k : k + 1], xd[k : k + 1]).f[0])
 
 
 def test_original_vectorized_equals_single():
@@ -478,8 +482,9 @@ def test_original_vectorized_equals_single():
         rmp = batched(x, xd)
         for k in range(4):
             one = OriginalAttractorRmp(2, gain=gains[k], sharpness=etas[k], metric=metric)
-            assert np.array_equal(rmp.f[k], one(x[k : k + 1], xd[k : k + 1]).f[0])
-            assert np.array_equal(rmp.M[k], one(x[k : k + 1], xd[k : k + 1]).M[0])
+            # One instance and four: to rounding.
+            assert_equal_to_rounding(rmp.f[k], one(x[k : k + 1], xd[k : k + 1]).f[0])
+            assert_equal_to_rounding(rmp.M[k], one(x[k : k + 1], xd[k : k + 1]).M[0])
 
 
 def test_leaf_in_tree_reproduces_target_form():
@@ -574,9 +579,11 @@ def _hard_states(rng, K, m=3):
 
 @pytest.mark.parametrize("metric", ["stretch", "uniform"])
 @pytest.mark.parametrize("m", [1, 3])
-def test_per_instance_and_vectorized_paths_give_the_same_bits(metric, m, monkeypatch):
+def test_per_instance_and_vectorized_paths_agree(metric, m, monkeypatch):
     """Above SCALAR_MAX_INSTANCES numpy evaluates all instances at once; below, float
-    arithmetic per instance. Same expressions, numpy's exp/tanh in both: equal bits."""
+    arithmetic per instance. Same expressions, numpy's exp/tanh in both, on arrays and on
+    scalars (whose loops may round differently on another CPU or numpy build): the same
+    values to a few ulps of each instance's largest entry."""
     import rmp_drake.core.leaves.attractor as attractor
 
     rng = np.random.default_rng(3)
@@ -598,13 +605,14 @@ def test_per_instance_and_vectorized_paths_give_the_same_bits(metric, m, monkeyp
             **{n: v[k] for n, v in params.items()},
         )
         one = single(x[k : k + 1], xd[k : k + 1])
-        assert np.array_equal(vectorized.f[k], one.f[0]) and np.array_equal(
-            vectorized.M[k], one.M[0]
-        )
+        assert_equal_to_rounding(vectorized.f[k], one.f[0])
+        assert_equal_to_rounding(vectorized.M[k], one.M[0])
     # And a small batch forced through the vectorized path.
     monkeypatch.setattr(attractor, "SCALAR_MAX_INSTANCES", 0)
     forced = leaf(x, xd)
-    assert np.array_equal(forced.f, vectorized.f) and np.array_equal(forced.M, vectorized.M)
+    for k in range(K):
+        assert_equal_to_rounding(forced.f[k], vectorized.f[k])
+        assert_equal_to_rounding(forced.M[k], vectorized.M[k])
 
 
 @pytest.mark.parametrize("metric", ["stretch", "uniform"])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding
 from test_leaves_attractor import check_against_helper, lyapunov_run
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
@@ -125,9 +126,10 @@ def test_vectorized_equals_single():
         for k in range(K):
             one = AxisTargetRmp(gain=gains[k], blend_length=sigmas[k], metric=metric)
             single = one(x[k : k + 1], xd[k : k + 1])
-            assert np.array_equal(rmp.f[k], single.f[0])
-            assert np.array_equal(rmp.M[k], single.M[0])
-            assert np.array_equal(phi[k], one.potential(x[k : k + 1])[0])
+            # One instance and six: numpy's loops may round differently, by a few ulps.
+            assert_equal_to_rounding(rmp.f[k], single.f[0])
+            assert_equal_to_rounding(rmp.M[k], single.M[0])
+            assert_equal_to_rounding(phi[k], one.potential(x[k : k + 1])[0])
 
 
 @pytest.mark.parametrize("metric", ["uniform", "stretch"])

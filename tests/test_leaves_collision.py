@@ -12,6 +12,7 @@ from leaf_checks import (
     integrate_alone,
     metric_and_rate,
 )
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.core.leaves.collision import BarrierCollisionRmp, D3CollisionRmp
 
@@ -198,11 +199,13 @@ def test_contact_inside_contact_and_far_away(config):
     for v in (-1e6, -1.0, 0.0, 1.0, 1e6):
         rmp = leaf(s, np.full_like(s, v))
         assert np.all(np.isfinite(rmp.f)) and np.all(np.isfinite(rmp.M))
-        # Below s_min the metric is frozen at its s_min value ...
-        assert np.all(rmp.M == rmp.M[-1])
+        # Below s_min the metric is frozen at its s_min value (the same formulas on the
+        # clamped s, to rounding: numpy's loops may round the array's tail differently) ...
+        assert_equal_to_rounding(rmp.M, np.broadcast_to(rmp.M[-1], rmp.M.shape))
     # ... and at rest so is the (largest) repulsive force.
     rest = leaf(s, np.zeros_like(s))
-    assert np.all(rest.f == rest.f[-1]) and rest.f[-1, 0] > 0.0
+    assert_equal_to_rounding(rest.f, np.broadcast_to(rest.f[-1], rest.f.shape))
+    assert rest.f[-1, 0] > 0.0
     V = leaf.energy(s, np.zeros_like(s))
     assert np.all(np.isfinite(V)) and np.all(np.diff(V[:, None], axis=0) < 0)
     if config == "barrier_default":

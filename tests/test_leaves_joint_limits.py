@@ -14,6 +14,7 @@ from leaf_checks import (
     integrate_alone,
     metric_and_rate,
 )
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.core.derivatives import gradient
 from rmp_drake.core.gds import curvature_xi
@@ -154,7 +155,7 @@ def test_power_balance_and_literal_eq39(state):
     )
     gds_form, literal = JointLimitRmp(**params), JointLimitRmp(**params, literal_eq39=True)
     rmp, rmp39 = gds_form(x, xd), literal(x, xd)
-    np.testing.assert_array_equal(rmp.M, rmp39.M)
+    np.testing.assert_array_equal(rmp.M, rmp39.M)  # the same metric code on the same inputs
     for k in range(x.shape[0]):
         A = np.real(gds_form.gds(k).G(x[k], xd[k]))[0, 0]
         power = _power(gds_form, k, x[k], xd[k], rmp.f[k, 0])
@@ -206,7 +207,7 @@ def test_finite_at_and_beyond_limits_and_at_extreme_speeds():
         assert np.all(rmp.M[:, 0, 0] >= 1.0)
     # Beyond a limit the metric is the limit's (s clamped) and ξ_A = 0 there.
     out = leaf(np.array([[1.0], [3.0]]), np.array([[0.02], [0.02]]))
-    np.testing.assert_array_equal(out.M[0], out.M[1])
+    assert_equal_to_rounding(out.M[0], out.M[1])  # the same formulas on the clamped s
 
 
 @pytest.mark.parametrize(

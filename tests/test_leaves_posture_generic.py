@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from leaf_checks import assert_rel_close, batched_resolve, gds_reference, integrate_alone
+from numerics import assert_equal_to_rounding
 
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.generic import GdsLeafRmp
@@ -63,7 +64,10 @@ def test_posture_is_the_papers_policy_and_damping_is_minus_gamma_b_xdot(seed, n)
     rmp = leaf(x, xd)
     # Canonical form (f_C, λ_C I): the natural form is [λ_C f_C, λ_C I] ...
     f_C = 2.0 * (q0 - x) - 0.5 * xd
-    np.testing.assert_allclose(rmp.f, 0.1 * f_C, rtol=1e-14)
+    # The leaf may group the terms otherwise, and they may cancel: a few ulps of the
+    # largest term, not of each entry.
+    terms = 0.1 * np.maximum(np.abs(2.0 * (q0 - x)), np.abs(0.5 * xd))
+    assert_equal_to_rounding(rmp.f, 0.1 * f_C, scale=max(1.0, float(terms.max())))
     np.testing.assert_array_equal(rmp.M[0], 0.1 * np.eye(n))
     # ... so alone the posture leaf resolves to f_C whatever its priority λ_C.
     np.testing.assert_allclose(resolve(rmp.f[0], rmp.M[0]), f_C[0], rtol=1e-12)
@@ -107,6 +111,8 @@ def test_batched_resolve_matches_core_resolve():
     L[:10, :, 0] = 0.0
     rmp = Rmp(rng.normal(size=(20, 3)), L @ L.transpose(0, 2, 1))
     expected = np.stack([resolve(f, M) for f, M in zip(rmp.f, rmp.M, strict=True)])
+    # Two eigen-decompositions of the same matrices: rounding times their condition
+    # number (random 3×3 Gram matrices; both cut the zero eigenvalue of the rank-2 ones).
     np.testing.assert_allclose(batched_resolve(rmp), expected, rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(batched_resolve(Rmp(np.ones((1, 2)), np.zeros((1, 2, 2)))), 0)
 
@@ -125,11 +131,12 @@ def test_posture_and_damping_vectorized_equals_single(seed, n, K):
         one = PostureRmp(q0[k], gain=gains[0, k], damping=gains[1, k], weight=gains[2, k] + 0.1)(
             x[k], xd[k]
         )
-        np.testing.assert_array_equal(one.f[0], batch.f[k])
-        np.testing.assert_array_equal(one.M[0], batch.M[k])
+        # One instance and K: numpy's loops may round differently, by a few ulps.
+        assert_equal_to_rounding(one.f[0], batch.f[k])
+        assert_equal_to_rounding(one.M[0], batch.M[k])
         one = DampingRmp(B, damping=gains[0, k])(x[k : k + 1], xd[k : k + 1])
-        np.testing.assert_array_equal(one.f[0], damping.f[k])
-        np.testing.assert_array_equal(one.M[0], damping.M[k])
+        assert_equal_to_rounding(one.f[0], damping.f[k])
+        assert_equal_to_rounding(one.M[0], damping.M[k])
 
 
 @pytest.mark.parametrize(
