@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numerics import assert_equal_to_rounding
 from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
@@ -126,9 +127,10 @@ def test_paths_and_their_velocities(which):
             assert -1e-12 <= lam <= 1 + 1e-12
             np.testing.assert_allclose(p, A + lam * (B - A), atol=1e-12)
     start, v0 = sphere_position_velocity(sphere, 0.0)
-    np.testing.assert_allclose(start, A if sphere.path == "line" else B, atol=1e-15)
+    # At t = 0 the path's formula gives its end point, to rounding of the coordinates.
+    assert_equal_to_rounding(start, A if sphere.path == "line" else B, scale=np.abs([A, B]).max())
     if sphere.path == "line":
-        np.testing.assert_allclose(v0, 0, atol=1e-15)
+        assert_equal_to_rounding(v0, np.zeros(3))
         np.testing.assert_allclose(sphere_position_velocity(sphere, T / 2)[0], B, atol=1e-12)
         speed = np.linalg.norm(sphere_position_velocity(sphere, T / 4)[1])
         assert speed == pytest.approx(math.pi * np.linalg.norm(B - A) / T)
@@ -157,12 +159,13 @@ def test_obstacle_motion_outputs_and_geometry():
     p, v = sphere_position_velocity(ball, 1.3)
     assert poses[0].IsExactlyEqualTo(static.X_WO)
     np.testing.assert_array_equal(velocities[0].get_coeffs(), np.zeros(6))
-    np.testing.assert_allclose(poses[1].translation(), p, atol=1e-15)
-    np.testing.assert_allclose(velocities[1].translational(), v, atol=1e-15)
+    # The system's motion and the function: the same formulas, to rounding.
+    assert_equal_to_rounding(poses[1].translation(), p)
+    assert_equal_to_rounding(velocities[1].translational(), v)
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
     inspector = query.inspector()
     (gid,) = [g for g in inspector.GetAllGeometryIds() if inspector.GetName(g) == "obstacle::ball"]
-    np.testing.assert_allclose(query.GetPoseInWorld(gid).translation(), p, atol=1e-15)
+    assert_equal_to_rounding(query.GetPoseInWorld(gid).translation(), p)
     with pytest.raises(ValueError, match="motion for 'ghost': no such obstacle"):
         ObstacleMotion([static], {"ghost": sphere_motion(ball)})
 

@@ -14,6 +14,7 @@ from drake_models import (
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numerics import assert_equal_to_rounding
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Capsule, Cylinder, Sphere
@@ -59,7 +60,9 @@ def test_pair_distance_value(two_arms):
             frame = plant.GetBodyByName(point.body).body_frame()
             p.append(plant.CalcPointsPositions(context, frame, np.asarray(point.p_BC), world)[:, 0])
         r = maps.control_points[a].radius + maps.control_points[b].radius
-        assert batch.y[k, 0] == pytest.approx(np.linalg.norm(p[0] - p[1]) - r, abs=1e-14)
+        # Drake's kinematics and the batched ones (O(1) m): rounding of the chains,
+        # ~1e-15; 1e-12 as in test_kinematics, far below any wrong term.
+        assert batch.y[k, 0] == pytest.approx(np.linalg.norm(p[0] - p[1]) - r, abs=1e-12)
 
 
 def test_pair_distance_derivatives_match_finite_differences(two_arms):
@@ -79,6 +82,7 @@ def test_pair_distance_derivatives_match_finite_differences(two_arms):
         # Central differences, h = 1e-5 on O(1) kinematics: truncation ~h² ≈ 1e-10,
         # rounding ε/h ≈ 1e-11; 1e-7 is a safe bound.
         np.testing.assert_allclose(exact.J, J_fd, rtol=0, atol=1e-7)
+        # ṡ from the map and J v: other products of the same O(1) terms.
         np.testing.assert_allclose(exact.yd, exact.J @ v, rtol=0, atol=1e-12)
         H = 1e-4
         second = (s(q + H * v) - 2 * exact.y + s(q - H * v)) / H**2
@@ -232,7 +236,7 @@ def test_kinematics_system_obstacle_velocity_port(arm_and_obstacles):
     plant_context = plant.CreateDefaultContext()
     plant.SetPositionsAndVelocities(plant_context, x)
     expected = maps.compute(plant_context, X, V)["distance"]
-    np.testing.assert_allclose(moving.yd, expected.yd, rtol=0, atol=1e-15)
+    assert_equal_to_rounding(moving.yd, expected.yd)  # the system and compute(): rounding
     assert np.max(np.abs(moving.yd - static)) > 1e-3
     system.GetInputPort("obstacle_velocities").FixValue(context, AbstractValue.Make(V[:2]))
     with pytest.raises(RuntimeError, match="obstacle_velocities.*2 entries; expected 4"):

@@ -163,9 +163,11 @@ def test_batched_node_equals_separate_nodes(seed, K, n, m):
         separate.add_child(f"k{k}", AffineMap(A[k], b[k]), policy)
     q, qd = random_state(rng, n)
     one, many = batched.solve(q, qd), separate.solve(q, qd)
-    # Same terms summed in a different order: agreement to rounding.
-    assert np.allclose(one.f, many.f, rtol=1e-12, atol=1e-12)
-    assert np.allclose(one.M, many.M, rtol=1e-12, atol=1e-12)
+    # Same terms summed in a different order: agreement to rounding of the largest entry
+    # (an entry may cancel among its K·m terms; 1e-12 of the largest is ~4500 ulps).
+    f_tol, M_tol = (1e-12 * max(1.0, np.abs(a).max()) for a in (many.f, many.M))
+    assert np.allclose(one.f, many.f, rtol=0, atol=f_tol)
+    assert np.allclose(one.M, many.M, rtol=0, atol=M_tol)
     assert np.allclose(one.qdd, many.qdd, rtol=1e-9, atol=1e-9)
 
 
@@ -334,8 +336,10 @@ def test_fused_affine_siblings_equal_per_child_evaluation(seed, n, child_dims):
     q, qd = random_state(rng, n)
     fused, single = (root.solve(q, qd) for root in roots)
     assert roots[0]._fused is not None and roots[1]._fused is None
-    np.testing.assert_allclose(fused.f, single.f, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(fused.M, single.M, rtol=1e-12, atol=1e-12)
+    # The same terms in another order: rounding of the largest entry (1e-12 of it).
+    f_tol, M_tol = (1e-12 * max(1.0, np.abs(a).max()) for a in (single.f, single.M))
+    np.testing.assert_allclose(fused.f, single.f, rtol=0, atol=f_tol)
+    np.testing.assert_allclose(fused.M, single.M, rtol=0, atol=M_tol)
     np.testing.assert_allclose(fused.qdd, single.qdd, rtol=1e-9, atol=1e-9)
     for a, b in zip(roots[0].children, roots[1].children, strict=True):
         np.testing.assert_allclose(a.x, b.x, rtol=1e-13, atol=1e-13)

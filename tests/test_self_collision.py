@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from drake_models import ARM_DOF, make_two_arm_plant, two_arm_control_points
+from numerics import assert_equal_to_rounding
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
@@ -237,10 +238,11 @@ def test_subtree_root_spaces_are_the_root_columns(two_arms):
     a, b = full.compute(context), sub.compute(context)
     root = sub.root
     for key in ("point", "pair_distance", "origin", "joint"):
-        np.testing.assert_array_equal(a[key].y, b[key].y)
-        np.testing.assert_allclose(a[key].yd, b[key].yd, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(a[key].Jdot_v, b[key].Jdot_v, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(a[key].J[:, :, root], b[key].J, rtol=0, atol=1e-15)
+        # Two plans (all joints, the root's) of the same products: to rounding.
+        assert_equal_to_rounding(a[key].y, b[key].y)
+        assert_equal_to_rounding(a[key].yd, b[key].yd)
+        assert_equal_to_rounding(a[key].Jdot_v, b[key].Jdot_v)
+        assert_equal_to_rounding(a[key].J[:, :, root], b[key].J)
     q, v = plant.GetPositions(context), plant.GetVelocities(context)
     np.testing.assert_array_equal(b["configuration"].y[0], q[root])
     np.testing.assert_array_equal(b["configuration"].yd[0], v[root])
