@@ -12,12 +12,13 @@ draw the same examples on every machine and every run (``derandomize``, no examp
 database), so a fresh machine tests what every other one tested; set
 ``HYPOTHESIS_PROFILE=explore`` to draw new random examples instead.
 
-Counting. :func:`opened_paths` records which files a test's code opens (Python's audit
+Counting. :func:`record_opened` records which files a test's code opens (Python's audit
 events), for tests that assert a file is refused before it is read.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -49,10 +50,18 @@ def _audit(event: str, args: tuple) -> None:
 sys.addaudithook(_audit)  # audit hooks cannot be removed: it records only inside the fixture
 
 
-@pytest.fixture
-def opened_paths():
-    """The paths of the files opened while the test runs (``open``, ``Path.open``, ...)."""
+@contextlib.contextmanager
+def _recording_opened():
     record: list[Path] = []
     _OPEN_RECORDS.append(record)
-    yield record
-    _OPEN_RECORDS.remove(record)
+    try:
+        yield record
+    finally:
+        _OPEN_RECORDS.remove(record)
+
+
+@pytest.fixture
+def record_opened():
+    """A context manager: ``with record_opened() as paths:`` lists the files opened inside
+    it (``open``, ``Path.open``, ... of any module), in order."""
+    return _recording_opened

@@ -20,6 +20,7 @@ from numerics import assert_equal_to_rounding
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+import rmp_drake.apps.bench as bench
 from rmp_drake.apps.bench import QUICK, parse_targets
 from rmp_drake.apps.bench_collision import ExactCollisionChecker
 from rmp_drake.apps.bench_store import ResultsStore, StoreError, read_trials_csv
@@ -53,13 +54,12 @@ def _spec(controller: str, trial: int, path: Path = ENV) -> TrialSpec:
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench_quick")
-    start = time.perf_counter()
     code = main(["bench", "--quick", "--quiet", "--out", str(out)])
-    return out, code, time.perf_counter() - start
+    return out, code
 
 
 def test_quick_run_writes_every_output_and_rmpflow_does_not_collide(quick_run):
-    out, code, _ = quick_run
+    out, code = quick_run
     assert code == 0  # 1 would mean an RMPflow trial collided
     for name in ("trials.csv", "run.json", "summary.md", "summary.json", "fig4.png"):
         assert (out / name).stat().st_size > 0, name
@@ -115,14 +115,17 @@ def test_quick_summary_is_recomputed_from_the_csv(quick_run):
         assert row in markdown
 
 
-def test_quick_run_is_resumed_without_running_anything(quick_run, capsys):
-    out, _, first = quick_run
+def test_quick_run_is_resumed_without_running_anything(quick_run, capsys, monkeypatch):
+    out = quick_run[0]
     before = (out / "trials.csv").read_bytes()
-    start = time.perf_counter()
+    # Nothing runs: no trial in this process, no pool of worker processes.
+    started = []
+    monkeypatch.setattr(bench, "run_trial", lambda spec: started.append(spec))
+    monkeypatch.setattr(bench, "ProcessPoolExecutor", lambda *a, **k: started.append(a))
     assert main(["bench", "--quick", "--quiet", "--out", str(out)]) == 0
+    assert started == []
     assert "ran 0 trials" in capsys.readouterr().out
     assert (out / "trials.csv").read_bytes() == before
-    assert time.perf_counter() - start < first
 
 
 # ----------------------------------------------------------------------------
@@ -151,9 +154,11 @@ def test_killed_run_resumes_with_only_the_missing_trials(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     process = subprocess.Popen(args, cwd=ROOT, env=env, start_new_session=True)
     csv_path = out / "trials.csv"
-    deadline = time.time() + 120
+    # Poll until 2 of the 4 trials are stored; the deadline only stops a hung run (a
+    # trial takes seconds), it is not a claim about speed.
+    deadline = time.monotonic() + 600
     done = 0
-    while time.time() < deadline and process.poll() is None:
+    while time.monotonic() < deadline and process.poll() is None:
         if csv_path.exists():
             done = len(csv_path.read_text().splitlines()) - 1
             if done >= 2:

@@ -43,7 +43,11 @@ def _env() -> dict[str, str]:
 
 
 def run_cli(args: list[str], cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    """Runs ``rmp-drake args...`` in ``cwd``; returns the finished process (text output)."""
+    """Runs ``rmp-drake args...`` in ``cwd``; returns the finished process (text output).
+
+    ``timeout`` only stops a hung CLI (a refusal takes about a second, several on a
+    loaded machine): it is a guard, not a claim about speed.
+    """
     return subprocess.run(
         [*_command(), *args],
         cwd=cwd,
@@ -241,9 +245,7 @@ CASES = [
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, setup, expected):
     argv = setup(tmp_path)
     before = _tree(tmp_path)
-    start = time.perf_counter()
     proc = run_cli(argv, cwd=tmp_path)
-    elapsed = time.perf_counter() - start
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert len(lines) == 1, proc.stderr[-2000:]
@@ -252,13 +254,13 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, setup, expected)
     assert len(line) <= MAX_LINE, len(line)
     for text in expected:
         assert text in line, line
+    # The refusals are checks, not runs: the CLI prints "rmp-drake: running ..." on stdout
+    # before any simulation starts, and a run writes its output folder.
     assert proc.stdout == ""
     assert _tree(tmp_path) == before  # nothing written (no out/sim, no --out folder)
-    # The refusals are checks, not runs: an interpreter start + drake import + at most a
-    # SceneGraph query (~0.3-0.5 s measured); 20 s leaves room for a loaded machine while
-    # still failing a 61 s simulation (the radius 1e300 case ran that long) or a 76 s
-    # alias expansion.
-    assert elapsed < 20, elapsed
+    # (A 61 s simulation of the 1e300 radius would print that line.) That the checks do
+    # bounded work themselves (no scene built for the sanity limits, the alias bomb never
+    # expanded) is counted in process in test_scenario_validation.py.
 
 
 def test_out_unwritable(tmp_path):

@@ -23,7 +23,6 @@ they claim. Run time ~15 s (1-1.5 ms per evaluation on a loaded 2-core machine).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -225,19 +224,17 @@ def test_fuzzed_states_give_finite_bounded_qdd(controller):
     obstacle_poses = diagram.GetInputPort("obstacle_poses")
     qdd_port = diagram.GetOutputPort("desired_acceleration")
     worst = np.zeros(NUM_STATES)
-    start = time.perf_counter()
     for i, (x, X) in enumerate(zip(fuzzed.x, fuzzed.poses, strict=True)):
         state.FixValue(context, x)
         obstacle_poses.FixValue(context, X)
         qdd = qdd_port.Eval(context)
         assert np.all(np.isfinite(qdd)), (FAMILIES[fuzzed.family[i]], x)
         worst[i] = np.abs(qdd).max()
-    elapsed = time.perf_counter() - start
     summary = ", ".join(
         f"{name} {worst[fuzzed.family == k].max():.3g}" for k, name in enumerate(FAMILIES)
     )
     print(
-        f"\n{NUM_STATES} states in {elapsed:.1f} s; max |q̈| = {worst.max():.3g} rad/s²"
+        f"\n{NUM_STATES} states; max |q̈| = {worst.max():.3g} rad/s²"
         f" (bound {QDD_BOUND:.0e}); per family: {summary}"
     )
     i = int(worst.argmax())

@@ -39,7 +39,9 @@ keep a margin of 3.6x (robot) and 2x (obstacles) on the default camera.
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import time
 from pathlib import Path
 
@@ -219,14 +221,41 @@ def test_screenshot_html_failing_browser(tmp_path):
         screenshot_html(page, tmp_path / "page.png", chromium=browser)
 
 
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (killed, not yet reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
 def test_screenshot_html_timeout(tmp_path):
+    """A browser that never finishes is stopped at the time limit with its helpers (its
+    process group), and the error names the limit."""
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("no /proc to look the browser's processes up in")
     page = tmp_path / "page.html"
     page.write_text("<html></html>")
-    browser = _fake_browser(tmp_path, "while :; do :; done")  # shell builtins only
-    start = time.perf_counter()
-    with pytest.raises(RuntimeError, match="timed out"):
-        screenshot_html(page, tmp_path / "page.png", chromium=browser, timeout_s=0.5)
-    assert time.perf_counter() - start < 10
+    pids = tmp_path / "pids"
+    # A busy "browser" (shell builtins only) with a helper process; both pids are written
+    # first thing (2 s is ample for two echoes, even on a loaded machine).
+    helper = "sleep 1000 >/dev/null 2>&1 &"  # no pipes of the browser's held open
+    script = f"{helper} echo $! >> {pids}; echo $$ >> {pids}; while :; do :; done"
+    browser = _fake_browser(tmp_path, script)
+    with pytest.raises(RuntimeError, match=r"Chromium timed out after 2 s"):
+        screenshot_html(page, tmp_path / "page.png", chromium=browser, timeout_s=2.0)
+    recorded = [int(pid) for pid in pids.read_text().split()]
+    assert len(recorded) == 2
+    # SIGKILL to the group is final: at most a moment until the kernel has removed them
+    # (the loop below is a guard against a hang, not a speed claim).
+    for _ in range(600):
+        if not any(_alive(pid) for pid in recorded):
+            break
+        time.sleep(0.05)
+    survivors = [pid for pid in recorded if _alive(pid)]
+    for pid in survivors:  # a failing run leaves nothing behind
+        os.kill(pid, signal.SIGKILL)
+    assert survivors == [], "the browser's process group outlived the time limit"
 
 
 def test_screenshot_of_a_plain_page(tmp_path, chromium):
@@ -250,7 +279,6 @@ def test_screenshot_of_a_plain_page(tmp_path, chromium):
 def test_playback_html_renders_robot_and_obstacles(playback_html, chromium, tmp_path):
     """Issue 6: the saved HTML, opened in headless Chromium, shows the robot and obstacles."""
     png = tmp_path / "playback.png"
-    start = time.perf_counter()
     screenshot_html(playback_html, png, WIDTH, HEIGHT, BUDGET_MS, chromium=chromium)
     stats = screenshot_stats(png)
     attempts = [(BUDGET_MS, stats)]
@@ -258,8 +286,7 @@ def test_playback_html_renders_robot_and_obstacles(playback_html, chromium, tmp_
         screenshot_html(playback_html, png, WIDTH, HEIGHT, RETRY_BUDGET_MS, chromium=chromium)
         stats = screenshot_stats(png)
         attempts.append((RETRY_BUDGET_MS, stats))
-    seconds = time.perf_counter() - start
-    report = f"screenshot {png} ({seconds:.1f} s): " + "; ".join(
+    report = f"screenshot {png}: " + "; ".join(
         f"budget {budget} ms: std {s['std']:.1f}, robot {100 * s['robot']:.2f} %, "
         f"obstacle {100 * s['obstacle']:.2f} %"
         for budget, s in attempts

@@ -2,12 +2,12 @@
 
 import copy
 import importlib.util
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import rmp_drake.scenario_check as scenario_check
 from rmp_drake.scenario import (
     ARM_NAMES,
     CONTROLLER_KINDS,
@@ -103,12 +103,14 @@ def test_targets_beyond_the_obstacle_field(envs):
             assert point_box_distance(np.array(t.p_WT), s.table) >= TARGET_MARGIN
 
 
-def test_environments_pass_validity_checks(envs):
-    t0 = time.perf_counter()
+def test_environments_pass_validity_checks(envs, monkeypatch):
+    # Every phase is reached by verifying its stored q_ik certificate (milliseconds), not
+    # by an IK search (seconds): the search is never called.
+    searches = []
+    monkeypatch.setattr(scenario_check, "solve_targets_ik", lambda *a, **k: searches.append(a))
     for name, s in envs.items():
         assert check_scenario(s) == [], name
-    # Verifying the stored q_ik certificates is fast (measured ~1 s for all 120).
-    assert time.perf_counter() - t0 < 30
+    assert searches == []
 
 
 def test_ik_search_reaches_a_subset(envs):

@@ -9,13 +9,14 @@ from __future__ import annotations
 import codecs
 import copy
 import re
-import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
+import rmp_drake.preflight
 from rmp_drake.scenario import (
     MAX_QUOTED_CHARS,
     MAX_SCENARIO_BYTES,
@@ -66,17 +67,34 @@ def _error(text: str) -> ScenarioError:
 # Quoting.
 
 
+class _CountedLeaf:
+    """A leaf value that counts how often it is quoted (and stops a runaway quotation)."""
+
+    quoted = 0
+
+    def __repr__(self) -> str:
+        type(self).quoted += 1
+        if type(self).quoted > 10_000:
+            raise RuntimeError("quoted more than 10,000 leaves")
+        return "'lol'"
+
+
 def test_quote_value_is_bounded_for_any_value():
     assert quote_value(4.0) == "4.0" and quote_value("abc") == "'abc'"
     long = quote_value("x" * 50_000_000)
     assert len(long) <= MAX_QUOTED_CHARS and long.endswith("(50000000 chars)")
-    # A shared, alias-expanded tree of 9**9 leaves: quoting touches only a few of them.
-    tree = ["lol"] * 9
+    # Shared, alias-expanded trees: 9**9 leaves 9 levels deep, and 10**9 leaves 3 levels
+    # deep. A quotation shows at most 6 items of each of its first 3 levels, so it quotes
+    # at most 6**3 leaves whatever the tree's size (none of the deep one).
+    leaf = _CountedLeaf()
+    deep = [leaf] * 9
     for _ in range(8):
-        tree = [tree] * 9
-    start = time.perf_counter()
-    text = quote_value(tree)
-    assert len(text) <= MAX_QUOTED_CHARS and time.perf_counter() - start < 0.1
+        deep = [deep] * 9
+    wide = [[[leaf] * 1000] * 1000] * 1000
+    for tree, quoted in ((deep, 0), (wide, 6**3)):
+        _CountedLeaf.quoted = 0
+        text = quote_value(tree)
+        assert len(text) <= MAX_QUOTED_CHARS and _CountedLeaf.quoted == quoted, text
     assert len(quote_value(10**5000)) <= MAX_QUOTED_CHARS  # no int->str conversion limit hit
     assert len(quote_value({"k" * 1000: list(range(1000))})) <= MAX_QUOTED_CHARS
 
@@ -85,17 +103,21 @@ def test_quote_value_is_bounded_for_any_value():
 # Files: size, encodings, folders.
 
 
-def test_files_refused_before_reading_and_parsing(tmp_path):
+def test_files_refused_before_reading_and_parsing(tmp_path, record_opened):
     big = tmp_path / "big.yaml"
     big.write_bytes(b"# a comment line of a large file\n" * 1_600_000)  # 52.8 MB
-    start = time.perf_counter()
-    with pytest.raises(ScenarioError, match=r"big\.yaml: the file is 52800000 bytes; .*1048576"):
-        load_scenario(big)
-    assert time.perf_counter() - start < 2.0  # issue 12: < 2 s (measured ~0.1 ms: a stat)
+    with record_opened() as opened:
+        with pytest.raises(
+            ScenarioError, match=r"big\.yaml: the file is 52800000 bytes; .*1048576"
+        ):
+            load_scenario(big)
+    assert big not in opened  # refused from its size (a stat): not a byte read
     text = DEMO_TEXT.replace("seed: 301", "seed: " + "x" * (MAX_SCENARIO_BYTES - len(DEMO_TEXT)))
     (tmp_path / "edge.yaml").write_text(text)  # just below the limit: read and parsed
-    with pytest.raises(ScenarioError, match=r"seed: expected an integer, got str 'xxx") as info:
-        load_scenario(tmp_path / "edge.yaml")
+    with record_opened() as opened:
+        with pytest.raises(ScenarioError, match=r"seed: expected an integer, got str 'xxx") as info:
+            load_scenario(tmp_path / "edge.yaml")
+    assert tmp_path / "edge.yaml" in opened  # (what the record would show if big were read)
     assert len(str(info.value)) <= 300
     with pytest.raises(ScenarioError, match=r"no such file$"):
         load_scenario(tmp_path / "missing.yaml")
@@ -138,22 +160,33 @@ def test_utf8_bom_and_crlf_are_accepted(tmp_path, demo):
 # YAML structure: budget, depth, duplicates, anchors.
 
 
-def test_alias_bomb_refused_fast_with_bounded_memory():
+def test_alias_bomb_refused_unexpanded_with_bounded_memory(monkeypatch):
     lines = ['  a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
     for i in range(1, 10):
         prev, cur = chr(96 + i), chr(97 + i)
         lines.append(f"  {cur}: &{cur} [" + ",".join([f"*{prev}"] * 9) + "]")
     text = DEMO_TEXT[: DEMO_TEXT.index("description:")] + "description:\n" + "\n".join(lines)
     assert len(text.encode()) < 2200  # the issue's bomb: 1,257 bytes in description:
+    # The work, counted: the parser's events of the text as written (aliases are single
+    # events), not of the 9**9-leaf expansion (which took 76 s and 6.15 GB before); and
+    # no YAML tree is ever built from it.
+    written = sum(1 for _ in yaml.parse(text))
+    events, built, parse = [], [], yaml.parse
+
+    def counted_parse(stream, Loader=yaml.Loader):
+        for event in parse(stream, Loader=Loader):
+            events.append(event)
+            yield event
+
+    monkeypatch.setattr(yaml, "parse", counted_parse)
+    monkeypatch.setattr(yaml, "load", lambda *args, **kwargs: built.append(args))
     tracemalloc.start()
-    start = time.perf_counter()
     error = _error(text)
-    elapsed = time.perf_counter() - start
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert f"more than {MAX_YAML_NODES} YAML nodes" in str(error)
     assert error.field.startswith("description.")
-    assert elapsed < 2.0  # measured ~1 ms; it took 76 s and 6.15 GB before
+    assert 0 < len(events) <= written < 2000 and built == []
     assert peak < 10e6, peak  # bytes: nothing was expanded
 
 
@@ -269,15 +302,16 @@ def test_problems_name_field_and_value(demo):
     assert p.field == "targets[3].p_WT" and "5.9" in p.message and "beyond" in p.message
 
 
-def test_sanity_limits_refuse_before_building_the_scene(demo):
-    start = time.perf_counter()
+def test_sanity_limits_refuse_before_building_the_scene(demo, monkeypatch):
+    built = []  # no scene, so no SceneGraph query (the 1e300 radius once took 61 s in one)
+    monkeypatch.setattr(rmp_drake.preflight, "build_yumi_scene", built.append)
     (p,) = _problems(demo, lambda s: setattr(s.obstacles[0], "radius", 1e300))
     assert (p.field, p.value) == ("obstacles[0].radius", "1e+300")
     (p,) = _problems(demo, lambda s: setattr(s.obstacles[1], "p_WC", [0.4, 2 * MAX_EXTENT, 0.15]))
     assert p.field == "obstacles[1].p_WC[1]"
     (p,) = _problems(demo, lambda s: setattr(s, "duration", 1e6))
     assert p.field == "time_step" and f"{MAX_LOGGED_SAMPLES:.0e}" in p.message
-    assert time.perf_counter() - start < 1.0  # no scene, no SceneGraph query
+    assert built == []
 
 
 def test_reachability_certificate_then_ik(demo):
