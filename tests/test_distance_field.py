@@ -127,7 +127,7 @@ def _plane_map(voxel: float, z: float) -> VoxelMap:
     X, Y = np.meshgrid(x, x)
     points = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
     keys = np.unique(empty.voxel_index(points))
-    plane = empty._like()
+    plane = VoxelMap(empty.lower, empty.upper, empty.voxel_size)
     plane.keys, plane.points = keys, empty.centers(keys)
     return plane
 
@@ -179,7 +179,7 @@ def test_grid_hessian_is_the_symmetrized_derivative_of_the_interpolated_gradient
     rng = np.random.default_rng(5)
     empty = VoxelMap([0.2, -0.3, -0.1], [0.8, 0.3, 0.5], 0.01)
     keys = np.unique(empty.voxel_index(_sphere_points(3000)))
-    sphere = empty._like()
+    sphere = VoxelMap(empty.lower, empty.upper, empty.voxel_size)
     sphere.keys, sphere.points = keys, empty.centers(keys)
     grid = GridDistance(sphere)
     p = _queries(40, seed=6, lo=0.02, hi=0.06)

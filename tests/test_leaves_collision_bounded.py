@@ -56,7 +56,7 @@ def states(r_w: float):
 
 
 def _r_w(leaf: CollisionRmp) -> float:
-    return float(leaf._params["r_w"])
+    return float(leaf.vanishes_beyond())  # the influence radius: zero beyond it
 
 
 @pytest.mark.parametrize("config", CONFIGS)

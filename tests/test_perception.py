@@ -292,7 +292,7 @@ def test_voxel_maps_are_shown_in_the_recording_when_they_change():
     empty = VoxelMap([0, 0, 0], [1, 1, 1], 0.01)
 
     def with_keys(keys):
-        m = empty._like()
+        m = VoxelMap(empty.lower, empty.upper, empty.voxel_size)
         m.keys = np.asarray(keys, dtype=np.int64)
         m.points = m.centers(m.keys)
         return m
