@@ -303,7 +303,7 @@ def test_problems_name_field_and_value(demo):
 
 
 def test_sanity_limits_refuse_before_building_the_scene(demo, monkeypatch):
-    built = []  # no scene, so no SceneGraph query (the 1e300 radius once took 61 s in one)
+    built = []  # no scene: no SceneGraph query, no run (the 1e300 radius once ran 61 s)
     monkeypatch.setattr(rmp_drake.preflight, "build_yumi_scene", built.append)
     (p,) = _problems(demo, lambda s: setattr(s.obstacles[0], "radius", 1e300))
     assert (p.field, p.value) == ("obstacles[0].radius", "1e+300")
