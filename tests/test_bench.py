@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numerics import assert_equal_to_rounding
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+import rmp_drake.benchmark.run as bench
 from rmp_drake.benchmark.collision import ExactCollisionChecker
 from rmp_drake.benchmark.run import (
     QUICK,
@@ -60,13 +62,12 @@ def _spec(controller: str, trial: int, path: Path = ENV) -> TrialSpec:
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench_quick")
-    start = time.perf_counter()
     code = main(["bench", "--quick", "--quiet", "--out", str(out)])
-    return out, code, time.perf_counter() - start
+    return out, code
 
 
 def test_quick_run_writes_every_output_and_rmpflow_does_not_collide(quick_run):
-    out, code, _ = quick_run
+    out, code = quick_run
     assert code == 0  # 1 would mean an RMPflow trial collided
     for name in ("trials.csv", "run.json", "summary.md", "summary.json", "fig4.png"):
         assert (out / name).stat().st_size > 0, name
@@ -122,14 +123,17 @@ def test_quick_summary_is_recomputed_from_the_csv(quick_run):
         assert row in markdown
 
 
-def test_quick_run_is_resumed_without_running_anything(quick_run, capsys):
-    out, _, first = quick_run
+def test_quick_run_is_resumed_without_running_anything(quick_run, capsys, monkeypatch):
+    out = quick_run[0]
     before = (out / "trials.csv").read_bytes()
-    start = time.perf_counter()
+    # Nothing runs: no trial in this process, no pool of worker processes.
+    started = []
+    monkeypatch.setattr(bench, "run_trial", lambda spec: started.append(spec))
+    monkeypatch.setattr(bench, "ProcessPoolExecutor", lambda *a, **k: started.append(a))
     assert main(["bench", "--quick", "--quiet", "--out", str(out)]) == 0
+    assert started == []
     assert "ran 0 trials" in capsys.readouterr().out
     assert (out / "trials.csv").read_bytes() == before
-    assert time.perf_counter() - start < first
 
 
 # ----------------------------------------------------------------------------
@@ -158,9 +162,11 @@ def test_killed_run_resumes_with_only_the_missing_trials(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     process = subprocess.Popen(args, cwd=ROOT, env=env, start_new_session=True)
     csv_path = out / "trials.csv"
-    deadline = time.time() + 120
+    # Poll until 2 of the 4 trials are stored; the deadline only stops a hung run (a
+    # trial takes seconds), it is not a claim about speed.
+    deadline = time.monotonic() + 600
     done = 0
-    while time.time() < deadline and process.poll() is None:
+    while time.monotonic() < deadline and process.poll() is None:
         if csv_path.exists():
             done = len(csv_path.read_text().splitlines()) - 1
             if done >= 2:
@@ -271,9 +277,12 @@ def test_checker_gives_the_exact_minimum_over_every_pair():
     category = np.array([p.category for p in checker.clearance.pairs])
     obstacle = category == OBSTACLE_CATEGORY
     assert obstacle.any() and (~obstacle).any()
-    # Same exact evaluations of the same pairs: equal to the last bit.
-    np.testing.assert_array_equal(got.obstacle, every[:, obstacle].min(axis=1))
-    np.testing.assert_array_equal(got.robot, every[:, ~obstacle].min(axis=1))
+    # The same exact formulas on the same pairs, vectorized over other batches (the
+    # checker evaluates only the pairs it cannot prune): equal to a few ulps of the
+    # distances (m); a pruned pair that was the closest would be off by millimetres.
+    assert_equal_to_rounding(got.obstacle, every[:, obstacle].min(axis=1))
+    assert_equal_to_rounding(got.robot, every[:, ~obstacle].min(axis=1))
+    # The same call twice: the same bits.
     np.testing.assert_array_equal(checker.min_signed_distance(qs), got.obstacle)
     assert got.uncertified == 0
     # The sample covers clearance, contact and collision (counts of this seed).

@@ -2,19 +2,14 @@
 
 import copy
 import importlib.util
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import rmp_drake.benchmark.protocol as scenario_check
 from rmp_drake.benchmark.protocol import TARGET_MARGIN, check_phase_reachable, check_scenario
-from rmp_drake.scenario.io import (
-    load_scenario,
-    save_scenario,
-    scenario_from_yaml,
-    scenario_to_yaml,
-)
+from rmp_drake.scenario.io import load_scenario, save_scenario, scenario_from_yaml, scenario_to_yaml
 from rmp_drake.scenario.model import (
     ARM_NAMES,
     CONTROLLER_KINDS,
@@ -103,12 +98,14 @@ def test_targets_beyond_the_obstacle_field(envs):
             assert point_box_distance(np.array(t.p_WT), s.table) >= TARGET_MARGIN
 
 
-def test_environments_pass_validity_checks(envs):
-    t0 = time.perf_counter()
+def test_environments_pass_validity_checks(envs, monkeypatch):
+    # Every phase is reached by verifying its stored q_ik certificate (milliseconds), not
+    # by an IK search (seconds): the search is never called.
+    searches = []
+    monkeypatch.setattr(scenario_check, "solve_targets_ik", lambda *a, **k: searches.append(a))
     for name, s in envs.items():
         assert check_scenario(s) == [], name
-    # Verifying the stored q_ik certificates is fast (measured ~1 s for all 120).
-    assert time.perf_counter() - t0 < 30
+    assert searches == []
 
 
 def test_ik_search_reaches_a_subset(envs):
