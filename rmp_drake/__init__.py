@@ -38,7 +38,7 @@ _EXPORTS = {
     "LeafGroup": "rmp_drake.systems.leaf_system",
     "TaskSpaceRmp": "rmp_drake.systems.leaf_system",
     "PullbackCombiner": "rmp_drake.systems.combiner",
-    "RootRmp": "rmp_drake.systems.combiner",
+    "RootSolution": "rmp_drake.core.tree",
     "KinematicIntegrator": "rmp_drake.systems.drive",
     "add_kinematic_drive": "rmp_drake.systems.drive",
     "add_computed_torque_drive": "rmp_drake.systems.drive",

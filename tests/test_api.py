@@ -29,7 +29,7 @@ MAIN_NAMES = [
     "RmpKinematics",
     "RmpLeafSystem",
     "PullbackCombiner",
-    "RootRmp",
+    "RootSolution",
     "check_rigid_body_dynamics",
 ]
 

@@ -20,7 +20,7 @@ SpatialVelocity) when there are obstacles (unconnected: at their registered pose
 static), ``perceived_obstacles`` (a distance representation, e.g. a
 :class:`~rmp_drake.perception.voxel_mapper.VoxelMapper`'s output) with
 :meth:`RmpFlowBuilder.add_perceived_obstacles`; outputs ``desired_acceleration`` (``q̈``
-of the root) and ``root_rmp`` (:class:`~rmp_drake.systems.combiner.RootRmp`).
+of the root) and ``root_rmp`` (:class:`~rmp_drake.core.tree.RootSolution`).
 
 A subtree root (``RmpFlowBuilder(plant, root_joints=[...])``) is one controller of a
 partitioned robot (seed Appendix F: one tree per arm): the other joints' motion enters its

@@ -355,7 +355,10 @@ class RmpNode:
 
 @dataclass(frozen=True)
 class RootSolution:
-    """The root's resolved acceleration and its natural-form RMP.
+    """The root's natural-form RMP ``[f, M]`` and its resolved acceleration ``q̈ = M⁺f``.
+
+    Returned by :meth:`RmpRoot.solve` and held by the Drake combiner's ``root_rmp`` output
+    (:class:`~rmp_drake.systems.combiner.PullbackCombiner`).
 
     Attributes:
         qdd: ``q̈ = M⁺ f``, shape ``(n,)``.

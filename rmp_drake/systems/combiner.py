@@ -3,8 +3,6 @@ and resolves ``q̈ = M⁺f`` (docs/math.md §1.3), in one cache entry both of it
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
@@ -14,20 +12,14 @@ from rmp_drake.core.rmp import (
     _resolve_valid,
     resolve,
 )
-from rmp_drake.core.tree import pullback_terms
+from rmp_drake.core.tree import (
+    RootSolution,
+    pullback_terms,
+)
 from rmp_drake.systems.finite_checks import (
     all_finite,
     raise_if_non_finite,
 )
-
-
-@dataclass
-class RootRmp:
-    """The root's natural-form RMP ``[f, M]`` and its resolved ``q̈ = M⁺f``."""
-
-    f: np.ndarray
-    M: np.ndarray
-    qdd: np.ndarray
 
 
 class PullbackCombiner(LeafSystem):
@@ -43,9 +35,10 @@ class PullbackCombiner(LeafSystem):
         - desired_acceleration
         - root_rmp
 
-    ``desired_acceleration`` is ``q̈`` (``nv``); ``root_rmp`` a :class:`RootRmp`. Both
-    read one cache entry, so the pullback runs once per step. A non-finite ``state``
-    raises ``RuntimeError`` naming the port before anything is computed.
+    ``desired_acceleration`` is ``q̈`` (``nv``); ``root_rmp`` a
+    :class:`~rmp_drake.core.tree.RootSolution` (``q̈``, ``f``, ``M``). Both read one cache
+    entry, so the pullback runs once per step. A non-finite ``state`` raises
+    ``RuntimeError`` naming the port before anything is computed.
 
     Args:
         nq: Number of positions.
@@ -85,7 +78,7 @@ class PullbackCombiner(LeafSystem):
 
     def _allocate_root(self) -> AbstractValue:
         nv = self.nv
-        return AbstractValue.Make(RootRmp(np.zeros(nv), np.zeros((nv, nv)), np.zeros(nv)))
+        return AbstractValue.Make(RootSolution(np.zeros(nv), np.zeros(nv), np.zeros((nv, nv))))
 
     def _calc_root(self, context, cache_value) -> None:
         state = self._state.Eval(context)
@@ -128,4 +121,4 @@ class PullbackCombiner(LeafSystem):
             for kind, rmp in inputs:
                 raise_if_non_finite("PullbackCombiner", f"rmp_{kind}", f=rmp.f, M=rmp.M)
             qdd = resolve(f, M, self.rcond)  # finite inputs that overflowed: it raises
-        cache_value.set_value(RootRmp(f, M, qdd))
+        cache_value.set_value(RootSolution(qdd, f, M))
