@@ -61,7 +61,6 @@ from rmp_drake.core.leaves.posture import (
     PostureRmp,
 )
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
 from rmp_drake.kinematics.self_collision import SelfCollisionPairs
 from rmp_drake.kinematics.task_maps import PlantTaskMaps
@@ -361,7 +360,6 @@ class RmpFlowBuilder(CollisionDeclarations):
         self._check_leaf("add_posture", leaf, "configuration", 1)
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
-    @renamed_parameters(gamma="damping", B="weight")
     def add_damping(
         self,
         damping: float = DAMPING["damping"],

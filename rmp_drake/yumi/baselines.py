@@ -42,7 +42,6 @@ from rmp_drake.core.leaves.base import (
     GdsSpec,
     LeafRmp,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.geometry.obstacle_set import ObstacleSet
 from rmp_drake.geometry.shapes import from_drake_shape
@@ -91,14 +90,6 @@ class PotentialFieldObstacleRmp(LeafRmp):
 
     dim = 3
 
-    @renamed_parameters(
-        r_w="influence_radius",
-        alpha="repulsion",
-        eta="damping",
-        sigma="speed_scale",
-        ell="contact_length",
-        w_max="weight",
-    )
     def __init__(
         self,
         obstacles: list[tuple[object, RigidTransform]],

@@ -53,7 +53,6 @@ from rmp_drake.core.leaves.posture import (
     PostureRmp,
 )
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
-from rmp_drake.core.renames import renamed_module_attributes
 
 __all__ = [
     "AttractorRmp",
@@ -72,13 +71,3 @@ __all__ = [
     "VelocityLimitRmp",
     "axis_targets",
 ]
-
-#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
-__getattr__ = renamed_module_attributes(
-    __name__,
-    {
-        "CollisionAvoidanceRmp": "D3CollisionRmp (the Appendix D.3 leaf)",
-        "CollisionBarrierRmp": "BarrierCollisionRmp (the Section 3.6 barrier)",
-        "BoundedCollisionRmp": "CollisionRmp (the default collision leaf)",
-    },
-)

@@ -58,14 +58,13 @@ from rmp_drake.core.leaves.radial import (
     _tanh_ratio_series,
     _weight,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`AttractorRmp`: eq. (26) and eq. (27).
 METRICS = ("stretch", "uniform")
-#: The attractors' old parameter names and the new ones. The old names are the paper's
-#: symbols, which the formulas keep as the internal keys of the parameters.
-RENAMED_PARAMETERS = dict(
+#: The keyword of each parameter whose internal key (the paper's symbol, as the formulas
+#: use it) differs, for the messages of the parameter checks.
+PARAMETER_NAMES = dict(
     eta="sharpness",
     w_u="weight_goal",
     w_l="weight_far",
@@ -77,7 +76,7 @@ RENAMED_PARAMETERS = dict(
 __all__ = [
     "METRICS",
     "ORIGINAL_METRICS",
-    "RENAMED_PARAMETERS",
+    "PARAMETER_NAMES",
     "SCALAR_MAX_INSTANCES",
     "AttractorRmp",
     "OriginalAttractorRmp",
@@ -199,7 +198,6 @@ class AttractorRmp(_RadialLeaf):
         root.add_child("goal", TargetOffsetMap(y_goal), leaf)
     """
 
-    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         dim: int,
@@ -216,7 +214,7 @@ class AttractorRmp(_RadialLeaf):
     ) -> None:
         self._params = attractor_parameters(
             type(self).__name__,
-            RENAMED_PARAMETERS,
+            PARAMETER_NAMES,
             dict(
                 gain=gain,
                 damping=damping,

@@ -20,16 +20,13 @@ from rmp_drake.core.leaves.radial import (
     _single_instance,
     _weight,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`OriginalAttractorRmp`: PF-basic ``w_u I`` and PF-nonlinear ``w(x) I``.
 ORIGINAL_METRICS = ("constant", "uniform")
-#: Old parameter names and the new ones (the old names, the paper's symbols, stay the
-#: internal keys of the formulas).
-RENAMED_PARAMETERS = dict(
-    eta="sharpness", w_u="weight_goal", w_l="weight_far", sigma="blend_length"
-)
+#: The keyword of each parameter whose internal key (the paper's symbol, as the formulas
+#: use it) differs, for the messages of the parameter checks.
+PARAMETER_NAMES = dict(eta="sharpness", w_u="weight_goal", w_l="weight_far", sigma="blend_length")
 
 
 def attractor_parameters(
@@ -87,7 +84,6 @@ class OriginalAttractorRmp(_RadialLeaf):
         blend_length: ``σ > 0`` of ``β`` (uniform metric) [``sigma``]; length.
     """
 
-    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         dim: int,
@@ -102,7 +98,7 @@ class OriginalAttractorRmp(_RadialLeaf):
     ) -> None:
         self._params = attractor_parameters(
             type(self).__name__,
-            RENAMED_PARAMETERS,
+            PARAMETER_NAMES,
             dict(
                 gain=gain,
                 damping=damping,

@@ -19,11 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.leaves.attractor import (
-    RENAMED_PARAMETERS,
-    AttractorRmp,
-)
-from rmp_drake.core.renames import renamed_parameters
+from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.rmp import check_finite
 
 #: Axis names and their column index in a rotation matrix.
@@ -59,7 +55,6 @@ class AxisTargetRmp(AttractorRmp):
         frame.add_child("az_target", TargetOffsetMap(targets.goal[1]), leaf)
     """
 
-    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         *,

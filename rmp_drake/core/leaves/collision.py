@@ -40,21 +40,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import (
-    renamed_module_attributes,
-    renamed_parameters,
-)
 from rmp_drake.core.rmp import Rmp
-
-#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
-__getattr__ = renamed_module_attributes(
-    __name__,
-    {
-        "CollisionAvoidanceRmp": "D3CollisionRmp (the Appendix D.3 leaf)",
-        "CollisionBarrierRmp": "BarrierCollisionRmp (the Section 3.6 barrier)",
-        "BoundedCollisionRmp": "CollisionRmp from rmp_drake.core.leaves.collision_bounded",
-    },
-)
 
 # Complex-safe elementwise helpers (the GDS functions are differentiated by complex step,
 # so branches test the real part and keep the complex value where it is not clamped).
@@ -280,13 +266,6 @@ class D3CollisionRmp(_SeparableDistanceRmp):
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
-    @renamed_parameters(
-        r_w="influence_radius",
-        sigma="speed_scale",
-        alpha="repulsion",
-        eta="damping",
-        s_min="distance_floor",
-    )
     def __init__(
         self,
         *,
@@ -398,13 +377,6 @@ class BarrierCollisionRmp(_SeparableDistanceRmp):
         ValueError: naming the parameter if it is non-finite, mis-shaped or out of range.
     """
 
-    @renamed_parameters(
-        epsilon="rest_fraction",
-        alpha="gain",
-        eta="damping",
-        r_w="influence_radius",
-        s_min="distance_floor",
-    )
     def __init__(
         self,
         *,

@@ -55,21 +55,7 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import (
-    renamed_module_attributes,
-    renamed_parameters,
-)
 from rmp_drake.core.rmp import Rmp
-
-#: Old class names, rejected naming the new ones (rmp_drake.core.renames).
-__getattr__ = renamed_module_attributes(
-    __name__,
-    {
-        "BoundedCollisionRmp": "CollisionRmp (the default collision leaf)",
-        "CollisionAvoidanceRmp": "D3CollisionRmp from rmp_drake.core.leaves.collision",
-        "CollisionBarrierRmp": "BarrierCollisionRmp from rmp_drake.core.leaves.collision",
-    },
-)
 
 
 def _real_lt(v, bound) -> np.ndarray:
@@ -106,14 +92,6 @@ class CollisionRmp(LeafRmp):
 
     dim = 1
 
-    @renamed_parameters(
-        r_w="influence_radius",
-        ell="contact_length",
-        kappa="weight",
-        epsilon="rest_fraction",
-        sigma="speed_scale",
-        alpha="repulsion",
-    )
     def __init__(
         self,
         *,

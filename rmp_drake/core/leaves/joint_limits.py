@@ -73,7 +73,6 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: :class:`JointLimitRmp` evaluates up to this many joints one at a time in float arithmetic,
@@ -171,14 +170,6 @@ class JointLimitRmp(LeafRmp):
 
     dim = 1
 
-    @renamed_parameters(
-        sigma="speed_scale",
-        eta_p="gain",
-        eta_d="damping",
-        lam="weight",
-        a_max="metric_cap",
-        barrier_metric="barrier_weight",
-    )
     def __init__(
         self,
         lower: float | np.ndarray,

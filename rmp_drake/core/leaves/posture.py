@@ -28,7 +28,6 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 
@@ -56,7 +55,6 @@ class PostureRmp(LeafRmp):
         ValueError: naming the parameter if it is non-finite, mis-shaped or negative.
     """
 
-    @renamed_parameters(gamma_p="gain", gamma_d="damping", lam="weight")
     def __init__(
         self,
         q0: np.ndarray,
@@ -157,7 +155,6 @@ class DampingRmp(LeafRmp):
             mis-shaped, or ``damping`` is negative or non-finite.
     """
 
-    @renamed_parameters(B="weight", gamma="damping")
     def __init__(self, weight: np.ndarray, *, damping: float | np.ndarray = 1.0) -> None:
         name = type(self).__name__
         if np.ndim(weight) not in (1, 2):

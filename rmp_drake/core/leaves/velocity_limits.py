@@ -39,7 +39,6 @@ from rmp_drake.core.leaves.generic import (
     instance_value,
     leaf_parameter,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 
@@ -62,7 +61,6 @@ class VelocityLimitRmp(LeafRmp):
 
     dim = 1
 
-    @renamed_parameters(lam="weight")
     def __init__(
         self,
         v_max: float | np.ndarray,
