@@ -2,20 +2,179 @@
 batched against single instances, and integrating a leaf alone with an energy check.
 
 Imported by the ``test_leaves_*.py`` modules (pytest puts ``tests/`` on the path).
+
+The GDS checks differentiate each instance's ``gds(k)``, the leaf's own real-valued
+formula, by difference quotients (:func:`difference_quotients`), each with an error
+estimate that sets the tolerance, and compare the closed-form curvature terms and
+potential gradient with them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from rmp_drake.core.derivatives import directional_derivative
-from rmp_drake.core.gds import gds_rmp
 from rmp_drake.core.rmp import (
     RESOLVE_RCOND,
     Rmp,
 )
+
+#: Relative step of the difference quotients: ``ε^{1/3}`` balances a second-order
+#: stencil's truncation error ``O(h²)`` against its rounding error ``O(ε/h)``.
+STEP = np.finfo(float).eps ** (1.0 / 3.0)
+#: The smallest scale of a step (leaf units: m, rad, m/s, rad/s): the quotients at ``p``
+#: step by ``STEP · max(‖p‖, STEP_FLOOR)``, so near 0 by ≤ 6e-9, below the smallest
+#: lengths and speeds the leaves resolve there (``distance_floor ≥ 1e-6`` in the tests).
+STEP_FLOOR = 1e-3
+#: Rounding error of one evaluation of a leaf function, relative to its largest value on
+#: the stencil: the functions are chains of a few tens of float operations (``≤ 100 ε``
+#: each even where terms cancel), so ``1000 ε`` bounds it; the quotient divides it by the
+#: step.
+ROUNDING = 1e3 * np.finfo(float).eps
+#: Rounding of the closed forms themselves, relative to the largest term of the sum they
+#: are compared in (``f = −∇Φ − Bẋ − ξ``, ``M = G + Ξ``). A wrong term changes the sum by
+#: O(1) of that term, nine orders of magnitude above this.
+RTOL = 1e-9
+
+#: Second-order difference stencils: name -> (offsets in steps, weights). The one-sided
+#: ones reproduce the derivative of one branch where a leaf's function has a kink (a
+#: clamp, a gate switching at ṡ = 0): the closed forms take one branch there.
+_STENCILS = {
+    "central": ((-1.0, 1.0), (-0.5, 0.5)),
+    "forward": ((0.0, 1.0, 2.0), (-1.5, 2.0, -0.5)),
+    "backward": ((-2.0, -1.0, 0.0), (0.5, -2.0, 1.5)),
+}
+
+
+def difference_quotients(
+    fn: Callable[[np.ndarray], np.ndarray], p: np.ndarray, v: np.ndarray
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The derivative of ``fn`` at ``p`` along ``v`` by each stencil, with an error bound.
+
+    Each stencil is taken at steps ``h`` and ``h/2`` (``h = STEP · max(‖p‖∞, STEP_FLOOR)
+    / ‖v‖∞``) and extrapolated, ``D = (4 D(h/2) − D(h))/3``. The error bound is
+    ``|D(h) − D(h/2)|`` (three times the asymptotic truncation error of ``D(h/2)``, which
+    bounds that of the extrapolation) plus the rounding of the function values,
+    ``ROUNDING · max|fn| · Σ|weights| / h`` per quotient, times ``5/3`` for the
+    extrapolation's weights. Where a stencil straddles a kink its bound grows with its
+    error, so a straddling stencil is never trusted more than it deserves.
+
+    Args:
+        fn: A function of one array returning an array (any shape).
+        p: The point.
+        v: The direction, same shape as ``p``.
+
+    Returns:
+        ``{stencil name: (derivative, error bound)}``, arrays of ``fn``'s shape.
+    """
+    p, v = np.asarray(p, float), np.asarray(v, float)
+    v_norm = float(np.max(np.abs(v)))
+    if v_norm == 0.0:
+        zero = np.zeros_like(np.asarray(fn(p), float))
+        return {name: (zero, zero) for name in _STENCILS}
+    h = STEP * max(float(np.max(np.abs(p))), STEP_FLOOR) / v_norm
+    values: dict[float, np.ndarray] = {}
+
+    def at(t: float) -> np.ndarray:  # fn(p + t v), each point once
+        if t not in values:
+            values[t] = np.asarray(fn(p + t * v), float)
+        return values[t]
+
+    out = {}
+    for name, (offsets, weights) in _STENCILS.items():
+        quotients, magnitude = [], 0.0
+        for step in (h, 0.5 * h):
+            terms = [w * at(o * step) for o, w in zip(offsets, weights, strict=True)]
+            quotients.append(sum(terms) / step)
+            magnitude = max(magnitude, max(float(np.max(np.abs(at(o * step)))) for o in offsets))
+        coarse, fine = quotients
+        rounding = ROUNDING * magnitude * sum(abs(w) for w in weights) / (0.5 * h) * 5.0 / 3.0
+        out[name] = ((4.0 * fine - coarse) / 3.0, np.abs(coarse - fine) + rounding)
+    return out
+
+
+@dataclass
+class NumericGds:
+    """One instance's natural form from difference quotients of its GDS, per stencil.
+
+    Attributes:
+        f: ``{stencil: (f, error bound)}`` with ``f = −∇Φ − Bẋ − ξ_G`` (``x``-derivatives).
+        M: ``{stencil: (M, error bound)}`` with ``M = G + Ξ_G`` (``ẋ``-derivatives).
+        xi: ``{stencil: (ξ_G, error bound)}``.
+        Xi: ``{stencil: (Ξ_G, error bound)}``.
+        f_scale: The largest of ``|∇Φ|``, ``|Bẋ|``, ``|ξ_G|`` (for :data:`RTOL`).
+        M_scale: The largest of ``|G|``, ``|Ξ_G|``.
+    """
+
+    f: dict[str, tuple[np.ndarray, np.ndarray]]
+    M: dict[str, tuple[np.ndarray, np.ndarray]]
+    xi: dict[str, tuple[np.ndarray, np.ndarray]]
+    Xi: dict[str, tuple[np.ndarray, np.ndarray]]
+    f_scale: float
+    M_scale: float
+
+
+def numeric_gds(spec, x: np.ndarray, xd: np.ndarray) -> NumericGds:
+    """The natural form of the GDS ``spec`` at ``(x, ẋ)`` (docs/math.md §2) by
+    :func:`difference_quotients` along the coordinate axes (so that one-sided stencils
+    take one side of a kink for every term).
+
+    With ``Q_j = ∂/∂x_j (G(x, ẋ) ẋ)`` (``ẋ`` held fixed): ``G̊ₓẋ = Σ_j ẋ_j Q_j`` and
+    ``∂_i(ẋᵀGẋ) = ẋᵀ Q_i``, so ``ξ_G = Σ_j ẋ_j Q_j − ½ (ẋᵀ Q_i)_i``; ``Ξ_G`` has the columns
+    ``½ ∂/∂v_j (G(x, v) ẋ)`` at ``v = ẋ``; ``∇Φ`` is ``spec.grad_Phi`` when given.
+    """
+    x, xd = np.asarray(x, float), np.asarray(xd, float)
+    m = x.size
+    eye = np.eye(m)
+
+    def G(p, v):
+        return np.asarray(spec.G(p, v), float)
+
+    Q = [difference_quotients(lambda p: G(p, xd) @ xd, x, e) for e in eye]
+    Xi_columns = [difference_quotients(lambda v: G(x, v) @ xd, xd, e) for e in eye]
+    if spec.grad_Phi is not None:
+        exact = np.asarray(spec.grad_Phi(x), float).reshape(m)
+        grad = {name: (exact, np.zeros(m)) for name in _STENCILS}
+    else:
+        partials = [difference_quotients(spec.Phi, x, e) for e in eye]
+        grad = {
+            name: (
+                np.array([float(d[name][0]) for d in partials]),
+                np.array([float(d[name][1]) for d in partials]),
+            )
+            for name in _STENCILS
+        }
+    Bxd = np.asarray(spec.B(x, xd), float) @ xd
+    G0 = G(x, xd)
+    f, M, xis, Xis = {}, {}, {}, {}
+    f_scale, M_scale = 0.0, float(np.max(np.abs(G0)))
+    speed = np.abs(xd)
+    for name in _STENCILS:
+        Qs = np.stack([q[name][0] for q in Q], axis=-1)  # column j: Q_j
+        Q_error = np.stack([q[name][1] for q in Q], axis=-1)
+        xi = Qs @ xd - 0.5 * (xd @ Qs)
+        xi_error = Q_error @ speed + 0.5 * (speed @ Q_error)
+        f[name] = (-grad[name][0] - Bxd - xi, grad[name][1] + xi_error)
+        xis[name] = (xi, xi_error)
+        Xi = 0.5 * np.stack([d[name][0] for d in Xi_columns], axis=-1)
+        Xi_error = 0.5 * np.stack([d[name][1] for d in Xi_columns], axis=-1)
+        M[name] = (G0 + Xi, Xi_error)
+        Xis[name] = (Xi, Xi_error)
+        f_scale = max(f_scale, *(float(np.max(np.abs(t))) for t in (grad[name][0], Bxd, xi)))
+        M_scale = max(M_scale, float(np.max(np.abs(Xi))))
+    return NumericGds(f, M, xis, Xis, f_scale, M_scale)
+
+
+def matches(actual: np.ndarray, numeric: dict, scale: float) -> bool:
+    """Whether ``actual`` agrees with the quotients of some stencil within its error bound
+    plus :data:`RTOL` of ``scale``."""
+    actual = np.asarray(actual, float)
+    return any(
+        bool(np.all(np.abs(actual - value) <= error + RTOL * scale))
+        for value, error in numeric.values()
+    )
 
 
 def assert_rel_close(actual: np.ndarray, expected: np.ndarray, rtol: float = 1e-6) -> None:
@@ -25,17 +184,6 @@ def assert_rel_close(actual: np.ndarray, expected: np.ndarray, rtol: float = 1e-
     scale = np.maximum(np.abs(actual), np.abs(expected))
     bad = np.abs(actual - expected) > rtol * scale
     assert not np.any(bad), f"mismatch: {actual[bad]} vs {expected[bad]}"
-
-
-def gds_reference(leaf, x: np.ndarray, xd: np.ndarray) -> Rmp:
-    """The natural form from the generic helper on each instance's own ``gds(k)``."""
-    specs = [leaf.gds(k) for k in range(x.shape[0])]
-    return Rmp.concatenate(
-        [
-            gds_rmp(s.G, s.B, xk, xdk, s.Phi, s.grad_Phi)
-            for s, xk, xdk in zip(specs, x, xd, strict=True)
-        ]
-    )
 
 
 def batched_resolve(rmp: Rmp) -> np.ndarray:
@@ -183,27 +331,32 @@ def integrate_alone(
 
 
 def assert_natural_form_is_gds(leaf, x: np.ndarray, xd: np.ndarray) -> None:
-    """``f = −∇Φ − Bẋ − ξ_G`` and ``M = G + Ξ_G`` of ``leaf`` equal the generic helper's.
+    """``f = −∇Φ − Bẋ − ξ_G`` and ``M = G + Ξ_G`` of ``leaf`` equal those of each instance's
+    own ``gds(k)`` by difference quotients (:func:`numeric_gds`), within their error.
 
-    The generic helper (:func:`rmp_drake.core.gds.gds_rmp`) differentiates each instance's
-    own ``gds(k)`` by complex step, so this checks the leaf's closed-form curvature terms
-    and potential gradient independently of how the leaf computes them.
+    This checks the leaf's closed-form curvature terms and potential gradient against
+    derivatives of its metric and potential, independently of how the leaf computes them.
     """
-    rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-    assert_rel_close(rmp.f, ref.f)
-    assert_rel_close(rmp.M, ref.M)
+    rmp = leaf(x, xd)
+    for k in range(x.shape[0]):
+        numeric = numeric_gds(leaf.gds(k), x[k], xd[k])
+        assert matches(rmp.f[k], numeric.f, numeric.f_scale), (k, x[k], xd[k], rmp.f[k], numeric.f)
+        assert matches(rmp.M[k], numeric.M, numeric.M_scale), (k, x[k], xd[k], rmp.M[k], numeric.M)
 
 
-def metric_and_rate(leaf, x: np.ndarray, xd: np.ndarray, k: int) -> tuple[float, float]:
-    """For a 1-D leaf: ``g`` of instance ``k`` and ``ẋ ∂g/∂ẋ`` (complex step on its GDS).
+def metric_and_rate(leaf, x: np.ndarray, xd: np.ndarray, k: int) -> tuple[float, float, float]:
+    """For a 1-D leaf: ``g`` of instance ``k``, ``ẋ ∂g/∂ẋ`` and that rate's error bound.
 
     Theorem 2's condition on a velocity-dependent metric is ``ẋ ∂g/∂ẋ ≥ 0`` (then
-    ``Ξ_G ≥ 0``); the derivative is taken on ``gds(k).G``, not on the leaf's closed form.
+    ``Ξ_G ≥ 0``); the derivative is the difference quotient of ``gds(k).G`` with the
+    smallest error bound (:func:`difference_quotients`), not the leaf's closed form.
     """
     G = leaf.gds(k).G
-    g = float(np.real(G(x[k], xd[k]))[0, 0])
-    dg = directional_derivative(lambda v: G(x[k], v), xd[k], np.ones(1))[0, 0]
-    return g, float(xd[k, 0] * np.real(dg))
+    g = float(np.asarray(G(x[k], xd[k]))[0, 0])
+    quotients = difference_quotients(lambda v: G(x[k], v)[0, 0], xd[k], np.ones(1))
+    derivative, error = min(quotients.values(), key=lambda q: float(q[1]))
+    speed = abs(float(xd[k, 0]))
+    return g, float(xd[k, 0] * derivative), speed * float(error)
 
 
 def assert_batch_equals_single(make, params: dict, x: np.ndarray, xd: np.ndarray) -> None:

@@ -1,9 +1,8 @@
 """The speed paths give the RMPs of the straightforward computations they replace.
 
-- each leaf's unchecked ``_evaluate`` (what the Drake layer calls) against ``__call__``,
-  and the rewritten fast forms against a transcription of the formulas as the leaf's own
-  complex-safe hooks state them (bit for bit where the arithmetic is the same);
-- the joint-limit leaf's per-joint float path against its numpy path (bit for bit);
+- each leaf's unchecked ``_evaluate`` (what the Drake layer calls) against ``__call__``;
+- the joint-limit and attractor leaves' float paths for few instances against their
+  numpy paths (bit for bit: the same formula on floats and on arrays);
 - the joint-space system's in-place pullback against the explicit ``Σ Jᵀ f``, ``Σ JᵀMJ``;
 - a subclass that overrides ``__call__`` is always called through it.
 """
@@ -39,25 +38,10 @@ def _same(a: Rmp, b: Rmp) -> None:
     np.testing.assert_array_equal(a.M, b.M)
 
 
-def _collision_reference(leaf: CollisionRmp, x, xd) -> Rmp:
-    """CollisionRmp's RMP from its complex-safe hooks (_weight, _gate), as they state it."""
-    p, k = leaf._params, leaf._k
-    s, sd = x[:, 0], xd[:, 0]
-    w, dw = leaf._weight(s, p, k)
-    gamma, dgamma = leaf._gate(sd, p, k)
-    u = p["epsilon"] + k["one_eps"] * gamma
-    Xi = 0.5 * w * sd * k["one_eps"] * dgamma
-    xi = 0.5 * u * dw * sd**2
-    m = w * u + Xi
-    reach = np.where(s < p["r_w"], 1.0 - s / p["r_w"], 0.0)
-    f = k["ea"] * w * reach - p["damping"] * gamma * m * sd - xi
-    return Rmp(f[:, None], m[:, None, None])
-
-
 @SETTINGS
 @given(seeds, st.integers(1, 40))
-def test_collision_fast_form_is_the_hooks_formula(seed, K):
-    """Bit for bit, inside and outside contact and r_w, approaching and receding."""
+def test_collision_unchecked_evaluation_equals_the_call(seed, K):
+    """Inside and outside contact and r_w, approaching and receding."""
     rng = np.random.default_rng(seed)
     leaf = CollisionRmp(
         influence_radius=rng.uniform(0.02, 0.2, K),
@@ -71,14 +55,21 @@ def test_collision_fast_form_is_the_hooks_formula(seed, K):
     x = rng.choice([-1.0, 1.0], (K, 1)) * rng.uniform(0.0, 0.3, (K, 1))
     x[rng.random(K) < 0.2] = 0.0
     xd = rng.normal(size=(K, 1)) * rng.choice([0.0, 0.1, 2.0], (K, 1))
-    _same(leaf._evaluate(x, xd), _collision_reference(leaf, x, xd))
     _same(leaf(x, xd), leaf._evaluate(x, xd))
+
+
+def _joint_limit_paths(leaf, x, xd, monkeypatch) -> tuple[Rmp, Rmp]:
+    """``leaf._evaluate`` through the per-joint float path and through the numpy path."""
+    monkeypatch.setattr(joint_limits_module, "SCALAR_MAX_INSTANCES", x.shape[0])
+    per_joint = leaf._evaluate(x, xd)
+    monkeypatch.setattr(joint_limits_module, "SCALAR_MAX_INSTANCES", 0)
+    return per_joint, leaf._evaluate(x, xd)
 
 
 @pytest.mark.parametrize("barrier", [False, True])
 @pytest.mark.parametrize("literal", [False, True])
 @pytest.mark.parametrize("K", [1, 7, 14, joint_limits_module.SCALAR_MAX_INSTANCES + 5])
-def test_joint_limit_per_joint_path_equals_the_numpy_path(barrier, literal, K):
+def test_joint_limit_per_joint_path_equals_the_numpy_path(barrier, literal, K, monkeypatch):
     rng = np.random.default_rng(K)
     lower, upper = rng.uniform(-2.5, -0.5, K), rng.uniform(0.5, 2.5, K)
     extra = dict(barrier_force=50.0, barrier_weight=5.0, barrier_damping=3.0) if barrier else {}
@@ -88,15 +79,14 @@ def test_joint_limit_per_joint_path_equals_the_numpy_path(barrier, literal, K):
     q[: min(K, 2)] = [lower[0], upper[min(1, K - 1)]][: min(K, 2)]
     qd = rng.normal(size=K) * rng.choice([0.0, 0.05, 1.0, 5.0], K)
     x, xd = q[:, None], qd[:, None]
-    per_joint = leaf._evaluate_per_joint(q, qd)
-    _same(per_joint, leaf._evaluate_vectorized(x, xd))
     _same(leaf(x, xd), leaf._evaluate(x, xd))
+    _same(*_joint_limit_paths(leaf, x, xd, monkeypatch))
 
 
-def test_joint_limit_shared_parameters_per_joint():
+def test_joint_limit_shared_parameters_per_joint(monkeypatch):
     leaf = JointLimitRmp(-1.0, 1.0, speed_scale=0.2, barrier_force=10.0)
     q, qd = np.array([-1.05, -0.95, 0.0, 0.97]), np.array([-0.5, 0.3, 0.0, 2.0])
-    _same(leaf._evaluate_per_joint(q, qd), leaf._evaluate_vectorized(q[:, None], qd[:, None]))
+    _same(*_joint_limit_paths(leaf, q[:, None], qd[:, None], monkeypatch))
 
 
 def test_velocity_limit_zero_path_is_exactly_zero_and_shared():
@@ -236,8 +226,7 @@ def test_attractor_per_instance_assembly_equals_the_numpy_path(seed, K, m, metri
     xd[::3] = 2.0 * x[::3]  # radial velocities
     assert K <= attractor.SCALAR_MAX_INSTANCES
     per_instance = leaf._evaluate(x, xd)
-    vectorized = leaf._scalars_vectorized(x, xd, leaf._params.broadcast())
-    a, b, cx, cv = vectorized
+    a, b, cx, cv = leaf._terms_vectorized(x, xd)[:4]
     M = a[:, :, None] * np.eye(m)[None]
     if metric == "stretch":
         M = M + b[:, :, None] * (x[:, :, None] * x[:, None, :])

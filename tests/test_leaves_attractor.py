@@ -1,8 +1,8 @@
 """Tests of the attractor leaves (docs/math.md §5.3, eqs. 21–27; the original attractor, eq. 23).
 
-The closed forms are checked against the generic complex-step helpers of
-:mod:`rmp_drake.core.gds` applied to each leaf's own ``gds(k)``, over random
-parameters and states including ``x = 0`` and ``‖x‖ ~ 1e-4``.
+The closed forms are checked against difference quotients of each leaf's own ``gds(k)``
+(:func:`leaf_checks.numeric_gds`), over random parameters and states including ``x = 0``
+and ``‖x‖ ~ 1e-4``.
 """
 
 from __future__ import annotations
@@ -11,20 +11,19 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from leaf_checks import RTOL as QUOTIENT_RTOL
+from leaf_checks import difference_quotients, matches, numeric_gds
 
 from rmp_drake.core import RmpRoot, TargetOffsetMap
-from rmp_drake.core.derivatives import directional_derivative
-from rmp_drake.core.gds import (
-    curvature_terms,
-    gds_rmp,
-)
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.attractor_original import OriginalAttractorRmp
 from rmp_drake.core.leaves.radial import _tanh_ratio
 
 SETTINGS = settings(max_examples=60, deadline=None)
-# The closed forms and the complex-step helper are both exact to rounding (~1e-15
-# relative); 1e-6 is the acceptance bound and still catches any wrong term (O(1)).
+# The closed forms and the formulas they are compared with (written out in the tests)
+# agree to rounding (~1e-15 relative); 1e-6 is the acceptance bound of ``within`` and
+# still catches any wrong term (O(1)). Against difference quotients the tolerance is the
+# quotients' own error bound (leaf_checks).
 RTOL = 1e-6
 X_SCALES = [0.0, 1e-8, 1e-4, 1e-2, 0.3, 1.0, 3.0, 10.0]
 XD_SCALES = [0.0, 1e-4, 0.3, 1.0, 5.0]
@@ -62,30 +61,22 @@ def within(a, b, atol=0.0, rtol=RTOL):
 
 
 def check_against_helper(leaf, x, xd):
-    """The leaf's natural form equals gds_rmp of its own gds(0); Ξ = 0 and M ≻ 0."""
+    """The leaf's natural form equals that of its own gds(0) by difference quotients
+    (within their error bounds); Ξ = 0 and M ≻ 0."""
     spec = leaf.gds(0)
     rmp = leaf(x[None], xd[None])
-    ref = gds_rmp(spec.G, spec.B, x, xd, spec.Phi, spec.grad_Phi)
-    Xi, xi = curvature_terms(spec.G, x, xd)
-    # Rounding floor for ξ: the entries of ∂M are sums of products of size up to
-    # N = w_u (η + 1/σ + 1/σ_α) (e.g. ∂(tanh²(η‖x‖) x̂x̂ᵀ) ≤ 2η), which cancel where M is
-    # nearly constant along ẋ (saturated tanh, radial motion): there the helper's own
-    # complex-step result keeps only ~1e-16·N‖ẋ‖² absolute accuracy. 1e-13·N‖ẋ‖² is far
-    # below any wrong term (those are O(N‖ẋ‖²) or O(ξ)).
-    p = leaf._params.instance(0)
-    N = p["w_u"] * (p["eta"] + 1 / p["sigma"] + 1 / p["sigma_alpha"])
-    xi_floor = 1e-13 * N * (xd @ xd)
-    assert within(leaf.curvature_force(x[None], xd[None])[0], xi, xi_floor)
-    terms = np.abs(spec.grad_Phi(x)).max() + np.abs(spec.B(x, xd) @ xd).max()
-    assert within(rmp.f[0], ref.f[0], xi_floor + 1e-12 * terms)
-    assert within(rmp.M[0], ref.M[0], 1e-14 * np.abs(ref.M[0]).max())
-    assert np.array_equal(Xi, np.zeros_like(Xi))  # velocity-free metric: Ξ = 0
+    numeric = numeric_gds(spec, x, xd)
+    assert matches(leaf.curvature_force(x[None], xd[None])[0], numeric.xi, numeric.f_scale)
+    assert matches(rmp.f[0], numeric.f, numeric.f_scale)
+    assert matches(rmp.M[0], numeric.M, numeric.M_scale)
+    Xi = numeric.Xi["central"][0]
+    assert np.array_equal(Xi, np.zeros_like(Xi))  # velocity-free metric: Ξ = 0 exactly
     assert np.min(np.linalg.eigvalsh(rmp.M[0])) > 0.0
     assert np.allclose(rmp.M[0], rmp.M[0].T, rtol=0, atol=0)
     return rmp
 
 
-# -- natural form vs the generic helper ------------------------------------------------------
+# -- natural form vs the GDS's derivatives ------------------------------------------------------
 
 
 @SETTINGS
@@ -131,9 +122,11 @@ def test_uniform_curvature_is_householder_form(params, m, seed, x_scale):
     )
     u = xd / np.linalg.norm(xd)
     householder = 0.5 * (xd @ xd) * (np.eye(m) - 2 * np.outer(u, u)) @ grad_log_w
-    xi = curvature_terms(leaf.gds(0).G, x, xd)[1]
+    numeric = numeric_gds(leaf.gds(0), x, xd)
+    xi, error = numeric.xi["central"]
     M = leaf.metric(x[None])[0]
-    assert within(-np.linalg.solve(M, xi), householder, 1e-15)
+    # ξ = −M·(Householder form), within the quotients' error bound.
+    assert np.all(np.abs(xi + M @ householder) <= error + QUOTIENT_RTOL * numeric.f_scale)
     assert within(-np.linalg.solve(M, leaf.curvature_force(x[None], xd[None])[0]), householder)
 
 
@@ -155,28 +148,22 @@ def test_metric_is_eq26_literally(params, m, seed, x_scale):
 
 
 def test_tanh_ratio_series():
-    """T(u) = tanh(√u)/√u on both sides of the series switch (u = 0.01), complex-safe."""
+    """T(u) = tanh(√u)/√u on both sides of the series switch (u = 0.01)."""
     u = np.concatenate([np.geomspace(1e-12, 1e2, 400), [0.0, 1e-2, 1e-2 * (1 - 1e-12)]])
     z = np.sqrt(np.maximum(u, 1e-300))
     assert np.allclose(_tanh_ratio(u), np.where(u > 0, np.tanh(z) / z, 1.0), rtol=2e-16, atol=0)
-    # Complex step of T (what gds() metrics rely on) against the analytic derivative
-    # T′ = (sech²z · z − tanh z)/(2z³), evaluated where it has no cancellation.
-    big = u[(u >= 1e-2) & (u < 50)]
-    zb = np.sqrt(big)
-    exact = (zb / np.cosh(zb) ** 2 - np.tanh(zb)) / (2 * zb**3)
-    step = np.imag(_tanh_ratio(big + 1j * 1e-30)) / 1e-30
-    assert np.allclose(step, exact, rtol=1e-12, atol=0)
-    assert np.imag(_tanh_ratio(np.array([1j * 1e-30])))[0] / 1e-30 == -1.0 / 3.0
 
 
 # -- Proposition 1 pointwise, potential -----------------------------------------------------
 
 
 def vdot(spec, rmp, x, xd):
-    """dV/dt of V = ½ẋᵀGẋ + Φ along ẍ = M⁻¹f: ẋᵀGẍ + ½ẋᵀĠẋ + ∇Φ·ẋ."""
+    """dV/dt of V = ½ẋᵀGẋ + Φ along ẍ = M⁻¹f: ẋᵀGẍ + ½ẋᵀĠẋ + ∇Φ·ẋ, and its error bound
+    (Ġ = D_ẋG by the central difference quotient, :func:`leaf_checks.difference_quotients`)."""
     xdd = np.linalg.solve(rmp.M[0], rmp.f[0])
-    G_dot = directional_derivative(lambda p: spec.G(p, xd), x, xd)
-    return xd @ spec.G(x, xd) @ xdd + 0.5 * xd @ G_dot @ xd + spec.grad_Phi(x) @ xd
+    G_dot, G_dot_error = difference_quotients(lambda p: spec.G(p, xd), x, xd)["central"]
+    value = xd @ spec.G(x, xd) @ xdd + 0.5 * xd @ G_dot @ xd + spec.grad_Phi(x) @ xd
+    return value, 0.5 * np.abs(xd) @ G_dot_error @ np.abs(xd)
 
 
 @SETTINGS
@@ -188,7 +175,9 @@ def test_proposition1_vdot_is_minus_damping(params, metric, seed):
     spec = leaf.gds(0)
     damping = xd @ spec.B(x, xd) @ xd
     scale = damping + abs(spec.grad_Phi(x) @ xd) + np.abs(spec.G(x, xd)).max() * (xd @ xd)
-    assert abs(vdot(spec, leaf(x[None], xd[None]), x, xd) + damping) <= 1e-10 * scale
+    value, error = vdot(spec, leaf(x[None], xd[None]), x, xd)
+    # The quotient's error bound, plus 1e-10 of the terms for the rounding of the sum.
+    assert abs(value + damping) <= error + 1e-10 * scale
 
 
 @pytest.mark.parametrize(
@@ -404,18 +393,18 @@ def test_original_attractor_gds_and_missing_curvature(
     leaf = OriginalAttractorRmp(3, gain=gain, damping=damping, sharpness=eta, metric=metric)
     x, xd = random_state(seed, 3, x_scale, xd_scale)
     spec = leaf.corrected_gds(0)
-    ref = gds_rmp(spec.G, spec.B, x, xd, spec.Phi, spec.grad_Phi)
-    Xi, xi = curvature_terms(spec.G, x, xd)
+    numeric = numeric_gds(spec, x, xd)
+    Xi, xi = numeric.Xi["central"][0], numeric.xi["central"][0]
     rmp = leaf(x[None], xd[None])
     assert np.array_equal(Xi, np.zeros((3, 3)))
-    assert np.allclose(rmp.M[0], ref.M[0], rtol=1e-15, atol=0)
+    assert np.allclose(rmp.M[0], numeric.M["central"][0], rtol=1e-15, atol=0)
     if metric == "constant":
         assert np.array_equal(xi, np.zeros(3))
-        assert within(rmp.f[0], ref.f[0], 1e-300)
+        assert within(rmp.f[0], numeric.f["central"][0], 1e-300)
         gds = leaf.gds(0)
-        assert within(gds_rmp(gds.G, gds.B, x, xd, grad_Phi=gds.grad_Phi).f[0], rmp.f[0], 1e-300)
-    else:
-        assert within(rmp.f[0] - xi, ref.f[0], 1e-12 * np.abs(rmp.f[0]).max() + 1e-300)
+        assert within(numeric_gds(gds, x, xd).f["central"][0], rmp.f[0], 1e-300)
+    else:  # the leaf drops ξ: its force is the corrected GDS's plus ξ
+        assert matches(rmp.f[0] - xi, numeric.f, numeric.f_scale)
 
 
 def test_original_uniform_attractor_is_not_a_gds():
@@ -427,12 +416,14 @@ def test_original_uniform_attractor_is_not_a_gds():
         leaf.gds(0)
     x, xd = np.array([0.5, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])  # fast, toward the goal
     spec = leaf.corrected_gds(0)
-    assert vdot(spec, leaf(x[None], xd[None]), x, xd) > 0
+    value, error = vdot(spec, leaf(x[None], xd[None]), x, xd)
+    assert value - error > 0
     fixed = AttractorRmp(
         3, metric="uniform", weight_goal=50.0, weight_far=1.0, blend_length=0.5, damping=1.0
     )
     fixed_spec = fixed.gds(0)
-    assert vdot(fixed_spec, fixed(x[None], xd[None]), x, xd) < 0
+    value, error = vdot(fixed_spec, fixed(x[None], xd[None]), x, xd)
+    assert value + error < 0
 
 
 # -- vectorization, the tree, validation ------------------------------------------------------

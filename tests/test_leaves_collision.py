@@ -48,11 +48,9 @@ def distances(r: float, s_min: float):
     return st.one_of(st.floats(-0.1, 3.0 * r), st.floats(1e-4, 1e-2), st.sampled_from(edges))
 
 
-#: Rates; tiny non-zero ones are left out because the complex-step reference (step
-#: 1e-30) underflows there: its imaginary parts scale like ṡ²·1e-30 (< 1e-308 for
-#: |ṡ| < 1e-139). ṡ = 0 and ±1e-8 stay in.
+#: Rates: anywhere, and 0, tiny, small and large ones on both sides.
 rates = st.one_of(
-    st.floats(-3.0, 3.0).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.floats(-3.0, 3.0),
     st.sampled_from([0.0, -1e-8, 1e-8, -1e-3, 1e-3, -5.0, 5.0]),
 )
 
@@ -129,9 +127,9 @@ def test_theorem2_conditions(config, data):
     rmp = leaf(x, xd)
     assert np.all(np.isfinite(rmp.f)) and np.all(rmp.M >= 0.0)
     for k in range(x.shape[0]):
-        # ṡ ∂g/∂ṡ = w ṡ u′(ṡ) ≥ 0 by complex step, independently of the closed form.
-        g, rate = metric_and_rate(leaf, x, xd, k)
-        assert g >= 0.0 and rate >= 0.0
+        # ṡ ∂g/∂ṡ = w ṡ u′(ṡ) ≥ 0 by difference quotients, independently of the closed form.
+        g, rate, error = metric_and_rate(leaf, x, xd, k)
+        assert g >= 0.0 and rate >= -error
         assert rmp.M[k, 0, 0] - g >= -1e-12 * rmp.M[k, 0, 0]  # Ξ ≥ 0
 
 

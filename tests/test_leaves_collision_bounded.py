@@ -41,10 +41,9 @@ def distances(r_w: float):
     return st.one_of(st.floats(-0.05, 2.0 * r_w), st.sampled_from(edges))
 
 
-#: Rates; tiny non-zero ones are left out because the complex-step reference (step
-#: 1e-30) underflows there. ṡ = 0 and ±1e-8 stay in.
+#: Rates: anywhere, and 0, tiny, small and large ones on both sides.
 rates = st.one_of(
-    st.floats(-3.0, 3.0).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.floats(-3.0, 3.0),
     st.sampled_from([0.0, -1e-8, 1e-8, -1e-3, 1e-3, -5.0, 5.0]),
 )
 
@@ -74,20 +73,59 @@ def test_natural_form_matches_generic_gds(config, data):
 @SETTINGS
 @given(data=st.data())
 def test_theorem2_conditions_and_metric_floor(config, data):
-    # Theorem 2: ṡ ∂g/∂ṡ ≥ 0 (complex step, independent of the closed form), so Ξ ≥ 0;
+    # Theorem 2: ṡ ∂g/∂ṡ ≥ 0 (difference quotients, independent of the closed form), so Ξ ≥ 0;
     # and the floor g ≥ ε w(s) > 0 inside r_w: the metric never vanishes before the force.
     leaf = CONFIGS[config]()
     eps = float(leaf._params["epsilon"])
     x, xd = data.draw(states(_r_w(leaf)))
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        g, rate = metric_and_rate(leaf, x, xd, k)
-        assert rate >= 0.0
+        g, rate, error = metric_and_rate(leaf, x, xd, k)
+        assert rate >= -error
         assert rmp.M[k, 0, 0] - g >= -1e-12 * rmp.M[k, 0, 0]  # Ξ ≥ 0
-        w_rest = np.real(leaf.gds(k).G(x[k], np.zeros(1)))[0, 0] / eps  # w(s)
+        w_rest = leaf.gds(k).G(x[k], np.zeros(1))[0, 0] / eps  # w(s)
         assert g >= eps * w_rest * (1 - 1e-12)
         if x[k, 0] < _r_w(leaf):
             assert g > 0.0
+
+
+def _module_docstring_rmp(p: dict[str, float], s: float, sd: float) -> tuple[float, ...]:
+    """``[−∂ₛΦ − Bṡ − ξ, g + Ξ]`` of one state, written out from the module docstring, and
+    the largest of the force's terms."""
+    r_w, ell, kappa, eps = p["r_w"], p["ell"], p["kappa"], p["epsilon"]
+    w1 = -(2.0 / r_w + 1.0 / ell)
+    if s < 0.0:
+        w, dw = kappa * (1.0 + w1 * s), kappa * w1
+    elif s < r_w:
+        c, den = 1.0 - s / r_w, 1.0 + s / ell
+        w = kappa * c**2 / den
+        dw = -2.0 * kappa * c / (r_w * den) - kappa * c**2 / (ell * den**2)  # d/ds of w
+    else:
+        w = dw = 0.0
+    gamma = -math.expm1(-(sd**2) / (2 * p["sigma"] ** 2)) if sd < 0 else 0.0
+    dgamma = sd / p["sigma"] ** 2 * math.exp(-(sd**2) / (2 * p["sigma"] ** 2)) if sd < 0 else 0.0
+    u, du = eps + (1 - eps) * gamma, (1 - eps) * dgamma
+    g, Xi, xi = w * u, 0.5 * w * sd * du, 0.5 * u * dw * sd**2
+    dPhi = -eps * p["alpha"] * w * max(1.0 - s / r_w, 0.0)
+    B_sd = p["damping"] * gamma * (g + Xi) * sd
+    return -dPhi - B_sd - xi, g + Xi, max(abs(dPhi), abs(B_sd), abs(xi))
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+@SETTINGS
+@given(data=st.data())
+def test_rmp_is_the_module_docstrings_formula(config, data):
+    # The module docstring's w, u, Φ and B, written out with branches, against the leaf's
+    # clamped form: both are a few operations on the same numbers, so 1e-12 of the
+    # largest term bounds their rounding difference (a wrong term is O(1) of it).
+    leaf = CONFIGS[config]()
+    p = {n: float(v) for n, v in leaf._params.items()}
+    x, xd = data.draw(states(_r_w(leaf)))
+    rmp = leaf(x, xd)
+    for k in range(x.shape[0]):
+        f, m, f_scale = _module_docstring_rmp(p, float(x[k, 0]), float(xd[k, 0]))
+        assert abs(rmp.f[k, 0] - f) <= 1e-12 * f_scale
+        assert abs(rmp.M[k, 0, 0] - m) <= 1e-12 * abs(m)
 
 
 @pytest.mark.parametrize("config", CONFIGS)

@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from leaf_checks import (
+    RTOL,
     assert_batch_equals_single,
     assert_natural_form_is_gds,
+    difference_quotients,
     integrate_alone,
     metric_and_rate,
 )
 
-from rmp_drake.core.derivatives import gradient
-from rmp_drake.core.gds import curvature_xi
 from rmp_drake.core.leaves.joint_limits import JointLimitRmp
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -30,11 +30,9 @@ def positions():
     return st.one_of(st.floats(LOWER - 0.3, UPPER + 0.3), st.sampled_from(edges))
 
 
-#: Rates; tiny non-zero ones are left out because the complex-step reference (step
-#: 1e-30) underflows there: its imaginary parts scale like ṡ²·1e-30 (< 1e-308 for
-#: |ṡ| < 1e-139). ṡ = 0 and ±1e-8 stay in.
+#: Rates: anywhere, and 0, tiny, small and large ones on both sides.
 rates = st.one_of(
-    st.floats(-3.0, 3.0).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.floats(-3.0, 3.0),
     st.sampled_from([0.0, 1e-9, -1e-9, 0.05, -0.05, 40.0, -40.0]),
 )
 states = st.lists(st.tuples(positions(), rates), min_size=1, max_size=6).map(
@@ -80,13 +78,13 @@ def test_natural_form_matches_generic_gds(name, state):
 @SETTINGS
 @given(state=states)
 def test_lemma8_and_theorem2(name, state):
-    # Lemma 8: q̇ ∂a/∂q̇ ≥ 0 (complex step on the GDS metric), so Ξ_A ≥ 0 and M > 0.
+    # Lemma 8: q̇ ∂a/∂q̇ ≥ 0 (difference quotients of the GDS metric), so Ξ_A ≥ 0 and M > 0.
     leaf = LEAVES[name]()
     x, xd = state
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        A, rate = metric_and_rate(leaf, x, xd, k)
-        assert rate >= 0.0
+        A, rate, error = metric_and_rate(leaf, x, xd, k)
+        assert rate >= -error
         assert rmp.M[k, 0, 0] - A >= -1e-12 * rmp.M[k, 0, 0]  # Ξ_A ≥ 0
         assert rmp.M[k, 0, 0] >= A > 0.0
 
@@ -98,7 +96,7 @@ def test_metric_is_eq33_softened(state, sigma, a_max):
     leaf = JointLimitRmp(
         LOWER, UPPER, speed_scale=sigma, gain=0.0, damping=0.0, weight=1.0, metric_cap=a_max
     )
-    A = np.real([leaf.gds(k).G(x[k], xd[k])[0, 0] for k in range(x.shape[0])])
+    A = np.array([leaf.gds(k).G(x[k], xd[k])[0, 0] for k in range(x.shape[0])])
     b = _eq33(x[:, 0], xd[:, 0], LOWER, UPPER, sigma)
     eps = 1 / (np.sqrt(a_max) - 1)
     np.testing.assert_allclose(A, ((1 + eps) / (b + eps)) ** 2, rtol=1e-8)
@@ -137,11 +135,20 @@ def test_energy_never_increases():
 
 
 def _power(leaf, k, x, xd, f):
-    """``V̇ = q̇ (f + ξ_A + ∂Φ)`` of the GDS energy along ``M q̈ = f`` (1-D), ``ξ_A`` numerical."""
+    """``V̇ = q̇ (f + ξ_A + ∂Φ)`` of the GDS energy along ``M q̈ = f`` (1-D), with
+    ``ξ_A = ½ q̇² ∂G/∂q`` and ``∂Φ`` by difference quotients: ``{stencil: (V̇, error bound)}``
+    (one stencil for both derivatives, so one side of a kink at a limit)."""
     spec = leaf.gds(k)
-    xi = curvature_xi(spec.G, x, xd)[0]
-    grad_phi = gradient(spec.Phi, x)[0]
-    return xd[0] * (f + xi + grad_phi)
+    dG = difference_quotients(lambda q: spec.G(q, xd)[0, 0], x, np.ones(1))
+    dPhi = difference_quotients(spec.Phi, x, np.ones(1))
+    speed = abs(float(xd[0]))
+    return {
+        name: (
+            xd[0] * (f + 0.5 * xd[0] ** 2 * dG[name][0] + dPhi[name][0]),
+            speed * (0.5 * speed**2 * dG[name][1] + dPhi[name][1]),
+        )
+        for name in dG
+    }
 
 
 @SETTINGS
@@ -156,9 +163,12 @@ def test_power_balance_and_literal_eq39(state):
     rmp, rmp39 = gds_form(x, xd), literal(x, xd)
     np.testing.assert_array_equal(rmp.M, rmp39.M)
     for k in range(x.shape[0]):
-        A = np.real(gds_form.gds(k).G(x[k], xd[k]))[0, 0]
+        A = gds_form.gds(k).G(x[k], xd[k])[0, 0]
         power = _power(gds_form, k, x[k], xd[k], rmp.f[k, 0])
-        np.testing.assert_allclose(power, -0.3 * A * xd[k, 0] ** 2, rtol=1e-6, atol=1e-9)
+        # Within the quotients' error bound, plus RTOL of the power's largest term.
+        scale = abs(xd[k, 0]) * (abs(rmp.f[k, 0]) + abs(rmp.M[k, 0, 0] * xd[k, 0] ** 2))
+        expected = -0.3 * A * xd[k, 0] ** 2
+        assert any(abs(v - expected) <= e + RTOL * scale for v, e in power.values()), power
         extra = 1.5 * 2.0 * (0.1 - x[k, 0]) * (A / 1.5 - 1.0)
         np.testing.assert_allclose(rmp39.f[k, 0] - rmp.f[k, 0], extra, rtol=1e-9, atol=1e-12)
     with pytest.raises(NotImplementedError):
@@ -170,9 +180,9 @@ def test_literal_eq39_can_inject_energy_while_the_gds_form_cannot():
     kw = dict(lower=-1.0, upper=1.0, q0=0.0, speed_scale=0.2, gain=1.0, damping=0.05)
     gds_form, literal = JointLimitRmp(**kw), JointLimitRmp(**kw, literal_eq39=True)
     x, xd = np.array([[-0.5]]), np.array([[0.3]])
-    power_gds = _power(gds_form, 0, x[0], xd[0], gds_form(x, xd).f[0, 0])
-    power_39 = _power(gds_form, 0, x[0], xd[0], literal(x, xd).f[0, 0])
-    assert power_gds < 0.0 < power_39
+    power_gds, error_gds = _power(gds_form, 0, x[0], xd[0], gds_form(x, xd).f[0, 0])["central"]
+    power_39, error_39 = _power(gds_form, 0, x[0], xd[0], literal(x, xd).f[0, 0])["central"]
+    assert power_gds + error_gds < 0.0 < power_39 - error_39
 
 
 @SETTINGS

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from leaf_checks import assert_rel_close, batched_resolve, gds_reference, integrate_alone
+from leaf_checks import (
+    assert_natural_form_is_gds,
+    assert_rel_close,
+    batched_resolve,
+    integrate_alone,
+)
 
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.generic import GdsLeafRmp
@@ -55,9 +60,7 @@ def test_posture_and_damping_match_their_gds(seed, n, K, batched):
         _posture(rng, n, K if batched else None),
         _damping(rng, n, K if batched else None),
     ):
-        rmp, ref = leaf(x, xd), gds_reference(leaf, x, xd)
-        assert_rel_close(rmp.f, ref.f)
-        assert_rel_close(rmp.M, ref.M)
+        assert_natural_form_is_gds(leaf, x, xd)
 
 
 @SETTINGS
@@ -213,14 +216,20 @@ class _UserLeaf(GdsLeafRmp):
 
 def test_generic_leaf_reproduces_closed_form_leaves():
     # A leaf written only as a GDS gives the closed-form leaf's RMP: the path users take.
+    # The leaves' GDS functions are real-valued, so the generic leaf differentiates them
+    # by central differences (step h = ε^{1/3} ≈ 6e-6): on these states, away from the
+    # kinks (r_w, the joint limits, ṡ = 0), the functions are smooth at scales L ≥ 0.05
+    # (s, q) and ≥ 0.1 (σ), so the truncation error is ~(h/L)² ≤ 1.5e-8 relative and the
+    # rounding ~ε L/h ≤ 4e-12; 1e-6 leaves a wide margin and still catches any wrong term.
     rng = np.random.default_rng(11)
     for leaf, lo, hi in (
-        (D3CollisionRmp(damping=0.5), 1e-3, 0.6),
-        (JointLimitRmp(-1.0, 1.0, q0=0.3, damping=0.5), -1.1, 1.1),
+        (D3CollisionRmp(damping=0.5), 0.05, 0.45),
+        (JointLimitRmp(-1.0, 1.0, q0=0.3, damping=0.5), -0.95, 0.95),
     ):
         spec = leaf.gds()
-        user = GdsLeafRmp(1, G=spec.G, Phi=spec.Phi, B=spec.B)
-        x, xd = rng.uniform(lo, hi, (20, 1)), rng.uniform(-2, 2, (20, 1))
+        user = GdsLeafRmp(1, G=spec.G, Phi=spec.Phi, B=spec.B, method="central")
+        x = rng.uniform(lo, hi, (20, 1))
+        xd = rng.choice([-1.0, 1.0], (20, 1)) * rng.uniform(0.2, 2.0, (20, 1))
         rmp, expected = user(x, xd), leaf(x, xd)
         assert_rel_close(rmp.f, expected.f)
         assert_rel_close(rmp.M, expected.M)

@@ -23,10 +23,9 @@ LEAVES = {
     "tuned": lambda: VelocityLimitRmp(V_MAX, onset=0.5, weight=2.0, damping=7.0),
 }
 
-#: Speeds around the onset and the limit, both signs (tiny non-zero ones are left out:
-#: the complex-step reference underflows there).
+#: Speeds anywhere, around the onset and the limit, both signs.
 speeds = st.one_of(
-    st.floats(-2.0 * V_MAX, 2.0 * V_MAX).filter(lambda v: v == 0.0 or abs(v) > 1e-100),
+    st.floats(-2.0 * V_MAX, 2.0 * V_MAX),
     st.sampled_from([0.0, 2.4, -2.4, 2.4 + 1e-9, 1.5 + 1e-9, V_MAX, -V_MAX, 10.0, -10.0]),
 )
 states = st.lists(st.tuples(st.floats(-3.0, 3.0), speeds), min_size=1, max_size=6).map(
@@ -47,13 +46,13 @@ def test_natural_form_matches_generic_gds(name, state):
 @SETTINGS
 @given(state=states)
 def test_theorem2_condition(name, state):
-    # G = d(q̇) with q̇ ∂d/∂q̇ ≥ 0 (complex step on the GDS metric), so Ξ ≥ 0.
+    # G = d(q̇) with q̇ ∂d/∂q̇ ≥ 0 (difference quotients of the GDS metric), so Ξ ≥ 0.
     leaf = LEAVES[name]()
     x, xd = state
     rmp = leaf(x, xd)
     for k in range(x.shape[0]):
-        g, rate = metric_and_rate(leaf, x, xd, k)
-        assert rate >= 0.0
+        g, rate, error = metric_and_rate(leaf, x, xd, k)
+        assert rate >= -error
         assert rmp.M[k, 0, 0] >= g >= 0.0
 
 

@@ -10,12 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from leaf_checks import RTOL, assert_natural_form_is_gds, matches, numeric_gds
 
-from rmp_drake.core.gds import (
-    curvature_terms,
-    curvature_xi,
-    gds_rmp,
-)
 from rmp_drake.core.leaves.attractor import AttractorRmp
 from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.task_map import SphereDistanceMap
@@ -134,16 +130,17 @@ def _d3_states():
 
 
 def test_curvature_free_collision_drops_exactly_xi_and_Xi():
-    # Reference: the generic complex-step curvature terms of the leaf's own GDS.
+    # Reference: the curvature terms of the leaf's own GDS by difference quotients
+    # (leaf_checks.numeric_gds), within their error bounds.
     kwargs = dict(influence_radius=0.5, speed_scale=0.5, repulsion=10.0, damping=0.7)
     full, free = D3CollisionRmp(**kwargs), CurvatureFreeCollisionRmp(**kwargs)
     s, sd = _d3_states()
     a, b = full(s, sd), free(s, sd)
     spec = full.gds()
     for k in range(s.shape[0]):
-        Xi, xi = curvature_terms(spec.G, s[k], sd[k])
-        assert b.f[k] == pytest.approx(a.f[k] + xi, rel=1e-10, abs=1e-12)
-        assert b.M[k] == pytest.approx(a.M[k] - Xi, rel=1e-10, abs=1e-12)
+        numeric = numeric_gds(spec, s[k], sd[k])
+        assert matches(b.f[k] - a.f[k], numeric.xi, numeric.f_scale)
+        assert matches(a.M[k] - b.M[k], numeric.Xi, numeric.M_scale)
         assert b.M[k, 0, 0] == pytest.approx(spec.G(s[k], sd[k])[0, 0], rel=1e-12)
 
 
@@ -153,11 +150,8 @@ def test_velocity_free_collision_is_the_gds_of_its_metric():
     )
     s, sd = _d3_states()
     rmp = leaf(s, sd)
-    spec = leaf.gds()
+    assert_natural_form_is_gds(leaf, s, sd)
     for k in range(s.shape[0]):
-        ref = gds_rmp(spec.G, spec.B, s[k], sd[k], spec.Phi)
-        assert rmp.f[k] == pytest.approx(ref.f[0], rel=1e-9, abs=1e-12)
-        assert rmp.M[k] == pytest.approx(ref.M[0], rel=1e-12)
         w = (0.5 - s[k, 0]) ** 2 / s[k, 0] if s[k, 0] < 0.5 else 0.0
         assert rmp.M[k, 0, 0] == pytest.approx(w, rel=1e-12, abs=1e-15)  # g = w, moving away too
 
@@ -178,9 +172,10 @@ def test_curvature_free_attractor_drops_exactly_xi_M():
     a, b = full(x, xd), free(x, xd)
     spec = full.gds()
     for k in range(6):
-        xi = curvature_xi(spec.G, x[k], xd[k])
+        numeric = numeric_gds(spec, x[k], xd[k])
+        xi, error = numeric.xi["central"]  # ξ_M by difference quotients, within error
         assert np.linalg.norm(xi) > 1e-3  # the term is not trivially zero here
-        assert b.f[k] == pytest.approx(a.f[k] + xi, rel=1e-9, abs=1e-12)
+        assert np.all(np.abs(b.f[k] - a.f[k] - xi) <= error + RTOL * numeric.f_scale)
     assert np.array_equal(a.M, b.M)
 
 

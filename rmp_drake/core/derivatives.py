@@ -4,12 +4,12 @@ Two methods:
 
 - ``"complex_step"`` (default): ``D f(x)[v] = Im f(x + i h v) / h`` with ``h = 1e-30``.
   It has no subtractive cancellation, so it is exact to rounding for any step, which
-  matters near the singular boundaries of leaf metrics (``s → 0`` in eq. 17) where
-  central differences lose most of their digits. It needs ``f`` written with
-  operations that extend analytically to complex numbers (``np.exp``, ``np.log``,
-  products, powers; comparisons on ``np.real(x)``). All leaves of this package are.
+  matters near singular boundaries (a metric ``∝ 1/s`` as ``s → 0``) where central
+  differences lose most of their digits. It needs ``f`` written with operations that
+  extend analytically to complex numbers (``np.exp``, ``np.log``, products, powers;
+  comparisons on ``np.real(x)``).
 - ``"central"``: ``(f(x + h v) − f(x − h v)) / 2h`` with ``h = ε^{1/3}·max(1, ‖x‖)/‖v‖``,
-  for user code that is not complex-safe (``abs``, ``np.maximum`` on data, ...).
+  for code that is not complex-safe (``abs``, ``np.maximum`` on data, ...).
   Accuracy is about ``ε^{2/3}`` relative where the function is smooth at scale ``‖x‖``.
 """
 

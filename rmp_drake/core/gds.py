@@ -9,10 +9,9 @@ and, as a leaf, the natural-form RMP ``[−∇Φ − Bẋ − ξ_G, G + Ξ_G]``.
 These helpers take ``G(x, ẋ)`` (and ``Φ``, ``B``) as plain functions and differentiate
 them numerically, so that a user can write a new leaf without deriving its curvature
 by hand. The default is complex-step differentiation (see
-:mod:`rmp_drake.core.derivatives`): it is exact to rounding, which the closed-form
-curvature terms of the shipped leaves are tested against to 1e-6 relative even next to
-their singular boundaries; ``method="central"`` serves functions that are not
-complex-safe. Each call costs ``2m + 1`` evaluations of ``G``.
+:mod:`rmp_drake.core.derivatives`), exact to rounding for functions written with
+operations that extend to complex numbers; ``method="central"`` serves functions that
+are not complex-safe. Each call costs ``2m + 1`` evaluations of ``G``.
 """
 
 from __future__ import annotations

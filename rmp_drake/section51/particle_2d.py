@@ -10,10 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rmp_drake.core.leaves.attractor import AttractorRmp
-from rmp_drake.core.leaves.collision import (
-    D3CollisionRmp,
-    _SeparableDistanceRmp,
-)
+from rmp_drake.core.leaves.collision import D3CollisionRmp
 from rmp_drake.core.leaves.generic import check_state
 from rmp_drake.core.rmp import Rmp
 from rmp_drake.core.task_map import (
@@ -48,8 +45,9 @@ class CurvatureFreeCollisionRmp(D3CollisionRmp):
         p = self._params
         s, sd = x[:, 0], xd[:, 0]
         s_c = np.where(s < p["s_min"], p["s_min"], s)
-        g = self._weight(s_c, p) * self._gate(sd, p)
-        f = -self._potential_slope(s_c, p) - p["eta"] * g * sd
+        w, _, u, _, dPhi = self._terms(s_c, sd, p)
+        g = w * u
+        f = -dPhi - p["eta"] * g * sd
         return Rmp(f[:, None], g[:, None, None])
 
 
@@ -61,16 +59,10 @@ class VelocityFreeCollisionRmp(D3CollisionRmp):
     :class:`D3CollisionRmp`.
     """
 
-    def _gate(self, sd, p):
-        return 1.0 + 0.0 * sd
-
-    def _gate_slope(self, sd, p):
-        return 0.0 * np.real(sd)
-
     def _terms(self, s, sd, p):
-        # The parent's fused fast path inlines its own gate; go through the hooks so
-        # the gate above is the one used.
-        return _SeparableDistanceRmp._terms(self, s, sd, p)
+        # D3's weight and potential slope with the gate u ≡ 1 (u′ = 0).
+        w, dw, _, _, dPhi = super()._terms(s, sd, p)
+        return w, dw, 1.0 + 0.0 * sd, 0.0 * sd, dPhi
 
 
 class CurvatureFreeAttractorRmp(AttractorRmp):

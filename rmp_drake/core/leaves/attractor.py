@@ -56,7 +56,6 @@ from rmp_drake.core.leaves.radial import (
     _single_instance,
     _tanh_ratio,
     _tanh_ratio_series,
-    _weight,
 )
 from rmp_drake.core.rmp import Rmp
 
@@ -88,18 +87,26 @@ __all__ = [
 SCALAR_MAX_INSTANCES = 12
 
 
-def _dots(x: list[float], xd: list[float]) -> tuple[float, float, float]:
-    """``(‖x‖², xᵀẋ, ‖ẋ‖²)`` summed in index order (as the vectorized path sums columns)."""
+def _dots(x, xd):
+    """``(‖x‖², xᵀẋ, ‖ẋ‖²)`` summed in index order.
+
+    ``x`` and ``ẋ`` are sequences of coordinates: one instance's (floats) or every
+    instance's (``(K, 1)`` columns), so both evaluation paths sum in the same order.
+    """
     rho, pv, v2 = x[0] * x[0], x[0] * xd[0], xd[0] * xd[0]
     for xi, xdi in zip(x[1:], xd[1:], strict=True):
         rho, pv, v2 = rho + xi * xi, pv + xi * xdi, v2 + xdi * xdi
     return rho, pv, v2
 
 
-def _split_velocity(x: list[float], xd: list[float], rho: float, pv: float) -> tuple[float, float]:
-    """``((x̂ᵀẋ)², ‖ẋ_⊥‖²)`` with ``ẋ_⊥ = ẋ − (p/ρ)x`` formed explicitly (0 and ``‖ẋ‖²`` at 0)."""
-    safe_rho = rho if rho > 0.0 else 1.0
-    radial2 = pv * pv / safe_rho if rho > 0.0 else 0.0
+def _split_velocity(x, xd, rho, pv):
+    """``((x̂ᵀẋ)², ‖ẋ_⊥‖²)`` with ``ẋ_⊥ = ẋ − (p/ρ)x`` formed explicitly (0 and ``‖ẋ‖²`` at 0).
+
+    Coordinates as in :func:`_dots`; the branch at ``x = 0`` is a product with the
+    comparison (0 or 1), the same expression on floats and arrays.
+    """
+    safe_rho = rho + (rho <= 0.0)  # 1 at x = 0, where p = 0
+    radial2 = (rho > 0.0) * (pv * pv / safe_rho)
     s = pv / safe_rho
     d = xd[0] - s * x[0]
     perp2 = d * d
@@ -109,22 +116,27 @@ def _split_velocity(x: list[float], xd: list[float], rho: float, pv: float) -> t
     return radial2, perp2
 
 
-def _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e):
-    """``(a, b, c_x, c_v)``: ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ`` (AttractorRmp).
+def _exp_arguments(c, stretch, rho, sqrt):
+    """The arguments of the exponentials of eqs. 25–27 at ``ρ = ‖x‖²``: of ``β``, and for
+    the stretch metric of ``α`` and ``e = exp(−2η‖x‖)``; floats (``sqrt = math.sqrt``) or
+    arrays (``np.sqrt``)."""
+    beta = -rho / c["two_sigma2"]
+    if not stretch:
+        return (beta,)
+    return beta, -rho / c["two_sigma_alpha2"], c["neg_two_eta"] * sqrt(rho)
 
-    The same arithmetic on floats (one instance) or ``(K, 1)`` arrays. From the radial
-    coefficients of :meth:`AttractorRmp._coefficients` (``S = ηT``, ``w``, ``w′``, and for
-    the stretch metric ``a = w(α + ε)``, ``b = w(1 − α)S²``, ``c = w(1 − α)t²``, ``a′``,
-    ``c′``) and ``f = −γ_p(a + c)Sx − γ_d(aẋ + bpx) − ξ_M`` with
-    ``ξ_M = 2a′pẋ + (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)x`` (module docstring):
-    ``c_x = −γ_p(a + c)S − γ_d bp − (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)`` and
-    ``c_v = −γ_d a − 2a′p``.
+
+def _radial_coefficients(c, stretch, T, beta, alpha, e):
+    """``(a, b, c, a′, c′, S)``: ``M = aI + b xxᵀ`` (eq. 26 or 27), ``c = bρ``, ``∇Φ̃ = S x``.
+
+    ``′ = d/dρ``. The same arithmetic on floats (one instance) or ``(K, 1)`` arrays. With
+    ``S = ηT``, ``w = (w_u − w_l)β + w_l``: eq. (27) is ``a = w``, ``b = c = 0``; eq. (26) is
+    ``a = w(α + ε)``, ``b = w(1 − α)S²``, ``c = w(1 − α)t²`` with ``t = tanh(η‖x‖)``; ``c′``
+    is formed directly (not as ``b + b′ρ``, which cancels once ``tanh`` saturates).
 
     Args:
         c: Parameters and constants (floats or arrays), see ``AttractorRmp._constants``.
-        stretch: Eq. (26) (else eq. (27), ``b = c = 0``).
-        rho, pv, v2: ``‖x‖²``, ``p = xᵀẋ``, ``‖ẋ‖²``.
-        radial2, perp2: ``(x̂ᵀẋ)²`` and ``‖ẋ_⊥‖²`` (stretch only).
+        stretch: Eq. (26) (else eq. (27)).
         T: ``tanh(η‖x‖)/(η‖x‖)``.
         beta, alpha, e: ``exp(−ρ/2σ²)``, ``exp(−ρ/2σ_α²)``, ``exp(−2η‖x‖)``.
     """
@@ -132,9 +144,7 @@ def _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e):
     w = c["w_diff"] * beta + c["w_l"]
     dw = c["neg_w_diff"] * beta / c["two_sigma2"]
     if not stretch:  # eq. (27): a = w, a′ = w′, b = c = c′ = 0
-        cx = dw * v2 - c["gain"] * (w * S)
-        cv = -(c["damping"] * w) - (2.0 * dw) * pv
-        return w, 0.0, cx, cv
+        return w, 0.0, 0.0, dw, 0.0, S
     dalpha = -alpha / c["two_sigma_alpha2"]
     t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
     sech2 = 4.0 * e / ((1.0 + e) * (1.0 + e))
@@ -147,11 +157,32 @@ def _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e):
     c_ = w_one_alpha * t * t
     # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
     dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * c["eta2"] * T * sech2
-    cx = (
-        -c["gain"] * ((a + c_) * S) - c["damping"] * (b * pv) - (dc * radial2 + b * perp2 - da * v2)
-    )
-    cv = -(c["damping"] * a) - (2.0 * da) * pv
-    return a, b, cx, cv
+    return a, b, c_, da, dc, S
+
+
+def _radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e):
+    """The attractor's natural form in radial coefficients (floats or ``(K, 1)`` arrays).
+
+    From :func:`_radial_coefficients`, ``f = −γ_p(a + c)Sx − γ_d(aẋ + bpx) − ξ_M`` with
+    ``ξ_M = 2a′pẋ + (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)x`` (module docstring).
+
+    Args:
+        c, stretch, T, beta, alpha, e: As :func:`_radial_coefficients`.
+        pv, v2: ``p = xᵀẋ``, ``‖ẋ‖²``.
+        radial2, perp2: ``(x̂ᵀẋ)²`` and ``‖ẋ_⊥‖²`` (stretch only; 0 for eq. 27).
+
+    Returns:
+        ``(a, b, c_x, c_v, g, ξ_x, ξ_v)``: ``M = aI + b xxᵀ``, ``f = c_x x + c_v ẋ``,
+        ``∇Φ̃``'s metric-weighted ``(a + c)S = g`` (``∇Φ = γ_p g x``) and
+        ``ξ_M = ξ_x x + ξ_v ẋ``.
+    """
+    a, b, c_, da, dc, S = _radial_coefficients(c, stretch, T, beta, alpha, e)
+    g = (a + c_) * S
+    xi_x = dc * radial2 + b * perp2 - da * v2
+    xi_v = (2.0 * da) * pv
+    cx = -c["gain"] * g - c["damping"] * (b * pv) - xi_x
+    cv = -(c["damping"] * a) - xi_v
+    return a, b, cx, cv, g, xi_x, xi_v
 
 
 class AttractorRmp(_RadialLeaf):
@@ -233,45 +264,8 @@ class AttractorRmp(_RadialLeaf):
         if metric == "stretch":
             self._params.require("epsilon", v["epsilon"] > 0, "> 0 for metric='stretch'")
 
-    # -- radial coefficients -------------------------------------------------------------
-
-    def _coefficients(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-        """Radial coefficients of ``M = aI + b xxᵀ``, with ``c = bρ``, ``∇Φ̃ = S x``.
-
-        Returns ``(a, b, c, a′, c′, S)`` (``′ = d/dρ``, ``ρ = ‖x‖²``), real arrays of the
-        shape of ``rho``. ``c = w(1 − α) tanh²(η‖x‖)`` is the stretch part of the radial
-        eigenvalue ``a + c``; its derivative is formed directly (not as ``b + b′ρ``, which
-        cancels catastrophically once ``tanh`` saturates).
-        """
-        eta = p["eta"]
-        k = self._constants(p)  # parameter expressions, computed once (same values)
-        T = _tanh_ratio(k["eta2"] * rho)
-        S = eta * T  # tanh(η‖x‖)/‖x‖: ∇Φ̃ = S x (eq. 25)
-        beta = np.exp(-rho / k["two_sigma2"])
-        w = k["w_diff"] * beta + p["w_l"]
-        dw = k["neg_w_diff"] * beta / k["two_sigma2"]
-        if self.metric_name == "uniform":  # eq. (27)
-            zero = np.zeros_like(rho)
-            return w, zero, zero, dw, zero, S
-        # eq. (26): a = w(α + ε), b = w(1 − α) S² (∇Φ̃∇Φ̃ᵀ = S² xxᵀ), c = bρ = w(1 − α) t².
-        alpha = np.exp(-rho / k["two_sigma_alpha2"])
-        dalpha = -alpha / k["two_sigma_alpha2"]
-        e = np.exp(k["neg_two_eta"] * np.sqrt(rho))
-        t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
-        sech2 = 4.0 * e / (1.0 + e) ** 2
-        alpha_eps = alpha + p["epsilon"]
-        one_alpha = 1.0 - alpha
-        a = w * alpha_eps
-        da = dw * alpha_eps + w * dalpha
-        w_one_alpha = w * one_alpha
-        b = w_one_alpha * S * S
-        c = w_one_alpha * t * t
-        # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
-        dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * k["eta2"] * T * sech2
-        return a, b, c, da, dc, S
-
     def _constants(self, p: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Parameter expressions of :meth:`_coefficients`, cached for the cached ``p``."""
+        """Parameter expressions of the formula, cached for the cached ``p``."""
         cached = self.__dict__.get("_constants_cache")
         if cached is None or cached[0] is not p:
             constants = {
@@ -285,33 +279,6 @@ class AttractorRmp(_RadialLeaf):
             cached = self._constants_cache = (p, constants)
         return cached[1]
 
-    @staticmethod
-    def _xi(
-        x: np.ndarray,
-        xd: np.ndarray,
-        rho: np.ndarray,
-        a: np.ndarray,
-        b: np.ndarray,
-        c: np.ndarray,
-        da: np.ndarray,
-        dc: np.ndarray,
-        pv: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """``ξ_M = 2a′pẋ + (c′p²/ρ + b‖ẋ_⊥‖² − a′‖ẋ‖²) x`` (module doc, with ``c = bρ``).
-
-        Equal to ``2a′pẋ + (b′p² + (b − a′)‖ẋ‖²)x``; ``ẋ_⊥ = ẋ − (p/ρ)x`` is formed
-        explicitly so nothing cancels when ``ẋ`` is radial. Zero at ``x = 0``.
-        """
-        if pv is None:
-            pv = (x * xd).sum(axis=1, keepdims=True)  # p = xᵀẋ
-        v2 = (xd * xd).sum(axis=1, keepdims=True)  # ‖ẋ‖²
-        nonzero = rho > 0.0
-        safe_rho = np.where(nonzero, rho, 1.0)
-        xd_perp = xd - (pv / safe_rho) * x
-        perp2 = (xd_perp * xd_perp).sum(axis=1, keepdims=True)
-        radial2 = np.where(nonzero, pv * pv / safe_rho, 0.0)  # (x̂ᵀẋ)²
-        return 2.0 * da * pv * xd + (dc * radial2 + b * perp2 - da * v2) * x
-
     # -- public evaluation ---------------------------------------------------------------
 
     @checks_then_evaluates
@@ -319,7 +286,7 @@ class AttractorRmp(_RadialLeaf):
         """Natural-form RMPs ``[−γ_p M∇Φ̃ − γ_d Mẋ − ξ_M, M]`` (eq. 21 times M).
 
         Evaluated as ``M = aI + b xxᵀ`` and ``f = c_x x + c_v ẋ`` with per-instance
-        scalars from :func:`_radial_forces`. Up to :data:`SCALAR_MAX_INSTANCES` instances
+        scalars from :func:`_radial_formula`. Up to :data:`SCALAR_MAX_INSTANCES` instances
         the scalars are computed in float arithmetic per instance (numpy's per-call cost
         dominates for a few instances), beyond in numpy over all instances; the
         arithmetic is the same expression on floats or arrays, and the transcendental
@@ -339,13 +306,25 @@ class AttractorRmp(_RadialLeaf):
         """:meth:`__call__` for valid ``(K, dim)`` float inputs (no checks)."""
         if x.shape[0] <= SCALAR_MAX_INSTANCES:
             return self._evaluate_per_instance(x, xd)
-        a, b, cx, cv = self._scalars_vectorized(x, xd, self._params.broadcast())
-        eye = _eye(x.shape[1])
-        if self.metric_name == "uniform":  # eq. (27): b = 0
-            M = a[:, :, None] * eye
-        else:  # eq. (26)
-            M = a[:, :, None] * eye + b[:, :, None] * (x[:, :, None] * x[:, None, :])
-        return Rmp._trusted(cx * x + cv * xd, M)  # (K, dim) and (K, dim, dim) float arrays
+        a, b, cx, cv = self._terms_vectorized(x, xd)[:4]
+        # (K, dim) and (K, dim, dim) float arrays
+        return Rmp._trusted(cx * x + cv * xd, self._assemble(x, a, b))
+
+    def _terms_vectorized(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`_radial_formula` in numpy over all instances, ``(K, 1)`` arrays."""
+        p = self._params.broadcast()
+        c = {**p, **self._constants(p)}
+        stretch = self.metric_name == "stretch"
+        columns, velocity_columns = list(x.T[:, :, None]), list(xd.T[:, :, None])
+        rho, pv, v2 = _dots(columns, velocity_columns)
+        T = _tanh_ratio(c["eta2"] * rho)
+        exps = [np.exp(arg) for arg in _exp_arguments(c, stretch, rho, np.sqrt)]
+        if stretch:
+            beta, alpha, e = exps
+            radial2, perp2 = _split_velocity(columns, velocity_columns, rho, pv)
+        else:
+            (beta,), alpha, e, radial2, perp2 = exps, 0.0, 0.0, 0.0, 0.0
+        return _radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e)
 
     def _scalar_constants(self) -> list[dict[str, float]]:
         """Per instance, the parameters and :meth:`_constants` as floats (cached).
@@ -368,7 +347,7 @@ class AttractorRmp(_RadialLeaf):
     def _evaluate_per_instance(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """:meth:`_evaluate` in float arithmetic per instance, ``M`` and ``f`` included.
 
-        Entry by entry the vectorized assembly's operations in its order,
+        Entry by entry :meth:`_assemble`'s operations in its order,
         ``M_ij = a·I_ij + b·(x_i x_j)`` (``a·I_ij`` alone for eq. 27) and
         ``f_i = c_x x_i + c_v ẋ_i``: the same bits, without its ~10 numpy calls on
         ``(K, m, m)`` arrays of a few entries.
@@ -377,7 +356,7 @@ class AttractorRmp(_RadialLeaf):
         K, m = x.shape
         stretch = self.metric_name == "stretch"
         fs, Ms = [], []  # flat, row-major: one array each at the end
-        for (a, b, cx, cv), xk, xdk in zip(rows, xs, xds, strict=True):
+        for (a, b, cx, cv, *_), xk, xdk in zip(rows, xs, xds, strict=True):
             fs += [cx * xi + cv * xdi for xi, xdi in zip(xk, xdk, strict=True)]
             off = a * 0.0  # a·I_ij off the diagonal, as numpy's a * eye gives it
             if stretch:
@@ -390,15 +369,14 @@ class AttractorRmp(_RadialLeaf):
         f = np.fromiter(fs, float, K * m).reshape(K, m)
         return Rmp._trusted(f, np.fromiter(Ms, float, K * m * m).reshape(K, m, m))
 
-    def _scalars_per_instance(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, ...]:
-        """``(a, b, c_x, c_v)`` of shape ``(K, 1)`` (see :meth:`__call__`), per instance."""
-        coefficients = np.array(self._scalar_rows_per_instance(x, xd)[0])
-        return tuple(coefficients[:, i : i + 1] for i in range(4))
-
     def _scalar_rows_per_instance(
         self, x: np.ndarray, xd: np.ndarray
     ) -> tuple[list[tuple[float, ...]], list[list[float]], list[list[float]]]:
-        """Per instance ``(a, b, c_x, c_v)`` as floats, with ``x`` and ``ẋ`` as lists."""
+        """Per instance :func:`_radial_formula` on floats, with ``x`` and ``ẋ`` as lists.
+
+        The exponentials and ``tanh`` are numpy's (the vectorized path's), one call each
+        for all instances.
+        """
         constants = self._scalar_constants()
         shared = self.batch_size is None
         stretch = self.metric_name == "stretch"
@@ -410,60 +388,29 @@ class AttractorRmp(_RadialLeaf):
             u = c["eta2"] * rho
             if not u < _SERIES_BELOW:
                 tanh_args.append(math.sqrt(u))
-            exp_args.append(-rho / c["two_sigma2"])  # β
-            if stretch:
-                exp_args.append(-rho / c["two_sigma_alpha2"])  # α
-                exp_args.append(c["neg_two_eta"] * math.sqrt(rho))  # e = exp(−2η‖x‖)
+            exp_args += _exp_arguments(c, stretch, rho, math.sqrt)
             states.append((c, rho, pv, v2, u))
-        # numpy's exp and tanh (the same as the vectorized path's), once for all instances.
         exps = iter(np.exp(np.array(exp_args)).tolist())
         tanhs = iter(np.tanh(np.array(tanh_args)).tolist()) if tanh_args else iter(())
         rows = []
         for (c, rho, pv, v2, u), xk, xdk in zip(states, xs, xds, strict=True):
-            if u < _SERIES_BELOW:
-                T = _tanh_ratio_series(u)
-            else:
-                z = math.sqrt(u)
-                T = next(tanhs) / z
+            # T = tanh(√u)/√u, as _tanh_ratio evaluates it.
+            T = _tanh_ratio_series(u) if u < _SERIES_BELOW else next(tanhs) / math.sqrt(u)
             beta = next(exps)
             if stretch:
                 alpha, e = next(exps), next(exps)
                 radial2, perp2 = _split_velocity(xk, xdk, rho, pv)
             else:
                 alpha = e = radial2 = perp2 = 0.0
-            rows.append(_radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e))
+            rows.append(_radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e))
         return rows, xs, xds
 
-    def _scalars_vectorized(self, x, xd, p) -> tuple[np.ndarray, ...]:
-        """:meth:`_scalars_per_instance` in numpy over all instances (the same bits)."""
-        c = {**p, **self._constants(p)}
-        stretch = self.metric_name == "stretch"
-        m = x.shape[1]
-        rho, pv, v2 = x[:, 0:1] * x[:, 0:1], x[:, 0:1] * xd[:, 0:1], xd[:, 0:1] * xd[:, 0:1]
-        for i in range(1, m):  # the sums in the per-instance order
-            xi, xdi = x[:, i : i + 1], xd[:, i : i + 1]
-            rho, pv, v2 = rho + xi * xi, pv + xi * xdi, v2 + xdi * xdi
-        T = _tanh_ratio(c["eta2"] * rho)
-        beta = np.exp(-rho / c["two_sigma2"])
-        if stretch:
-            alpha = np.exp(-rho / c["two_sigma_alpha2"])
-            e = np.exp(c["neg_two_eta"] * np.sqrt(rho))
-            nonzero = rho > 0.0
-            safe_rho = np.where(nonzero, rho, 1.0)
-            radial2 = np.where(nonzero, pv * pv / safe_rho, 0.0)  # (x̂ᵀẋ)²
-            d = xd - (pv / safe_rho) * x  # ẋ_⊥
-            perp2 = d[:, 0:1] * d[:, 0:1]
-            for i in range(1, m):
-                perp2 = perp2 + d[:, i : i + 1] * d[:, i : i + 1]
-        else:
-            alpha = e = radial2 = perp2 = 0.0
-        a, b, cx, cv = _radial_forces(c, stretch, rho, pv, v2, radial2, perp2, T, beta, alpha, e)
-        return a, np.broadcast_to(b, a.shape), cx, cv
-
-    @staticmethod
-    def _assemble(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``a I + b x xᵀ`` of shape ``(K, m, m)``."""
-        return a[:, :, None] * _eye(x.shape[1]) + b[:, :, None] * (x[:, :, None] * x[:, None, :])
+    def _assemble(self, x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``a I + b x xᵀ`` of shape ``(K, m, m)`` (``a I`` for eq. 27, where ``b = 0``)."""
+        M = a[:, :, None] * _eye(x.shape[1])
+        if self.metric_name == "uniform":
+            return M
+        return M + b[:, :, None] * (x[:, :, None] * x[:, None, :])
 
     def metric(self, x: np.ndarray) -> np.ndarray:
         """The metrics ``M(x)`` (eq. 26 or 27), shape ``(K, dim, dim)``.
@@ -471,8 +418,8 @@ class AttractorRmp(_RadialLeaf):
         Args:
             x: Offsets from the goals, shape ``(K, dim)``.
         """
-        x, _, p = self._check_state(x)
-        a, b, *_ = self._coefficients(np.sum(x * x, axis=1, keepdims=True), p)
+        x, _, _ = self._check_state(x)
+        a, b = self._terms_vectorized(x, np.zeros_like(x))[:2]
         return self._assemble(x, a, b)
 
     def curvature_force(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
@@ -482,9 +429,9 @@ class AttractorRmp(_RadialLeaf):
             x: Offsets from the goals, shape ``(K, dim)``.
             xd: Velocities, shape ``(K, dim)``.
         """
-        x, xd, p = self._check_state(x, xd)
-        rho = np.sum(x * x, axis=1, keepdims=True)
-        return self._xi(x, xd, rho, *self._coefficients(rho, p)[:5])
+        x, xd, _ = self._check_state(x, xd)
+        xi_x, xi_v = self._terms_vectorized(x, xd)[5:]
+        return xi_x * x + xi_v * xd
 
     def potential_gradient(self, x: np.ndarray) -> np.ndarray:
         """``∇Φ = γ_p M∇Φ̃`` (the GDS potential's gradient), shape ``(K, dim)``.
@@ -493,9 +440,8 @@ class AttractorRmp(_RadialLeaf):
             x: Offsets from the goals, shape ``(K, dim)``.
         """
         x, _, p = self._check_state(x)
-        rho = np.sum(x * x, axis=1, keepdims=True)
-        a, _, c, _, _, S = self._coefficients(rho, p)
-        return p["gain"] * (a + c) * S * x
+        g = self._terms_vectorized(x, np.zeros_like(x))[4]
+        return p["gain"] * g * x
 
     def potential(self, x: np.ndarray) -> np.ndarray:
         """The GDS potential ``Φ(x)`` with ``Φ(0) = 0``, shape ``(K,)``.
@@ -544,36 +490,25 @@ class AttractorRmp(_RadialLeaf):
     def gds(self, k: int = 0) -> GdsSpec:
         """Instance ``k`` as the GDS ``(M, M, γ_d M, Φ)`` (docs/math.md §5.3, Lemma 6).
 
-        ``G`` is eq. (26)/(27) written literally with ``∇Φ̃ = tanh(η‖x‖) x̂`` (computed
-        as ``η T(η²‖x‖²) x``, complex-safe and finite at 0); ``B = γ_d G``;
-        ``grad_Phi = γ_p G ∇Φ̃``; ``Phi`` is :meth:`potential` (real-only).
+        ``G`` is :meth:`metric` (the formula, real-valued) on one instance; ``B = γ_d G``;
+        ``grad_Phi = γ_p G ∇Φ̃`` with ``∇Φ̃ = η T(η²‖x‖²) x`` (eq. 25); ``Phi`` is
+        :meth:`potential`.
 
         Args:
             k: Instance index (any ``k`` when the parameters are scalars).
         """
         p = self._params.instance(k)
-        m, stretch = self.dim, self.metric_name == "stretch"
-
-        def grad_tilde(x):
-            return p["eta"] * _tanh_ratio(p["eta"] ** 2 * np.sum(x * x)) * x  # eq. (25)
+        single = _single_instance(self, {n: np.asarray(v) for n, v in p.items()})
 
         def G(x, xd):
-            rho = np.sum(x * x)
-            w = _weight(rho, p)
-            if not stretch:
-                return w * np.eye(m)  # eq. (27)
-            alpha = np.exp(-rho / (2.0 * p["sigma_alpha"] ** 2))
-            g = grad_tilde(x)
-            return w * ((1.0 - alpha) * np.outer(g, g) + (alpha + p["epsilon"]) * np.eye(m))
+            return single.metric(np.asarray(x, dtype=float)[None, :])[0]
 
         def B(x, xd):
             return p["damping"] * G(x, xd)
 
         def grad_Phi(x):
-            return p["gain"] * G(x, None) @ grad_tilde(x)
-
-        params = {n: np.asarray(v) for n, v in p.items()}
-        single = _single_instance(self, params)
+            grad_tilde = p["eta"] * _tanh_ratio(p["eta"] ** 2 * np.sum(x * x)) * x  # eq. (25)
+            return p["gain"] * G(x, None) @ grad_tilde
 
         def Phi(x):
             return float(single.potential(np.asarray(x, dtype=float)[None, :])[0])

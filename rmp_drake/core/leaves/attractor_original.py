@@ -111,6 +111,7 @@ class OriginalAttractorRmp(_RadialLeaf):
         self._init_common(dim, metric, ORIGINAL_METRICS)
 
     def _weight(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> np.ndarray:
+        """The metric's weight: ``w_u`` (constant) or ``w(ρ)`` (uniform), ``ρ = ‖x‖²``."""
         if self.metric_name == "constant":
             return p["w_u"] + 0.0 * rho
         return _weight(rho, p)
@@ -195,21 +196,21 @@ class OriginalAttractorRmp(_RadialLeaf):
         return p1["gain"] * (p1["w_l"] * tail + quad)
 
     def _gds_functions(self, k: int) -> GdsSpec:
+        """Instance ``k``'s ``G = w I``, ``B = γ_d G``, ``∇Φ = γ_p w θ_η`` and ``Φ``, from
+        :meth:`_weight` and :meth:`_soft_normalizer` (real-valued)."""
         p = self._params.instance(k)
-        m, constant = self.dim, self.metric_name == "constant"
+        eye = np.eye(self.dim)
 
         def G(x, xd):
-            if constant:
-                return p["w_u"] * np.eye(m)
-            return _weight(np.sum(x * x), p) * np.eye(m)
+            return self._weight(np.sum(x * x), p) * eye
 
         def B(x, xd):
             return p["damping"] * G(x, xd)
 
         def grad_Phi(x):
-            x = np.asarray(x, dtype=float)
-            r = np.sqrt(np.sum(x * x))
-            return p["gain"] * np.real(G(x, None)) @ (self._soft_normalizer(r, p["eta"]) * x)
+            rho = np.sum(x * x)
+            theta = self._soft_normalizer(np.sqrt(rho), p["eta"]) * x  # eq. (22)
+            return p["gain"] * self._weight(rho, p) * theta
 
         single = _single_instance(self, {n: np.asarray(v) for n, v in p.items()})
 

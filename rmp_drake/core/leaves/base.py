@@ -4,8 +4,8 @@ A leaf kind is one object evaluating ``K`` instances of one task space at once
 (``__call__``: ``(K, m)`` states to an :class:`~rmp_drake.core.rmp.Rmp` with ``K``
 instances), with closed-form curvature terms. For verification and for users who
 want the underlying system, :meth:`LeafRmp.gds` describes instance ``k`` as a GDS
-``(G, B, Φ)`` whose functions are complex-safe, so the generic helpers of
-:mod:`rmp_drake.core.gds` reproduce the closed form (docs/math.md §2:
+``(G, B, Φ)``: real-valued functions that evaluate the leaf's own formula, so the
+derivatives of ``G`` and ``Φ`` reproduce the closed form (docs/math.md §2:
 ``f = −∇Φ − Bẋ − ξ_G``, ``M = G + Ξ_G``).
 """
 
@@ -25,7 +25,7 @@ class GdsSpec:
     """One leaf instance as a GDS (docs/math.md §2).
 
     Attributes:
-        G: Metric ``(x, ẋ) -> (m, m)``, complex-safe.
+        G: Metric ``(x, ẋ) -> (m, m)``.
         B: Damping ``(x, ẋ) -> (m, m)``.
         Phi: Potential ``x -> float`` (``None`` if only the gradient is known).
         grad_Phi: Potential gradient ``x -> (m,)`` (``None`` to differentiate ``Phi``).

@@ -37,32 +37,13 @@ from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
     common_batch_size,
-    instance_value,
     leaf_parameter,
 )
 from rmp_drake.core.rmp import Rmp
 
-# Complex-safe elementwise helpers (the GDS functions are differentiated by complex step,
-# so branches test the real part and keep the complex value where it is not clamped).
-
-
-def _positive_part(v: np.ndarray) -> np.ndarray:
-    """``(v)₊ = max(v, 0)``, complex-safe."""
-    return np.where(np.real(v) > 0, v, 0.0)
-
-
-def _negative_part(v: np.ndarray) -> np.ndarray:
-    """``min(v, 0)``, complex-safe."""
-    return np.where(np.real(v) < 0, v, 0.0)
-
-
-def _clamp_below(s: np.ndarray, s_min: np.ndarray) -> np.ndarray:
-    """``max(s, s_min)``, complex-safe (the derivative is 0 where clamped)."""
-    return np.where(np.real(s) < s_min, s_min, s)
-
 
 def log_series_tail(y: np.ndarray, neg_log_1my: np.ndarray | None = None) -> np.ndarray:
-    """``T(y) = −ln(1 − y) − y − y²/2 − y³/3 = Σ_{n≥4} yⁿ/n`` for ``0 ≤ y < 1``, complex-safe.
+    """``T(y) = −ln(1 − y) − y − y²/2 − y³/3 = Σ_{n≥4} yⁿ/n`` for ``0 ≤ y < 1``.
 
     The closed form loses digits to cancellation for small ``y``; the series (Horner,
     26 terms, truncation < 1e-16 relative for ``y < ¼``) does not.
@@ -76,39 +57,32 @@ def log_series_tail(y: np.ndarray, neg_log_1my: np.ndarray | None = None) -> np.
     for n in range(28, 3, -1):
         series = series * y + 1.0 / n
     if neg_log_1my is None:
-        neg_log_1my = -np.log(1.0 - y) if np.iscomplexobj(y) else -np.log1p(-y)
+        neg_log_1my = -np.log1p(-y)
     closed = neg_log_1my - y - y**2 / 2.0 - y**3 / 3.0
-    return np.where(np.real(y) < 0.25, y**4 * series, closed)
+    return np.where(y < 0.25, y**4 * series, closed)
 
 
 class _SeparableDistanceRmp(LeafRmp):
     """Shared evaluation of a 1-D GDS ``g = w(s) u(ṡ)``, ``B = η g``, ``Φ(s)``.
 
-    Subclasses provide, for parameters ``p`` (a dict of arrays broadcastable with
-    ``s``), the weight ``w`` and slope ``w′`` on ``s ≥ s_min``, the gate ``u`` and slope
-    ``u′``, and the potential ``Φ`` and slope ``∂ₛΦ`` on ``s ≥ s_min``. ``w``, ``u`` and
-    ``Φ`` must be complex-safe (they define :meth:`gds`).
+    A subclass provides the formula of its policy in two methods, for real arrays ``s``,
+    ``ṡ`` and parameters ``p`` (a dict of arrays broadcastable with ``s``):
+    :meth:`_terms`, the weight ``w`` and its slope ``w′`` on ``s ≥ s_min``, the gate ``u``
+    and its slope ``u′``, and the potential's slope ``∂ₛΦ``; and :meth:`_potential`,
+    ``Φ`` on ``s ≥ s_min``. :meth:`_formula` continues them below ``s_min`` (module
+    docstring) and forms the natural form and the GDS from them: the RMPs, the energy
+    and :meth:`gds` all evaluate it.
     """
 
     dim = 1
     _params: dict[str, np.ndarray]
 
-    def _weight(self, s, p):  # pragma: no cover - abstract hook
-        raise NotImplementedError
-
-    def _weight_slope(self, s, p):  # pragma: no cover - abstract hook
-        raise NotImplementedError
-
-    def _gate(self, sd, p):  # pragma: no cover - abstract hook
-        raise NotImplementedError
-
-    def _gate_slope(self, sd, p):  # pragma: no cover - abstract hook
+    def _terms(self, s, sd, p):  # pragma: no cover - abstract hook
+        """``(w, w′, u, u′, ∂ₛΦ)`` at real ``s ≥ s_min`` and ``ṡ``."""
         raise NotImplementedError
 
     def _potential(self, s, p):  # pragma: no cover - abstract hook
-        raise NotImplementedError
-
-    def _potential_slope(self, s, p):  # pragma: no cover - abstract hook
+        """``Φ(s)`` at real ``s ≥ s_min``."""
         raise NotImplementedError
 
     def _set_params(self, **params: np.ndarray) -> None:
@@ -134,14 +108,35 @@ class _SeparableDistanceRmp(LeafRmp):
         leaf.batch_size = len(indices)
         return leaf
 
-    def _instance_params(self, k: int) -> dict[str, np.ndarray]:
-        check_instance(type(self).__name__, k, self.batch_size)
-        return {name: instance_value(value, k) for name, value in self._params.items()}
+    def _formula(
+        self, s: np.ndarray, sd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The leaf at real distances ``s`` and rates ``ṡ`` (shape ``(K,)``, or any shape
+        the parameters broadcast with), the GDS continued below ``s_min``.
 
-    def _continued_potential(self, s, p):
-        """``Φ`` continued linearly below ``s_min`` (module docstring), complex-safe."""
-        s_c = _clamp_below(s, p["s_min"])
-        return self._potential(s_c, p) + self._potential_slope(p["s_min"], p) * (s - s_c)
+        Returns:
+            ``(f, m, g, B)``: the natural form ``f = −∂ₛΦ − B ṡ − ξ``, ``m = g + Ξ``, and
+            the GDS's metric ``g = w u`` and damping ``B = η g``.
+        """
+        p = self._params
+        inside = s < p["s_min"]
+        s_c = np.where(inside, p["s_min"], s)
+        w, dw, u, du, dPhi = self._terms(s_c, sd, p)
+        dw = np.where(inside, 0.0, dw)  # frozen metric below s_min
+        g = w * u
+        Xi = 0.5 * w * sd * du  # eq. 12: Ξ = ½ w ṡ u′ ≥ 0
+        xi = 0.5 * u * dw * sd**2  # eq. 16: ξ = ½ u w′ ṡ²
+        B = p["eta"] * g
+        f = -dPhi - B * sd - xi
+        return f, g + Xi, g, B
+
+    def _continued_potential(self, s: np.ndarray) -> np.ndarray:
+        """``Φ`` continued linearly below ``s_min`` (module docstring)."""
+        p = self._params
+        s_min = p["s_min"]
+        s_c = np.maximum(s, s_min)
+        slope_at_floor = self._terms(s_min, np.zeros_like(s_min), p)[4]
+        return self._potential(s_c, p) + slope_at_floor * (s - s_c)
 
     @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
@@ -162,27 +157,8 @@ class _SeparableDistanceRmp(LeafRmp):
 
     def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks)."""
-        p = self._params
-        s, sd = x[:, 0], xd[:, 0]
-        inside = s < p["s_min"]
-        s_c = np.where(inside, p["s_min"], s)
-        w, dw, u, du, dPhi = self._terms(s_c, sd, p)
-        dw = np.where(inside, 0.0, dw)  # frozen metric below s_min
-        g = w * u
-        Xi = 0.5 * w * sd * du  # eq. 12: Ξ = ½ w ṡ u′ ≥ 0
-        xi = 0.5 * u * dw * sd**2  # eq. 16: ξ = ½ u w′ ṡ²
-        f = -dPhi - p["eta"] * g * sd - xi
-        return Rmp._trusted(f[:, None], (g + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
-
-    def _terms(self, s, sd, p):
-        """``(w, w′, u, u′, ∂ₛΦ)`` at real ``s ≥ s_min`` and ``ṡ`` (a subclass may fuse them)."""
-        return (
-            self._weight(s, p),
-            self._weight_slope(s, p),
-            self._gate(sd, p),
-            self._gate_slope(sd, p),
-            self._potential_slope(s, p),
-        )
+        f, m, _, _ = self._formula(x[:, 0], xd[:, 0])
+        return Rmp._trusted(f[:, None], m[:, None, None])  # float (K, 1), (K, 1, 1)
 
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """The Lyapunov function ``V = ½ g(s, ṡ) ṡ² + Φ(s)`` (Proposition 1), shape ``(K,)``.
@@ -192,28 +168,27 @@ class _SeparableDistanceRmp(LeafRmp):
             xd: Distance rates, shape ``(K, 1)``.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
-        p = self._params
         s, sd = x[:, 0], xd[:, 0]
-        g = self._weight(_clamp_below(s, p["s_min"]), p) * self._gate(sd, p)
-        return 0.5 * g * sd**2 + self._continued_potential(s, p)
+        g = self._formula(s, sd)[2]
+        return 0.5 * g * sd**2 + self._continued_potential(s)
 
     def gds(self, k: int = 0) -> GdsSpec:
         """Instance ``k`` as the GDS ``G = w(max(s, s_min)) u(ṡ)``, ``B = η G``, ``Φ``.
 
-        ``Φ`` is the continued potential of the module docstring; all functions are
-        complex-safe.
+        ``Φ`` is the continued potential of the module docstring. The functions evaluate
+        :meth:`_formula` (real-valued) on one instance.
         """
-        p = self._instance_params(k)
+        check_instance(type(self).__name__, k, self.batch_size)
+        leaf = self.take(np.array([k]))
 
         def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            w = self._weight(_clamp_below(x[0], p["s_min"]), p)
-            return np.reshape(w * self._gate(xd[0], p), (1, 1))
+            return np.reshape(leaf._formula(x[:1], xd[:1])[2], (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return p["eta"] * G(x, xd)
+            return np.reshape(leaf._formula(x[:1], xd[:1])[3], (1, 1))
 
-        def Phi(x: np.ndarray) -> np.ndarray:
-            return self._continued_potential(x[0], p)
+        def Phi(x: np.ndarray) -> float:
+            return float(leaf._continued_potential(x[:1])[0])
 
         return GdsSpec(G=G, B=B, Phi=Phi)
 
@@ -292,22 +267,19 @@ class D3CollisionRmp(_SeparableDistanceRmp):
         r_w = self._params["r_w"]
         return float(r_w) if r_w.ndim == 0 else r_w
 
-    def _weight(self, s, p):
-        return _positive_part(p["r_w"] - s) ** 2 / s  # eq. 17
-
     def _terms(self, s, sd, p):
-        # The hooks' expressions below for real inputs, with their shared terms formed
-        # once (r_w − s and its positive part, ṡ², ṡ²/(2σ²)): the same operations.
+        """``(w, w′, u, u′, ∂ₛΦ)`` of eqs. 17–19 (class docstring) at real ``s ≥ s_min``."""
         r_w = p["r_w"]
         k = self._constants(p)
         d = r_w - s
         d_pos = np.where(d > 0, d, 0.0)
-        w = d_pos**2 / s
+        w = d_pos**2 / s  # eq. 17
+        # w′ = 1 − r_w²/s², factored so that it keeps its digits near r_w.
         dw = np.where(s < r_w, -d * (r_w + s) / s**2, 0.0)
         arg = -(sd**2) / k["two_sigma2"]
-        u = np.where(sd < 0, -np.expm1(arg), 0.0)
+        u = np.where(sd < 0, -np.expm1(arg), 0.0)  # eq. 18
         du = np.where(sd < 0, sd / k["sigma2"] * np.exp(arg), 0.0)
-        dPhi = k["neg_alpha"] * d_pos**3 / (r_w * s)
+        dPhi = k["neg_alpha"] * d_pos**3 / (r_w * s)  # ∂ₛΦ = w ∂ₛΦ̃, ∂ₛΦ̃ = −α (1 − s/r_w)₊
         return w, dw, u, du, dPhi
 
     def _constants(self, p) -> dict[str, np.ndarray]:
@@ -321,25 +293,10 @@ class D3CollisionRmp(_SeparableDistanceRmp):
             }
         return cached
 
-    def _weight_slope(self, s, p):
-        # w′ = 1 − r_w²/s² (eq. 17), factored so that it keeps its digits near r_w.
-        r_w = p["r_w"]
-        return np.where(s < r_w, -(r_w - s) * (r_w + s) / s**2, 0.0)
-
-    def _gate(self, sd, p):
-        return np.where(np.real(sd) < 0, -np.expm1(-(sd**2) / (2.0 * p["sigma"] ** 2)), 0.0)
-
-    def _gate_slope(self, sd, p):
-        sigma2 = p["sigma"] ** 2
-        return np.where(sd < 0, sd / sigma2 * np.exp(-(sd**2) / (2.0 * sigma2)), 0.0)
-
-    def _potential_slope(self, s, p):
-        # ∂ₛΦ = w ∂ₛΦ̃ with ∂ₛΦ̃ = −α (1 − s/r_w)₊.
-        return -p["alpha"] * _positive_part(p["r_w"] - s) ** 3 / (p["r_w"] * s)
-
     def _potential(self, s, p):
+        """``Φ(s) = α r_w² T(1 − s/r_w)`` (class docstring) at real ``s ≥ s_min``."""
         r_w = p["r_w"]
-        s_r = np.where(np.real(s) < r_w, s, r_w)
+        s_r = np.minimum(s, r_w)
         y = 1.0 - s_r / r_w  # y ∈ [0, 1): 0 at and beyond r_w
         # −ln(1 − y) = ln(r_w/s): taken from s itself, which keeps its digits as s → 0.
         return p["alpha"] * r_w**2 * log_series_tail(y, np.log(r_w / s_r))
@@ -408,29 +365,20 @@ class BarrierCollisionRmp(_SeparableDistanceRmp):
         r_w = self._params["r_w"]
         return float(r_w) if r_w.ndim == 0 else r_w
 
-    def _cutoff(self, s, p):
-        """``c(s) = (1 − s/r_w)₊`` and ``c′(s)`` (``1, 0`` without a cut-off)."""
-        if not self.has_cutoff:
-            return 1.0, 0.0
-        c = _positive_part(1.0 - s / p["r_w"])
-        return c, np.where(np.real(c) > 0, -1.0 / p["r_w"], 0.0)
-
-    def _weight(self, s, p):
-        c, _ = self._cutoff(s, p)
-        return c**2 / s**4
-
-    def _weight_slope(self, s, p):
-        c, dc = self._cutoff(s, p)
-        return -4.0 * c**2 / s**5 + 2.0 * c * dc / s**4
-
-    def _gate(self, sd, p):
-        return p["epsilon"] + _negative_part(sd) * sd
-
-    def _gate_slope(self, sd, p):
-        return 2.0 * _negative_part(sd)
+    def _terms(self, s, sd, p):
+        """``(w, w′, u, u′, ∂ₛΦ)`` of the class docstring at real ``s ≥ s_min``."""
+        if self.has_cutoff:  # c(s) = (1 − s/r_w)₊ and c′(s)
+            c = np.maximum(1.0 - s / p["r_w"], 0.0)
+            dc = np.where(c > 0, -1.0 / p["r_w"], 0.0)
+        else:
+            c, dc = 1.0, 0.0
+        w = c**2 / s**4
+        dw = -4.0 * c**2 / s**5 + 2.0 * c * dc / s**4
+        approach = np.minimum(sd, 0.0)
+        u = p["epsilon"] + approach * sd
+        du = 2.0 * approach
+        return w, dw, u, du, p["alpha"] * w * dw  # ∂ₛΦ of Φ = ½ α w²
 
     def _potential(self, s, p):
-        return 0.5 * p["alpha"] * self._weight(s, p) ** 2
-
-    def _potential_slope(self, s, p):
-        return p["alpha"] * self._weight(s, p) * self._weight_slope(s, p)
+        """``Φ = ½ α w²`` at real ``s ≥ s_min``."""
+        return 0.5 * p["alpha"] * self._terms(s, np.zeros_like(s), p)[0] ** 2

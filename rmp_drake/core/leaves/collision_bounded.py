@@ -52,15 +52,9 @@ from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
     common_batch_size,
-    instance_value,
     leaf_parameter,
 )
 from rmp_drake.core.rmp import Rmp
-
-
-def _real_lt(v, bound) -> np.ndarray:
-    """``Re v < bound`` (complex-safe branch test)."""
-    return np.real(v) < bound
 
 
 class CollisionRmp(LeafRmp):
@@ -132,37 +126,55 @@ class CollisionRmp(LeafRmp):
             phi_scale=p["epsilon"] * p["alpha"] * p["kappa"] * ell * (1.0 + ell / r_w) ** 3,
         )
 
-    # ---- the GDS's functions (complex-safe: gds() differentiates them) --------------------
-    @staticmethod
-    def _weight(s, p, k):
-        """``w(s)`` and ``w′(s)`` (module docstring), complex-safe."""
-        r_w, ell, kappa = p["r_w"], p["ell"], p["kappa"]
-        inside = _real_lt(s, r_w)
-        contact = _real_lt(s, 0.0)
-        s_pos = np.where(contact, 0.0, np.where(inside, s, r_w))  # in [0, r_w]
-        c = 1.0 - s_pos / r_w
-        den = 1.0 + s_pos / ell
-        w_out = kappa * c**2 / den
-        dw_out = -kappa * c * (2.0 / r_w + c / (ell * den)) / den
-        w = np.where(contact, kappa * (1.0 + k["w1"] * s), w_out)
-        dw = np.where(contact, kappa * k["w1"], dw_out)
-        return w, dw
+    # ---- the formula ---------------------------------------------------------------------
+    def _formula(
+        self, s: np.ndarray, sd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The leaf at real distances ``s`` and rates ``ṡ`` of shape ``(K,)``.
 
-    @staticmethod
-    def _gate(sd, p, k):
-        """``γ(ṡ)`` and ``γ′(ṡ)``, complex-safe: ``1 − exp(−ṡ²/2σ²)`` approaching, else 0."""
-        approaching = _real_lt(sd, 0.0)
-        e = np.exp(-(sd**2) / k["two_sigma2"])
-        gamma = np.where(approaching, 1.0 - e, 0.0)
-        dgamma = np.where(approaching, sd / k["sigma2"] * e, 0.0)
-        return gamma, dgamma
+        The module docstring's ``w``, ``w′``, ``γ``, ``γ′`` with their branches as clamps:
+        ``s`` clamped to ``[0, r_w]`` gives the weight outside contact and ``1 − s/r_w``
+        for the repulsion, ``min(ṡ, 0)`` the gate and its slope (both 0 when not
+        approaching); contact (``s < 0``) is patched in only when some instance is in it.
 
-    def _potential(self, s, p, k):
-        """``Φ(s)`` (module docstring), complex-safe."""
+        Returns:
+            ``(f, m, g, B)``: the natural form ``f = −∂ₛΦ − B ṡ − ξ``, ``m = g + Ξ``, and
+            the GDS's metric ``g = w u`` and damping ``B = k_d γ (g + Ξ)``.
+        """
+        p, k = self._params, self._k
+        r_w, kappa = p["r_w"], p["kappa"]
+        s_pos = np.minimum(np.maximum(s, 0.0), r_w)
+        c = 1.0 - s_pos / r_w  # = (1 − s/r_w)₊ outside contact: the repulsion's ramp too
+        den = 1.0 + s_pos / p["ell"]
+        w = kappa * c**2 / den
+        dw = -kappa * c * (k["two_over_r_w"] + c / (p["ell"] * den)) / den
+        reach = c
+        contact = s < 0.0
+        if contact.any():  # the tangent continuation below contact (module docstring)
+            w = np.where(contact, kappa * (1.0 + k["w1"] * s), w)
+            dw = np.where(contact, kappa * k["w1"], dw)
+            reach = np.where(contact, 1.0 - s / r_w, c)
+        approach = np.minimum(sd, 0.0)  # the gate acts only while approaching (ṡ < 0)
+        e = np.exp(-(approach**2) / k["two_sigma2"])
+        gamma = 1.0 - e
+        dgamma = approach / k["sigma2"] * e
+        u = p["epsilon"] + k["one_eps"] * gamma
+        g = w * u
+        Xi = 0.5 * w * sd * k["one_eps"] * dgamma  # eq. 12: ½ w ṡ u′ ≥ 0
+        xi = 0.5 * u * dw * sd**2  # eq. 16: ½ u w′ ṡ²
+        m = g + Xi
+        dPhi = -k["ea"] * w * reach
+        B = p["damping"] * gamma * m
+        f = -dPhi - B * sd - xi
+        return f, m, g, B
+
+    def _potential(self, s: np.ndarray) -> np.ndarray:
+        """``Φ(s)`` (module docstring) at real ``s``."""
+        p, k = self._params, self._k
         r_w, ell = p["r_w"], p["ell"]
-        s_c = np.where(_real_lt(s, 0.0), 0.0, np.where(_real_lt(s, r_w), s, r_w))
+        s_c = np.minimum(np.maximum(s, 0.0), r_w)
         outer = k["phi_scale"] * log_series_tail((r_w - s_c) / (r_w + ell))
-        t = np.where(_real_lt(s, 0.0), s, 0.0)  # the part below contact
+        t = np.minimum(s, 0.0)  # the part below contact
         w1 = k["w1"]
         below = -k["eak"] * (t + (w1 - 1.0 / r_w) * t**2 / 2.0 - (w1 / r_w) * t**3 / 3.0)
         return outer + below
@@ -186,39 +198,8 @@ class CollisionRmp(LeafRmp):
         return self._evaluate(x, xd)
 
     def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
-        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
-
-        The real-valued :meth:`_weight` and :meth:`_gate` with their branches written as
-        clamps (the same values): ``s`` clamped to ``[0, r_w]`` gives the weight outside
-        contact and ``1 − s/r_w`` for the repulsion, ``min(ṡ, 0)`` the gate and its slope
-        (both 0 when not approaching); contact (``s < 0``) is patched in only when some
-        instance is in it.
-        """
-        p, k = self._params, self._k
-        s, sd = x[:, 0], xd[:, 0]
-        r_w, kappa = p["r_w"], p["kappa"]
-        s_pos = np.minimum(np.maximum(s, 0.0), r_w)  # _weight's s_pos
-        c = 1.0 - s_pos / r_w  # = (1 − s/r_w)₊ outside contact: the repulsion's ramp too
-        den = 1.0 + s_pos / p["ell"]
-        w = kappa * c**2 / den
-        dw = -kappa * c * (k["two_over_r_w"] + c / (p["ell"] * den)) / den
-        reach = c
-        contact = s < 0.0
-        if contact.any():  # the tangent continuation below contact (module docstring)
-            w = np.where(contact, kappa * (1.0 + k["w1"] * s), w)
-            dw = np.where(contact, kappa * k["w1"], dw)
-            reach = np.where(contact, 1.0 - s / r_w, c)
-        approach = np.minimum(sd, 0.0)  # the gate acts only while approaching (ṡ < 0)
-        e = np.exp(-(approach**2) / k["two_sigma2"])
-        gamma = 1.0 - e
-        dgamma = approach / k["sigma2"] * e
-        u = p["epsilon"] + k["one_eps"] * gamma
-        g = w * u
-        Xi = 0.5 * w * sd * k["one_eps"] * dgamma  # eq. 12: ½ w ṡ u′ ≥ 0
-        xi = 0.5 * u * dw * sd**2  # eq. 16: ½ u w′ ṡ²
-        m = g + Xi
-        dPhi = -k["ea"] * w * reach
-        f = -dPhi - p["damping"] * gamma * m * sd - xi
+        """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks)."""
+        f, m, _, _ = self._formula(x[:, 0], xd[:, 0])
         return Rmp._trusted(f[:, None], m[:, None, None])
 
     def vanishes_beyond(self) -> float | np.ndarray:
@@ -247,32 +228,24 @@ class CollisionRmp(LeafRmp):
             xd: Distance rates, shape ``(K, 1)``.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
-        p, k = self._params, self._k
         s, sd = x[:, 0], xd[:, 0]
-        w, _ = self._weight(s, p, k)
-        gamma, _ = self._gate(sd, p, k)
-        g = w * (p["epsilon"] + k["one_eps"] * gamma)
-        return 0.5 * g * sd**2 + self._potential(s, p, k)
+        return 0.5 * self._formula(s, sd)[2] * sd**2 + self._potential(s)
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Instance ``k`` as the GDS ``(G = w u, B = k_d γ (G + Ξ), Φ)``; complex-safe."""
+        """Instance ``k`` as the GDS ``(G = w u, B = k_d γ (G + Ξ), Φ)``.
+
+        The functions evaluate :meth:`_formula` (real-valued) on one instance.
+        """
         check_instance(type(self).__name__, k, self.batch_size)
-        p = {n: instance_value(v, k) for n, v in self._params.items()}
-        c = {n: instance_value(v, k) for n, v in self._k.items()}
+        leaf = self.take(np.array([k]))
 
         def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            w, _ = self._weight(x[0], p, c)
-            gamma, _ = self._gate(xd[0], p, c)
-            return np.reshape(w * (p["epsilon"] + c["one_eps"] * gamma), (1, 1))
+            return np.reshape(leaf._formula(x[:1], xd[:1])[2], (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            s, sd = np.real(x[0]), np.real(xd[0])
-            w, _ = self._weight(s, p, c)
-            gamma, dgamma = self._gate(sd, p, c)
-            m = w * (p["epsilon"] + c["one_eps"] * gamma) + 0.5 * w * sd * c["one_eps"] * dgamma
-            return np.reshape(p["damping"] * gamma * m, (1, 1))
+            return np.reshape(leaf._formula(x[:1], xd[:1])[3], (1, 1))
 
-        def Phi(x: np.ndarray) -> np.ndarray:
-            return self._potential(x[0], p, c)
+        def Phi(x: np.ndarray) -> float:
+            return float(leaf._potential(x[:1])[0])
 
         return GdsSpec(G=G, B=B, Phi=Phi)

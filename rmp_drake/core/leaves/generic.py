@@ -9,7 +9,7 @@ hand: give the metric ``G(x, ẋ)``, the potential ``Φ`` (or its gradient) and 
 through :func:`rmp_drake.core.gds.gds_rmp`, one instance at a time. That is the slow,
 general path (``2m + 1`` evaluations of ``G`` per instance, a Python loop over the ``K``
 instances); the shipped leaves (collision, joint limits, posture) use vectorized closed
-forms and are tested against exactly this path.
+forms, which their tests check against numerical derivatives of their own ``gds(k)``.
 
 The helper functions below (:func:`leaf_parameter`, :func:`common_batch_size`,
 :func:`check_state`, :func:`check_instance`, :func:`instance_value`) implement the

@@ -65,23 +65,22 @@ from rmp_drake.core.leaves.base import (
     GdsSpec,
     LeafRmp,
     checks_then_evaluates,
+    take_parameters,
 )
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
     common_batch_size,
-    instance_value,
     leaf_parameter,
 )
 from rmp_drake.core.rmp import Rmp
 
 #: :class:`JointLimitRmp` evaluates up to this many joints one at a time in float arithmetic,
-#: more in numpy: numpy's per-call cost dominates below ~24 joints (measured with the
-#: barrier on: 28 against 40 µs at 14 joints, 53 against 40 at 28).
+#: more in numpy: numpy's per-call cost dominates for a few joints (sims/bench_leaves.py).
 SCALAR_MAX_INSTANCES = 20
-#: The per-joint parameters and constants :meth:`JointLimitRmp._evaluate_per_joint` reads,
-#: in the order it unpacks them.
-_SCALAR_KEYS = (
+#: The per-joint parameters and constants :func:`joint_limit_formula` reads, in the order
+#: it unpacks them.
+_FORMULA_KEYS = (
     "lower",
     "span",
     "inv_span",
@@ -103,22 +102,99 @@ _SCALAR_KEYS = (
 )
 
 
-def _unit_interval(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """``s = (q − l_l)/(l_u − l_l)`` clamped to ``[0, 1]``, complex-safe."""
-    s = (q - lower) / (upper - lower)
-    return np.where(np.real(s) < 0, 0.0, np.where(np.real(s) > 1, 1.0, s))
+def barrier_ramps(q, lower, upper, ell):
+    """The barrier ramps ``c_l = (1 − (q − l_l)/ℓ_b)₊``, ``c_u = (1 − (l_u − q)/ℓ_b)₊``.
+
+    Floats or arrays: the positive part is a product with the comparison (0 or 1).
+    """
+    c_l = 1.0 - (q - lower) / ell
+    c_u = 1.0 - (upper - q) / ell
+    return (c_l > 0.0) * c_l, (c_u > 0.0) * c_u
 
 
-def _gates(qd: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``e_u = 1 − α_u`` and ``e_l = 1 − α_l`` of eq. 33, complex-safe."""
-    up = np.where(np.real(qd) > 0, qd, 0.0)
-    down = np.where(np.real(qd) < 0, qd, 0.0)
-    return np.exp(-(up**2) / (2.0 * sigma**2)), np.exp(-(down**2) / (2.0 * sigma**2))
+def joint_limit_formula(q, qd, e, k, literal: bool, barrier: bool, barrier_damping: bool):
+    """The joint-limit leaf (module docstring) at joint positions ``q`` and velocities ``q̇``.
 
+    The same expressions evaluate one joint on floats or all joints on numpy arrays (the
+    branches are products with comparisons, 0 or 1), so both give the same bits.
 
-def _b(s: np.ndarray, e_u: np.ndarray, e_l: np.ndarray) -> np.ndarray:
-    """Eq. 33 as ``b = d + (1 − 2s)² (s e_u + (1 − s) e_l)``."""
-    return 4.0 * s * (1.0 - s) + (1.0 - 2.0 * s) ** 2 * (s * e_u + (1.0 - s) * e_l)
+    Args:
+        q: Joint position(s).
+        qd: Joint velocity(ies).
+        e: ``exp(−q̇²/2σ²)``, the gates' exponential (numpy's, for every joint at once).
+        k: The parameters and constants in :data:`_FORMULA_KEYS` order (floats of one joint,
+            or arrays broadcasting with ``q``).
+        literal: Eq. 39's force instead of the GDS force.
+        barrier: Whether the position barrier is on (any of its parameters ``> 0``).
+        barrier_damping: Whether the barrier damping is on.
+
+    Returns:
+        ``(f, m, G, B)``: the natural form ``f``, ``m = A + Ξ_A`` and the GDS's metric
+        ``G = λa + G_b`` and damping ``B = η_d λa + B_b`` (with ``literal``, ``B`` is the
+        GDS form's: eq. 39's force is not a GDS).
+    """
+    (
+        lower,
+        span,
+        inv_span,
+        upper,
+        eps,
+        one_eps,
+        sigma2,
+        half_lam,
+        lam,
+        eta_p,
+        q0,
+        eta_d,
+        lam_eta_p,
+        ell,
+        barrier_force,
+        barrier_damping_d,
+        two_mu_over_ell,
+        barrier_metric,
+    ) = k
+    v = (q - lower) / span
+    s = ((v >= 0.0) & (v <= 1.0)) * v + (v > 1.0)  # clamped to [0, 1]
+    ds_dq = inv_span * ((q >= lower) & (q <= upper))  # 0 past the limits (s clamped)
+    # The gates of eq. 33: e_u = exp(−q̇₊²/2σ²), e_l = exp(−min(q̇, 0)²/2σ²); only the
+    # side q̇ moves toward differs from 1, and there both are e.
+    up, down = qd > 0.0, qd < 0.0
+    e_u = up * e + (qd <= 0.0)
+    e_l = down * e + (qd >= 0.0)
+    one_s = 1.0 - s
+    c = 1.0 - 2.0 * s
+    c2 = c * c
+    s_eu, s_el = s * e_u, one_s * e_l
+    b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
+    b_eps = b + eps
+    ratio = one_eps / b_eps
+    a = ratio * ratio  # the softened b⁻²
+    da_db = -2.0 * a / b_eps
+    # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
+    de = -qd / sigma2 * e
+    db_dqd = c2 * (s * (up * de) + one_s * (down * de))  # q̇ ∂b/∂q̇ ≤ 0
+    db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
+    qd2 = qd * qd
+    Xi = half_lam * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
+    xi = half_lam * qd2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
+    A = lam * a
+    B = eta_d * A
+    if literal:
+        f = A * (eta_p * (q0 - q) - eta_d * qd) - xi  # eq. 39 · A
+    else:
+        f = lam_eta_p * (q0 - q) - B * qd - xi
+    if barrier:
+        c_l, c_u = barrier_ramps(q, lower, upper, ell)
+        c_l2, c_u2 = c_l * c_l, c_u * c_u
+        # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
+        f = f + barrier_force * (c_l2 - c_u2)
+        if barrier_damping:
+            B_b = barrier_damping_d * (c_l + c_u)
+            f = f - B_b * qd
+            B = B + B_b
+        f = f - 0.5 * (two_mu_over_ell * (c_u - c_l)) * qd2
+        A = A + barrier_metric * (c_l2 + c_u2)
+    return f, A + Xi, A, B
 
 
 class JointLimitRmp(LeafRmp):
@@ -225,20 +301,6 @@ class JointLimitRmp(LeafRmp):
         )
         self._has_barrier_damping = bool(np.any(self._params["barrier_damping"] > 0))
 
-    @staticmethod
-    def _metric(q, qd, p):
-        """``a(q, q̇) = ((1 + ε)/(b + ε))²``, complex-safe."""
-        b = _b(_unit_interval(q, p["lower"], p["upper"]), *_gates(qd, p["sigma"]))
-        return ((1.0 + p["eps"]) / (b + p["eps"])) ** 2
-
-    @staticmethod
-    def _ramps(q, p):
-        """The barrier ramps ``(c_l, c_u)`` (module docstring), complex-safe."""
-        ell = p["barrier_length"]
-        c_l = 1.0 - (q - p["lower"]) / ell
-        c_u = 1.0 - (p["upper"] - q) / ell
-        return np.where(np.real(c_l) > 0, c_l, 0.0), np.where(np.real(c_u) > 0, c_u, 0.0)
-
     @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """Natural-form RMPs of the joints.
@@ -259,157 +321,52 @@ class JointLimitRmp(LeafRmp):
     def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
 
-        :func:`_unit_interval`, :func:`_gates`, :func:`_b` and the barrier ramps inlined
-        for real inputs, every shared term formed once: the same values. Up to
-        :data:`SCALAR_MAX_INSTANCES` joints the arithmetic runs per joint on floats
-        (:meth:`_evaluate_per_joint`), beyond in numpy over all joints; the expressions
-        are the same, evaluated in the same order, so both give the same bits.
+        :func:`joint_limit_formula` on all joints at once (numpy), or, up to
+        :data:`SCALAR_MAX_INSTANCES` joints, one joint at a time on floats (numpy's
+        per-call cost dominates for a few joints): the same bits.
         """
-        if x.shape[0] <= SCALAR_MAX_INSTANCES:
-            return self._evaluate_per_joint(x[:, 0], xd[:, 0])
-        return self._evaluate_vectorized(x, xd)
-
-    def _evaluate_per_joint(self, q: np.ndarray, qd: np.ndarray) -> Rmp:
-        """:meth:`_evaluate_vectorized`'s expressions on floats, one joint at a time.
-
-        numpy's per-call cost dominates for a few joints; the one transcendental function
-        (the gates' ``exp``) is numpy's, for all joints at once, as in the vectorized path.
-        """
-        rows = self._scalar_tuples()
+        q, qd = x[:, 0], xd[:, 0]
+        e = np.exp(-(qd * qd) / self._constants()["two_sigma2"])
+        flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
+        if q.shape[0] > SCALAR_MAX_INSTANCES:
+            f, m, _, _ = joint_limit_formula(q, qd, e, self._formula_arrays(), *flags)
+            return Rmp._trusted(f[:, None], m[:, None, None])  # float (K, 1), (K, 1, 1)
+        rows = self._formula_rows()
         shared = len(rows) == 1
-        es = np.exp(-(qd**2) / self._constants()["two_sigma2"]).tolist()
-        barrier, barrier_damping = self._has_barrier, self._has_barrier_damping
-        literal = self.literal_eq39
         fs, ms = [], []
-        for j, (qj, qdj, e) in enumerate(zip(q.tolist(), qd.tolist(), es, strict=True)):
-            # The parameters as locals (a tuple unpacked: ~15 % faster than dict lookups).
-            (
-                lower,
-                span,
-                inv_span,
-                upper,
-                eps,
-                one_eps,
-                sigma2,
-                half_lam,
-                lam,
-                eta_p,
-                q0,
-                eta_d,
-                lam_eta_p,
-                ell,
-                barrier_force,
-                barrier_damping_j,
-                two_mu_over_ell,
-                barrier_metric,
-            ) = rows[0] if shared else rows[j]
-            s = min(max((qj - lower) / span, 0.0), 1.0)
-            ds_dq = inv_span if lower <= qj <= upper else 0.0
-            up, down = qdj > 0, qdj < 0
-            e_u, e_l = (e if up else 1.0), (e if down else 1.0)
-            one_s = 1.0 - s
-            c = 1.0 - 2.0 * s
-            c2 = c * c
-            s_eu, s_el = s * e_u, one_s * e_l
-            b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
-            b_eps = b + eps
-            ratio = one_eps / b_eps
-            a = ratio * ratio
-            da_db = -2.0 * a / b_eps
-            de = -qdj / sigma2 * e
-            db_dqd = c2 * (s * (de if up else 0.0) + one_s * (de if down else 0.0))
-            db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
-            qd2 = qdj * qdj
-            Xi = half_lam * qdj * da_db * db_dqd
-            xi = half_lam * qd2 * da_db * db_ds * ds_dq
-            A = lam * a
-            if literal:
-                f = A * (eta_p * (q0 - qj) - eta_d * qdj) - xi
-            else:
-                f = lam_eta_p * (q0 - qj) - eta_d * A * qdj - xi
-            if barrier:
-                c_l = max(1.0 - (qj - lower) / ell, 0.0)
-                c_u = max(1.0 - (upper - qj) / ell, 0.0)
-                c_l2, c_u2 = c_l * c_l, c_u * c_u
-                f = f + barrier_force * (c_l2 - c_u2)
-                if barrier_damping:
-                    f = f - barrier_damping_j * (c_l + c_u) * qdj
-                f = f - 0.5 * (two_mu_over_ell * (c_u - c_l)) * qd2
-                A = A + barrier_metric * (c_l2 + c_u2)
+        for j, (qj, qdj, ej) in enumerate(zip(q.tolist(), qd.tolist(), e.tolist(), strict=True)):
+            f, m, _, _ = joint_limit_formula(qj, qdj, ej, rows[0] if shared else rows[j], *flags)
             fs.append(f)
-            ms.append(A + Xi)
+            ms.append(m)
         return Rmp._trusted(np.array(fs)[:, None], np.array(ms)[:, None, None])
 
-    def _scalar_tuples(self) -> list[tuple[float, ...]]:
-        """:meth:`_scalar_rows` as tuples in :data:`_SCALAR_KEYS` order (cached)."""
-        cached = self.__dict__.get("_scalar_tuple_cache")
-        if cached is None:
-            cached = self._scalar_tuple_cache = [
-                tuple(row[k] for k in _SCALAR_KEYS) for row in self._scalar_rows()
-            ]
-        return cached
-
-    def _scalar_rows(self) -> list[dict[str, float]]:
-        """Per joint, the parameters and :meth:`_constants` as floats (one row when shared)."""
-        cached = self.__dict__.get("_scalar_cache")
+    def _formula_arrays(self) -> tuple[np.ndarray, ...]:
+        """The parameters and constants in :data:`_FORMULA_KEYS` order, as arrays (cached)."""
+        cached = self.__dict__.get("_arrays_cache")
         if cached is None:
             values = {**self._params, **self._constants()}
+            cached = self._arrays_cache = tuple(values[n] for n in _FORMULA_KEYS)
+        return cached
+
+    def _formula_rows(self) -> list[tuple[float, ...]]:
+        """Per joint, :meth:`_formula_arrays` as floats (one row when shared; cached)."""
+        cached = self.__dict__.get("_rows_cache")
+        if cached is None:
             K = self.batch_size or 1
-            cached = self._scalar_cache = [
-                {n: float(v if np.ndim(v) == 0 else v[k]) for n, v in values.items()}
-                for k in range(K)
+            cached = self._rows_cache = [
+                tuple(float(v if np.ndim(v) == 0 else v[j]) for v in self._formula_arrays())
+                for j in range(K)
             ]
         return cached
 
-    def _evaluate_vectorized(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
-        """:meth:`_evaluate` in numpy over all joints."""
-        p = self._params
-        k = self._constants()  # parameter expressions, computed once (same values)
-        q, qd = x[:, 0], xd[:, 0]
-        lower = p["lower"]
-        s = np.minimum(np.maximum((q - lower) / k["span"], 0.0), 1.0)  # clamped to [0, 1]
-        # ds/dq: 1/span between the limits, 0 past them (where s is clamped).
-        ds_dq = k["inv_span"] * ((q >= lower) & (q <= p["upper"]))
-        # The gates of eq. 33: e_u = exp(−q̇₊²/2σ²), e_l = exp(−min(q̇, 0)²/2σ²); only the
-        # side q̇ moves toward differs from 1, and there both are exp(−q̇²/2σ²).
-        up, down = qd > 0, qd < 0
-        qd2 = qd**2
-        e = np.exp(-qd2 / k["two_sigma2"])
-        e_u, e_l = np.where(up, e, 1.0), np.where(down, e, 1.0)
-        one_s = 1.0 - s
-        c = 1.0 - 2.0 * s
-        c2 = c**2
-        s_eu, s_el = s * e_u, one_s * e_l
-        b = 4.0 * s * one_s + c2 * (s_eu + s_el)  # eq. 33
-        b_eps = b + p["eps"]
-        a = (k["one_eps"] / b_eps) ** 2
-        da_db = -2.0 * a / b_eps
-        # ∂b/∂q̇ = (1 − 2s)² (s ∂e_u/∂q̇ + (1 − s) ∂e_l/∂q̇), ∂e/∂q̇ = −(q̇/σ²) e on its side.
-        de = -qd / k["sigma2"] * e
-        db_dqd = c2 * (s * np.where(up, de, 0.0) + one_s * np.where(down, de, 0.0))  # q̇ ∂b/∂q̇ ≤ 0
-        db_ds = 4.0 * c * (1.0 - s_eu - s_el) + c2 * (e_u - e_l)
-        Xi = k["half_lam"] * qd * da_db * db_dqd  # Ξ_A = ½ λ q̇ ∂a/∂q̇ ≥ 0 (Lemma 8)
-        xi = k["half_lam"] * qd2 * da_db * db_ds * ds_dq  # ξ_A = ½ λ ∂a/∂q q̇² (eq. 39)
-        A = p["lam"] * a
-        if self.literal_eq39:
-            f = A * (p["eta_p"] * (p["q0"] - q) - p["eta_d"] * qd) - xi  # eq. 39 · A
-        else:
-            f = k["lam_eta_p"] * (p["q0"] - q) - p["eta_d"] * A * qd - xi
-        if self._has_barrier:
-            ell = p["barrier_length"]
-            c_l = np.maximum(1.0 - (q - lower) / ell, 0.0)  # the ramps of the module docstring
-            c_u = np.maximum(1.0 - (p["upper"] - q) / ell, 0.0)
-            c_l2, c_u2 = c_l**2, c_u**2
-            # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
-            f = f + p["barrier_force"] * (c_l2 - c_u2)
-            if self._has_barrier_damping:
-                f = f - p["barrier_damping"] * (c_l + c_u) * qd
-            f = f - 0.5 * (k["two_mu_over_ell"] * (c_u - c_l)) * qd2
-            A = A + p["barrier_metric"] * (c_l2 + c_u2)
-        return Rmp._trusted(f[:, None], (A + Xi)[:, None, None])  # float (K, 1), (K, 1, 1)
+    def _formula(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:func:`joint_limit_formula` on real ``(K,)`` arrays: ``(f, m, G, B)``."""
+        e = np.exp(-(qd * qd) / self._constants()["two_sigma2"])
+        flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
+        return joint_limit_formula(q, qd, e, self._formula_arrays(), *flags)
 
     def _constants(self) -> dict[str, np.ndarray]:
-        """Parameter expressions of :meth:`__call__`, computed once (parameters are fixed)."""
+        """Parameter expressions of the formula, computed once (parameters are fixed)."""
         cached = self.__dict__.get("_constants_cache")
         if cached is None:
             p = self._params
@@ -426,31 +383,41 @@ class JointLimitRmp(LeafRmp):
             }
         return cached
 
+    def _potential(self, q: np.ndarray) -> np.ndarray:
+        """The GDS potential ``½ λ η_p (q − q₀)² + Φ_b(q)`` at real ``q``."""
+        p = self._params
+        c_l, c_u = barrier_ramps(q, p["lower"], p["upper"], p["barrier_length"])
+        barrier = p["barrier_force"] * p["barrier_length"] * (c_l**3 + c_u**3) / 3.0
+        return 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2 + barrier
+
+    def take(self, indices: np.ndarray) -> JointLimitRmp:
+        """The leaf on joints ``indices`` (:meth:`LeafRmp.take`); parameters unchecked
+        (they were checked here)."""
+        if self.batch_size is None:
+            return self
+        leaf = object.__new__(type(self))
+        leaf.__dict__.update(self.__dict__)
+        for cache in ("_constants_cache", "_arrays_cache", "_rows_cache"):
+            leaf.__dict__.pop(cache, None)
+        leaf._params = take_parameters(self._params, indices)
+        leaf.batch_size = len(indices)
+        return leaf
+
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """``V = ½ A(q, q̇) q̇² + ½ λ η_p (q − q₀)²`` (Proposition 1), shape ``(K,)``.
+        """``V = ½ G(q, q̇) q̇² + Φ(q)`` (Proposition 1), shape ``(K,)``.
 
         Args:
             x: Joint positions, shape ``(K, 1)``.
             xd: Joint velocities, shape ``(K, 1)``.
         """
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
-        p = self._params
         q, qd = x[:, 0], xd[:, 0]
-        return 0.5 * self._G(q, qd, p) * qd**2 + self._Phi(q, p)
-
-    def _G(self, q, qd, p):
-        """The GDS metric ``λ a(q, q̇) + G_b(q)``, complex-safe."""
-        c_l, c_u = self._ramps(q, p)
-        return p["lam"] * self._metric(q, qd, p) + p["barrier_metric"] * (c_l**2 + c_u**2)
-
-    def _Phi(self, q, p):
-        """The GDS potential ``½ λ η_p (q − q₀)² + Φ_b(q)``, complex-safe."""
-        c_l, c_u = self._ramps(q, p)
-        barrier = p["barrier_force"] * p["barrier_length"] * (c_l**3 + c_u**3) / 3.0
-        return 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2 + barrier
+        return 0.5 * self._formula(q, qd)[2] * qd**2 + self._potential(q)
 
     def gds(self, k: int = 0) -> GdsSpec:
         """Joint ``k`` as the GDS ``(λa + G_b, η_d λa + B_b, ½λη_p(q − q₀)² + Φ_b)``.
+
+        The functions evaluate :func:`joint_limit_formula` (real-valued) on one joint.
 
         Raises:
             NotImplementedError: with ``literal_eq39=True`` (eq. 39 is not a GDS).
@@ -462,18 +429,15 @@ class JointLimitRmp(LeafRmp):
                 "scaled by the velocity-dependent metric (see the module docstring)"
             )
         check_instance(type(self).__name__, k, self.batch_size)
-        p = {name: instance_value(value, k) for name, value in self._params.items()}
+        leaf = self.take(np.array([k]))
 
         def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            return np.reshape(self._G(x[0], xd[0], p), (1, 1))
+            return np.reshape(leaf._formula(x[:1], xd[:1])[2], (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            q, qd = np.real(x[0]), np.real(xd[0])
-            c_l, c_u = self._ramps(q, p)
-            B_A = p["eta_d"] * p["lam"] * self._metric(q, qd, p)
-            return np.reshape(B_A + p["barrier_damping"] * (c_l + c_u), (1, 1))
+            return np.reshape(leaf._formula(x[:1], xd[:1])[3], (1, 1))
 
-        def Phi(x: np.ndarray) -> np.ndarray:
-            return self._Phi(x[0], p)
+        def Phi(x: np.ndarray) -> float:
+            return float(leaf._potential(x[:1])[0])
 
         return GdsSpec(G=G, B=B, Phi=Phi)

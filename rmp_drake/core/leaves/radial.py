@@ -44,13 +44,12 @@ _EXP_CUT = 25.0
 
 
 def _tanh_ratio(u: np.ndarray) -> np.ndarray:
-    """``T(u) = tanh(√u)/√u``, analytic in ``u`` (even in ``√u``), ``T(0) = 1``.
+    """``T(u) = tanh(√u)/√u`` for real ``u ≥ 0``, analytic in ``u`` (even in ``√u``), ``T(0) = 1``.
 
-    Complex-safe (branches on ``Re u``), so it serves the complex-step metric functions
-    of :meth:`AttractorRmp.gds`. ``tanh(η‖x‖)/‖x‖ = η T(η²‖x‖²)``.
+    ``tanh(η‖x‖)/‖x‖ = η T(η²‖x‖²)``.
     """
     u = np.asarray(u)
-    small = np.real(u) < _SERIES_BELOW
+    small = u < _SERIES_BELOW
     # Each branch is evaluated only if some entry takes it (the result is the same).
     any_small = bool(small.any())
     if any_small and bool(small.all()):
@@ -192,7 +191,7 @@ class _BatchedParameters:
 
 
 def _weight(rho: np.ndarray, p: dict[str, float]) -> np.ndarray:
-    """``w = (w_u − w_l)β + w_l`` with ``β = exp(−ρ/2σ²)`` (eq. 26's weight); complex-safe."""
+    """``w = (w_u − w_l)β + w_l`` with ``β = exp(−ρ/2σ²)`` (eq. 26's weight)."""
     return (p["w_u"] - p["w_l"]) * np.exp(-rho / (2.0 * p["sigma"] ** 2)) + p["w_l"]
 
 

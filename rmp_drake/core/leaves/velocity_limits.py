@@ -31,12 +31,12 @@ from rmp_drake.core.leaves.base import (
     GdsSpec,
     LeafRmp,
     checks_then_evaluates,
+    take_parameters,
 )
 from rmp_drake.core.leaves.generic import (
     check_instance,
     check_state,
     common_batch_size,
-    instance_value,
     leaf_parameter,
 )
 from rmp_drake.core.rmp import Rmp
@@ -86,11 +86,38 @@ class VelocityLimitRmp(LeafRmp):
             inv_span=1.0 / ((1.0 - p["onset"]) * p["v_max"]),
         )
 
-    @staticmethod
-    def _rho(qd, k):
-        """``ρ(q̇)`` of the module docstring and ``|q̇| − r₀ v_max`` (``≥ 0`` where active)."""
-        excess = np.abs(qd) - k["v_on"]
-        return np.where(excess > 0, excess * k["inv_span"], 0.0), excess
+    def take(self, indices: np.ndarray) -> VelocityLimitRmp:
+        """The leaf on joints ``indices`` (:meth:`LeafRmp.take`); parameters unchecked
+        (they were checked here)."""
+        if self.batch_size is None:
+            return self
+        leaf = object.__new__(type(self))
+        leaf.__dict__.update(self.__dict__)
+        leaf.__dict__.pop("_zero_rmp", None)
+        leaf._params = take_parameters(self._params, indices)
+        leaf._k = take_parameters(self._k, indices)
+        leaf.batch_size = len(indices)
+        return leaf
+
+    def _formula(self, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The leaf at real joint velocities ``q̇`` of shape ``(K,)`` (module docstring).
+
+        Returns:
+            ``(f, m, G, B)``: the natural form ``f = −B q̇``, ``m = G + Ξ``, and the GDS's
+            metric ``G = λ ρ²`` and damping ``B = k_v (G + Ξ)(|q̇| − r₀ v_max)₊/|q̇|``
+            (``0`` at ``q̇ = 0``, where ``ρ = 0``).
+        """
+        p, k = self._params, self._k
+        speed = np.abs(qd)
+        excess_pos = np.maximum(speed - k["v_on"], 0.0)
+        rho = excess_pos * k["inv_span"]  # ρ(q̇) of the module docstring
+        G = p["lam"] * rho**2
+        Xi = p["lam"] * rho * speed * k["inv_span"]  # ½ q̇ ∂G/∂q̇ ≥ 0
+        m = G + Xi
+        braking = p["damping"] * m * excess_pos  # B |q̇|
+        f = -braking * np.sign(qd)
+        B = braking / np.where(speed > 0.0, speed, 1.0)
+        return f, m, G, B
 
     @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
@@ -115,18 +142,10 @@ class VelocityLimitRmp(LeafRmp):
         Below the onset speed on every joint (the usual case) the RMPs are exactly zero
         and shared zero arrays are returned.
         """
-        p, k = self._params, self._k
         qd = xd[:, 0]
-        speed = np.abs(qd)
-        excess = speed - k["v_on"]
-        if not (excess > 0).any():
+        if not (np.abs(qd) > self._k["v_on"]).any():
             return self._zeros(qd.shape[0])
-        excess_pos = np.maximum(excess, 0.0)
-        rho = excess_pos * k["inv_span"]  # ρ(q̇) of the module docstring
-        G = p["lam"] * rho**2
-        Xi = p["lam"] * rho * speed * k["inv_span"]  # ½ q̇ ∂G/∂q̇ ≥ 0
-        m = G + Xi
-        f = -p["damping"] * m * excess_pos * np.sign(qd)
+        f, m, _, _ = self._formula(qd)
         return Rmp._trusted(f[:, None], m[:, None, None])
 
     def _zeros(self, K: int) -> Rmp:
@@ -141,28 +160,18 @@ class VelocityLimitRmp(LeafRmp):
     def energy(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """``V = ½ G(q̇) q̇²`` (Proposition 1 with ``Φ = 0``), shape ``(K,)``."""
         x, xd = check_state(type(self).__name__, x, xd, 1, self.batch_size)
-        rho, _ = self._rho(xd[:, 0], self._k)
-        return 0.5 * self._params["lam"] * rho**2 * xd[:, 0] ** 2
+        return 0.5 * self._formula(xd[:, 0])[2] * xd[:, 0] ** 2
 
     def gds(self, k: int = 0) -> GdsSpec:
-        """Joint ``k`` as the GDS ``(G = λρ², B, Φ = 0)``; ``G`` complex-safe."""
+        """Joint ``k`` as the GDS ``(G = λρ², B, Φ = 0)``; the functions evaluate
+        :meth:`_formula` (real-valued) on one joint."""
         check_instance(type(self).__name__, k, self.batch_size)
-        p = {n: instance_value(v, k) for n, v in self._params.items()}
-        c = {n: instance_value(v, k) for n, v in self._k.items()}
+        leaf = self.take(np.array([k]))
 
         def G(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            qd = xd[0]
-            # |q̇| continued analytically (sign of the real part) for the complex step.
-            speed = qd * np.where(np.real(qd) < 0, -1.0, 1.0)
-            excess = speed - c["v_on"]
-            rho = np.where(np.real(excess) > 0, excess * c["inv_span"], 0.0)
-            return np.reshape(p["lam"] * rho**2, (1, 1))
+            return np.reshape(leaf._formula(xd[:1])[2], (1, 1))
 
         def B(x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-            qd = float(np.real(xd[0]))
-            rho, excess = self._rho(np.array(qd), c)
-            m = p["lam"] * (rho**2 + rho * abs(qd) * c["inv_span"])
-            ratio = max(float(excess), 0.0) / abs(qd) if qd != 0.0 else 0.0
-            return np.reshape(p["damping"] * m * ratio, (1, 1))
+            return np.reshape(leaf._formula(xd[:1])[3], (1, 1))
 
         return GdsSpec(G=G, B=B, Phi=lambda x: 0.0 * x[0])
