@@ -148,7 +148,7 @@ def test_failed_joint_registrations_leave_no_trace(arm):
         rmp.add_joint_limits(["arm_joint0", "elbow"])
     with pytest.raises(ValueError, match=r"JointLimitRmp: speed_scale must be > 0"):
         rmp.add_joint_limits(speed_scale=-1.0)
-    with pytest.raises(TypeError, match=r"'lam' is now 'weight'"):
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'lam'"):
         rmp.add_velocity_limits(lam=1.0)
     assert rmp.task_maps.joints == []
     assert rmp._groups == {}
