@@ -126,57 +126,48 @@ def _exp_arguments(c, stretch, rho, sqrt):
     return beta, -rho / c["two_sigma_alpha2"], c["neg_two_eta"] * sqrt(rho)
 
 
-def _radial_coefficients(c, stretch, T, beta, alpha, e):
-    """``(a, b, c, a′, c′, S)``: ``M = aI + b xxᵀ`` (eq. 26 or 27), ``c = bρ``, ``∇Φ̃ = S x``.
+def _radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e):
+    """The attractor (eqs. 21, 24–27) in radial coefficients, on floats (one instance) or
+    ``(K, 1)`` arrays: the same arithmetic.
 
-    ``′ = d/dρ``. The same arithmetic on floats (one instance) or ``(K, 1)`` arrays. With
-    ``S = ηT``, ``w = (w_u − w_l)β + w_l``: eq. (27) is ``a = w``, ``b = c = 0``; eq. (26) is
+    The metric is ``M = aI + b xxᵀ`` with ``c = bρ``, ``∇Φ̃ = S x`` and ``′ = d/dρ``: with
+    ``S = ηT``, ``w = (w_u − w_l)β + w_l``, eq. (27) is ``a = w``, ``b = c = 0``; eq. (26) is
     ``a = w(α + ε)``, ``b = w(1 − α)S²``, ``c = w(1 − α)t²`` with ``t = tanh(η‖x‖)``; ``c′``
-    is formed directly (not as ``b + b′ρ``, which cancels once ``tanh`` saturates).
+    is formed directly (not as ``b + b′ρ``, which cancels once ``tanh`` saturates). The
+    natural form is ``f = −γ_p(a + c)Sx − γ_d(aẋ + bpx) − ξ_M`` with
+    ``ξ_M = 2a′pẋ + (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)x`` (module docstring).
 
     Args:
         c: Parameters and constants (floats or arrays), see ``AttractorRmp._constants``.
         stretch: Eq. (26) (else eq. (27)).
+        pv, v2: ``p = xᵀẋ``, ``‖ẋ‖²``.
+        radial2, perp2: ``(x̂ᵀẋ)²`` and ``‖ẋ_⊥‖²`` (stretch only; 0 for eq. 27).
         T: ``tanh(η‖x‖)/(η‖x‖)``.
-        beta, alpha, e: ``exp(−ρ/2σ²)``, ``exp(−ρ/2σ_α²)``, ``exp(−2η‖x‖)``.
+        beta, alpha, e: ``exp(−ρ/2σ²)``, ``exp(−ρ/2σ_α²)``, ``exp(−2η‖x‖)`` (the last two
+            for eq. 26 only).
+
+    Returns:
+        ``(a, b, c_x, c_v, g, ξ_x, ξ_v)``: ``M = aI + b xxᵀ``, ``f = c_x x + c_v ẋ``,
+        ``g = (a + c)S`` (``∇Φ = γ_p M∇Φ̃ = γ_p g x``) and ``ξ_M = ξ_x x + ξ_v ẋ``.
     """
     S = c["eta"] * T  # ∇Φ̃ = S x (eq. 25)
     w = c["w_diff"] * beta + c["w_l"]
     dw = c["neg_w_diff"] * beta / c["two_sigma2"]
-    if not stretch:  # eq. (27): a = w, a′ = w′, b = c = c′ = 0
-        return w, 0.0, 0.0, dw, 0.0, S
-    dalpha = -alpha / c["two_sigma_alpha2"]
-    t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
-    sech2 = 4.0 * e / ((1.0 + e) * (1.0 + e))
-    alpha_eps = alpha + c["epsilon"]
-    one_alpha = 1.0 - alpha
-    a = w * alpha_eps
-    da = dw * alpha_eps + w * dalpha
-    w_one_alpha = w * one_alpha
-    b = w_one_alpha * S * S
-    c_ = w_one_alpha * t * t
-    # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
-    dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * c["eta2"] * T * sech2
-    return a, b, c_, da, dc, S
-
-
-def _radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e):
-    """The attractor's natural form in radial coefficients (floats or ``(K, 1)`` arrays).
-
-    From :func:`_radial_coefficients`, ``f = −γ_p(a + c)Sx − γ_d(aẋ + bpx) − ξ_M`` with
-    ``ξ_M = 2a′pẋ + (c′(x̂ᵀẋ)² + b‖ẋ_⊥‖² − a′‖ẋ‖²)x`` (module docstring).
-
-    Args:
-        c, stretch, T, beta, alpha, e: As :func:`_radial_coefficients`.
-        pv, v2: ``p = xᵀẋ``, ``‖ẋ‖²``.
-        radial2, perp2: ``(x̂ᵀẋ)²`` and ``‖ẋ_⊥‖²`` (stretch only; 0 for eq. 27).
-
-    Returns:
-        ``(a, b, c_x, c_v, g, ξ_x, ξ_v)``: ``M = aI + b xxᵀ``, ``f = c_x x + c_v ẋ``,
-        ``∇Φ̃``'s metric-weighted ``(a + c)S = g`` (``∇Φ = γ_p g x``) and
-        ``ξ_M = ξ_x x + ξ_v ẋ``.
-    """
-    a, b, c_, da, dc, S = _radial_coefficients(c, stretch, T, beta, alpha, e)
+    if stretch:  # eq. (26)
+        dalpha = -alpha / c["two_sigma_alpha2"]
+        t = (1.0 - e) / (1.0 + e)  # tanh(η‖x‖), eq. (25)'s robust form
+        sech2 = 4.0 * e / ((1.0 + e) * (1.0 + e))
+        alpha_eps = alpha + c["epsilon"]
+        one_alpha = 1.0 - alpha
+        a = w * alpha_eps
+        da = dw * alpha_eps + w * dalpha
+        w_one_alpha = w * one_alpha
+        b = w_one_alpha * S * S
+        c_ = w_one_alpha * t * t
+        # d(t²)/dρ = 2 t sech² · dz/dρ with z = η√ρ, dz/dρ = η²/(2z): = η² T sech².
+        dc = (dw * one_alpha - w * dalpha) * t * t + w_one_alpha * c["eta2"] * T * sech2
+    else:  # eq. (27): a = w, a′ = w′, b = c = c′ = 0
+        a, da, b, c_, dc = w, dw, 0.0, 0.0, 0.0
     g = (a + c_) * S
     xi_x = dc * radial2 + b * perp2 - da * v2
     xi_v = (2.0 * da) * pv
@@ -356,7 +347,7 @@ class AttractorRmp(_RadialLeaf):
         K, m = x.shape
         stretch = self.metric_name == "stretch"
         fs, Ms = [], []  # flat, row-major: one array each at the end
-        for (a, b, cx, cv, *_), xk, xdk in zip(rows, xs, xds, strict=True):
+        for (a, b, cx, cv, _, _, _), xk, xdk in zip(rows, xs, xds, strict=True):
             fs += [cx * xi + cv * xdi for xi, xdi in zip(xk, xdk, strict=True)]
             off = a * 0.0  # a·I_ij off the diagonal, as numpy's a * eye gives it
             if stretch:

@@ -59,6 +59,8 @@ holds the joint inside while the other leaves' pull on it is below ``F_b``.
 
 from __future__ import annotations
 
+from itertools import repeat
+
 import numpy as np
 
 from rmp_drake.core.leaves.base import (
@@ -300,6 +302,8 @@ class JointLimitRmp(LeafRmp):
             for n in ("barrier_force", "barrier_metric", "barrier_damping")
         )
         self._has_barrier_damping = bool(np.any(self._params["barrier_damping"] > 0))
+        #: joint_limit_formula's (literal, barrier, barrier_damping).
+        self._flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
 
     @checks_then_evaluates
     def __call__(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
@@ -327,15 +331,17 @@ class JointLimitRmp(LeafRmp):
         """
         q, qd = x[:, 0], xd[:, 0]
         e = np.exp(-(qd * qd) / self._constants()["two_sigma2"])
-        flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
+        literal, barrier, damping = self._flags
         if q.shape[0] > SCALAR_MAX_INSTANCES:
-            f, m, _, _ = joint_limit_formula(q, qd, e, self._formula_arrays(), *flags)
+            k = self._formula_arrays()
+            f, m, _, _ = joint_limit_formula(q, qd, e, k, literal, barrier, damping)
             return Rmp._trusted(f[:, None], m[:, None, None])  # float (K, 1), (K, 1, 1)
         rows = self._formula_rows()
-        shared = len(rows) == 1
+        rows = repeat(rows[0]) if len(rows) == 1 else rows  # shared: one row for every joint
         fs, ms = [], []
-        for j, (qj, qdj, ej) in enumerate(zip(q.tolist(), qd.tolist(), e.tolist(), strict=True)):
-            f, m, _, _ = joint_limit_formula(qj, qdj, ej, rows[0] if shared else rows[j], *flags)
+        # (strict=False: a shared row repeats without end; per-joint rows are the K joints.)
+        for qj, qdj, ej, k in zip(q.tolist(), qd.tolist(), e.tolist(), rows, strict=False):
+            f, m, _, _ = joint_limit_formula(qj, qdj, ej, k, literal, barrier, damping)
             fs.append(f)
             ms.append(m)
         return Rmp._trusted(np.array(fs)[:, None], np.array(ms)[:, None, None])
@@ -362,8 +368,7 @@ class JointLimitRmp(LeafRmp):
     def _formula(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
         """:func:`joint_limit_formula` on real ``(K,)`` arrays: ``(f, m, G, B)``."""
         e = np.exp(-(qd * qd) / self._constants()["two_sigma2"])
-        flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
-        return joint_limit_formula(q, qd, e, self._formula_arrays(), *flags)
+        return joint_limit_formula(q, qd, e, self._formula_arrays(), *self._flags)
 
     def _constants(self) -> dict[str, np.ndarray]:
         """Parameter expressions of the formula, computed once (parameters are fixed)."""
