@@ -314,7 +314,8 @@ class AttractorRmp(_RadialLeaf):
             beta, alpha, e = exps
             radial2, perp2 = _split_velocity(columns, velocity_columns, rho, pv)
         else:
-            (beta,), alpha, e, radial2, perp2 = exps, 0.0, 0.0, 0.0, 0.0
+            beta = exps[0]
+            alpha = e = radial2 = perp2 = 0.0
         return _radial_formula(c, stretch, pv, v2, radial2, perp2, T, beta, alpha, e)
 
     def _scalar_constants(self) -> list[dict[str, float]]:

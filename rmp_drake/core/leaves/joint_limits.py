@@ -80,7 +80,9 @@ from rmp_drake.core.rmp import Rmp
 #: :class:`JointLimitRmp` evaluates up to this many joints one at a time in float arithmetic,
 #: more in numpy: numpy's per-call cost dominates for a few joints (sims/bench_leaves.py).
 SCALAR_MAX_INSTANCES = 20
-#: The per-joint parameters and constants :func:`joint_limit_formula` reads, in the order
+#: A float (one joint) or an array (every joint), for the formula's arguments.
+_Scalars = float | np.ndarray
+#: The per-joint parameters and constants :func:`_joint_limit_formula` reads, in the order
 #: it unpacks them.
 _FORMULA_KEYS = (
     "lower",
@@ -104,7 +106,7 @@ _FORMULA_KEYS = (
 )
 
 
-def barrier_ramps(q, lower, upper, ell):
+def _barrier_ramps(q: _Scalars, lower: _Scalars, upper: _Scalars, ell: _Scalars) -> tuple:
     """The barrier ramps ``c_l = (1 − (q − l_l)/ℓ_b)₊``, ``c_u = (1 − (l_u − q)/ℓ_b)₊``.
 
     Floats or arrays: the positive part is a product with the comparison (0 or 1).
@@ -114,7 +116,15 @@ def barrier_ramps(q, lower, upper, ell):
     return (c_l > 0.0) * c_l, (c_u > 0.0) * c_u
 
 
-def joint_limit_formula(q, qd, e, k, literal: bool, barrier: bool, barrier_damping: bool):
+def _joint_limit_formula(
+    q: _Scalars,
+    qd: _Scalars,
+    e: _Scalars,
+    k: tuple,
+    literal: bool,
+    barrier: bool,
+    barrier_damping: bool,
+) -> tuple:
     """The joint-limit leaf (module docstring) at joint positions ``q`` and velocities ``q̇``.
 
     The same expressions evaluate one joint on floats or all joints on numpy arrays (the
@@ -186,7 +196,7 @@ def joint_limit_formula(q, qd, e, k, literal: bool, barrier: bool, barrier_dampi
     else:
         f = lam_eta_p * (q0 - q) - B * qd - xi
     if barrier:
-        c_l, c_u = barrier_ramps(q, lower, upper, ell)
+        c_l, c_u = _barrier_ramps(q, lower, upper, ell)
         c_l2, c_u2 = c_l * c_l, c_u * c_u
         # Force toward the inside, damping and curvature ξ_b = ½ G_b′ q̇² (velocity-free).
         f = f + barrier_force * (c_l2 - c_u2)
@@ -302,7 +312,7 @@ class JointLimitRmp(LeafRmp):
             for n in ("barrier_force", "barrier_metric", "barrier_damping")
         )
         self._has_barrier_damping = bool(np.any(self._params["barrier_damping"] > 0))
-        #: joint_limit_formula's (literal, barrier, barrier_damping).
+        #: _joint_limit_formula's (literal, barrier, barrier_damping).
         self._flags = (self.literal_eq39, self._has_barrier, self._has_barrier_damping)
 
     @checks_then_evaluates
@@ -325,7 +335,7 @@ class JointLimitRmp(LeafRmp):
     def _evaluate(self, x: np.ndarray, xd: np.ndarray) -> Rmp:
         """:meth:`__call__` for valid ``(K, 1)`` float inputs (no checks).
 
-        :func:`joint_limit_formula` on all joints at once (numpy), or, up to
+        :func:`_joint_limit_formula` on all joints at once (numpy), or, up to
         :data:`SCALAR_MAX_INSTANCES` joints, one joint at a time on floats (numpy's
         per-call cost dominates for a few joints): the same bits.
         """
@@ -334,14 +344,14 @@ class JointLimitRmp(LeafRmp):
         literal, barrier, damping = self._flags
         if q.shape[0] > SCALAR_MAX_INSTANCES:
             k = self._formula_arrays()
-            f, m, _, _ = joint_limit_formula(q, qd, e, k, literal, barrier, damping)
+            f, m, _, _ = _joint_limit_formula(q, qd, e, k, literal, barrier, damping)
             return Rmp._trusted(f[:, None], m[:, None, None])  # float (K, 1), (K, 1, 1)
         rows = self._formula_rows()
         rows = repeat(rows[0]) if len(rows) == 1 else rows  # shared: one row for every joint
         fs, ms = [], []
         # (strict=False: a shared row repeats without end; per-joint rows are the K joints.)
         for qj, qdj, ej, k in zip(q.tolist(), qd.tolist(), e.tolist(), rows, strict=False):
-            f, m, _, _ = joint_limit_formula(qj, qdj, ej, k, literal, barrier, damping)
+            f, m, _, _ = _joint_limit_formula(qj, qdj, ej, k, literal, barrier, damping)
             fs.append(f)
             ms.append(m)
         return Rmp._trusted(np.array(fs)[:, None], np.array(ms)[:, None, None])
@@ -366,9 +376,9 @@ class JointLimitRmp(LeafRmp):
         return cached
 
     def _formula(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
-        """:func:`joint_limit_formula` on real ``(K,)`` arrays: ``(f, m, G, B)``."""
+        """:func:`_joint_limit_formula` on real ``(K,)`` arrays: ``(f, m, G, B)``."""
         e = np.exp(-(qd * qd) / self._constants()["two_sigma2"])
-        return joint_limit_formula(q, qd, e, self._formula_arrays(), *self._flags)
+        return _joint_limit_formula(q, qd, e, self._formula_arrays(), *self._flags)
 
     def _constants(self) -> dict[str, np.ndarray]:
         """Parameter expressions of the formula, computed once (parameters are fixed)."""
@@ -391,7 +401,7 @@ class JointLimitRmp(LeafRmp):
     def _potential(self, q: np.ndarray) -> np.ndarray:
         """The GDS potential ``½ λ η_p (q − q₀)² + Φ_b(q)`` at real ``q``."""
         p = self._params
-        c_l, c_u = barrier_ramps(q, p["lower"], p["upper"], p["barrier_length"])
+        c_l, c_u = _barrier_ramps(q, p["lower"], p["upper"], p["barrier_length"])
         barrier = p["barrier_force"] * p["barrier_length"] * (c_l**3 + c_u**3) / 3.0
         return 0.5 * p["lam"] * p["eta_p"] * (q - p["q0"]) ** 2 + barrier
 
@@ -422,7 +432,7 @@ class JointLimitRmp(LeafRmp):
     def gds(self, k: int = 0) -> GdsSpec:
         """Joint ``k`` as the GDS ``(λa + G_b, η_d λa + B_b, ½λη_p(q − q₀)² + Φ_b)``.
 
-        The functions evaluate :func:`joint_limit_formula` (real-valued) on one joint.
+        The functions evaluate :func:`_joint_limit_formula` (real-valued) on one joint.
 
         Raises:
             NotImplementedError: with ``literal_eq39=True`` (eq. 39 is not a GDS).
