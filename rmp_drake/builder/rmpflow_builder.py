@@ -20,7 +20,7 @@ SpatialVelocity) when there are obstacles (unconnected: at their registered pose
 static), ``perceived_obstacles`` (a distance representation, e.g. a
 :class:`~rmp_drake.perception.voxel_mapper.VoxelMapper`'s output) with
 :meth:`RmpFlowBuilder.add_perceived_obstacles`; outputs ``desired_acceleration`` (``q̈``
-of the root) and ``root_rmp`` (:class:`~rmp_drake.systems.combiner.RootRmp`).
+of the root) and ``root_rmp`` (:class:`~rmp_drake.core.tree.RootSolution`).
 
 A subtree root (``RmpFlowBuilder(plant, root_joints=[...])``) is one controller of a
 partitioned robot (seed Appendix F: one tree per arm): the other joints' motion enters its
@@ -64,7 +64,6 @@ from rmp_drake.core.leaves.posture import (
     PostureRmp,
 )
 from rmp_drake.core.leaves.velocity_limits import VelocityLimitRmp
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import RESOLVE_RCOND
 from rmp_drake.kinematics.control_point import ControlPoint
 from rmp_drake.kinematics.self_collision import (
@@ -514,7 +513,6 @@ class RmpFlowBuilder:
         self._check_leaf("add_posture", leaf, "configuration", 1)
         self._add_group("posture", LeafGroup("posture", "configuration", np.array([0]), leaf), {})
 
-    @renamed_parameters(gamma="damping", B="weight")
     def add_damping(
         self,
         damping: float = DAMPING["damping"],

@@ -20,16 +20,13 @@ from rmp_drake.core.leaves.radial import (
     _single_instance,
     _weight,
 )
-from rmp_drake.core.renames import renamed_parameters
 from rmp_drake.core.rmp import Rmp
 
 #: Metric names of :class:`OriginalAttractorRmp`: PF-basic ``w_u I`` and PF-nonlinear ``w(x) I``.
 ORIGINAL_METRICS = ("constant", "uniform")
-#: Old parameter names and the new ones (the old names, the paper's symbols, stay the
-#: internal keys of the formulas).
-RENAMED_PARAMETERS = dict(
-    eta="sharpness", w_u="weight_goal", w_l="weight_far", sigma="blend_length"
-)
+#: The keyword of each parameter whose internal key (the paper's symbol, as the formulas
+#: use it) differs, for the messages of the parameter checks.
+PARAMETER_NAMES = dict(eta="sharpness", w_u="weight_goal", w_l="weight_far", sigma="blend_length")
 
 
 def attractor_parameters(
@@ -87,7 +84,6 @@ class OriginalAttractorRmp(_RadialLeaf):
         blend_length: ``σ > 0`` of ``β`` (uniform metric) [``sigma``]; length.
     """
 
-    @renamed_parameters(**RENAMED_PARAMETERS)
     def __init__(
         self,
         dim: int,
@@ -102,7 +98,7 @@ class OriginalAttractorRmp(_RadialLeaf):
     ) -> None:
         self._params = attractor_parameters(
             type(self).__name__,
-            RENAMED_PARAMETERS,
+            PARAMETER_NAMES,
             dict(
                 gain=gain,
                 damping=damping,
@@ -115,6 +111,7 @@ class OriginalAttractorRmp(_RadialLeaf):
         self._init_common(dim, metric, ORIGINAL_METRICS)
 
     def _weight(self, rho: np.ndarray, p: dict[str, np.ndarray]) -> np.ndarray:
+        """The metric's weight: ``w_u`` (constant) or ``w(ρ)`` (uniform), ``ρ = ‖x‖²``."""
         if self.metric_name == "constant":
             return p["w_u"] + 0.0 * rho
         return _weight(rho, p)
@@ -199,21 +196,21 @@ class OriginalAttractorRmp(_RadialLeaf):
         return p1["gain"] * (p1["w_l"] * tail + quad)
 
     def _gds_functions(self, k: int) -> GdsSpec:
+        """Instance ``k``'s ``G = w I``, ``B = γ_d G``, ``∇Φ = γ_p w θ_η`` and ``Φ``, from
+        :meth:`_weight` and :meth:`_soft_normalizer` (real-valued)."""
         p = self._params.instance(k)
-        m, constant = self.dim, self.metric_name == "constant"
+        eye = np.eye(self.dim)
 
         def G(x, xd):
-            if constant:
-                return p["w_u"] * np.eye(m)
-            return _weight(np.sum(x * x), p) * np.eye(m)
+            return self._weight(np.sum(x * x), p) * eye
 
         def B(x, xd):
             return p["damping"] * G(x, xd)
 
         def grad_Phi(x):
-            x = np.asarray(x, dtype=float)
-            r = np.sqrt(np.sum(x * x))
-            return p["gain"] * np.real(G(x, None)) @ (self._soft_normalizer(r, p["eta"]) * x)
+            rho = np.sum(x * x)
+            theta = self._soft_normalizer(np.sqrt(rho), p["eta"]) * x  # eq. (22)
+            return p["gain"] * self._weight(rho, p) * theta
 
         single = _single_instance(self, {n: np.asarray(v) for n, v in p.items()})
 
