@@ -384,8 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--controllers",
         nargs="+",
-        help="controllers (default: all nine): rmpflow, pf_basic[_low|_med|_high],"
-        " pf_nonlinear[_low|_med|_high]",
+        help="controllers (default: all): rmpflow, pf_basic[_low|_med|_high],"
+        " pf_nonlinear[_low|_med|_high], drake_diffik",
     )
     bench.add_argument(
         "--envs",

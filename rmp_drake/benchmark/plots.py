@@ -17,6 +17,7 @@ _COLOURS = {
     "pf_nonlinear_low": "#ffa94d",
     "pf_nonlinear_med": "#f76707",
     "pf_nonlinear_high": "#a61e4d",
+    "drake_diffik": "#868e96",
 }
 
 

@@ -10,7 +10,9 @@ the states of a ``Simulator`` over ``add_kinematic_drive`` (``tests/test_bench.p
 is not faster per step (``sims/bench_drive.py``: the controller dominates), but it stops
 exactly at convergence,
 keeps every step's state for the batched collision check, and turns a controller's
-non-finite output into a diverged trial.
+non-finite output into a diverged trial. A velocity-commanded controller (``drake_diffik``,
+whose Diagram outputs ``commanded_velocity``) has its command held for the period
+instead: ``q⁺ = q + h v``, ``v⁺ = v``, the update its QP assumes.
 
 It ends at convergence (:data:`CONVERGENCE_WINDOW`, :data:`CONVERGED_TCP_SPEED`,
 :data:`CONVERGED_PROGRESS`), on divergence, or at the scenario's ``duration`` (5 s).
@@ -26,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -46,6 +49,7 @@ from rmp_drake.yumi.controller import (
     YumiRmpParams,
     build_yumi_rmpflow,
 )
+from rmp_drake.yumi.diffik import build_yumi_diffik, solver_output_silenced
 from rmp_drake.yumi.model import (
     add_yumi_with_scene,
     build_yumi_scene,
@@ -63,6 +67,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "pf_nonlinear_low": ("pf_nonlinear", "low"),
     "pf_nonlinear_med": ("pf_nonlinear", "med"),
     "pf_nonlinear_high": ("pf_nonlinear", "high"),
+    "drake_diffik": ("drake_diffik", "none"),
 }
 #: Labels of the controllers in tables and figures.
 LABELS: dict[str, str] = {
@@ -73,6 +78,7 @@ LABELS: dict[str, str] = {
         for name, (kind, scaling) in CONTROLLERS.items()
         if kind != "rmpflow"
     },
+    "drake_diffik": "Drake DiffIK",
 }
 
 #: Convergence: over the last :data:`CONVERGENCE_WINDOW` seconds the TCP was slower than
@@ -113,7 +119,8 @@ class TrialResult:
         diverged: The controller raised (non-finite output) or a joint exceeded
             :data:`DIVERGED_SPEED`.
         error: The divergence message, and a note when some exact clearances could not
-            be certified to the checker's tolerance (empty otherwise).
+            be certified to the checker's tolerance or a QP controller's solves failed
+            (empty otherwise).
         steps: Control steps run (the states checked are ``steps + 1``).
         control_period: The drive's period (s).
         max_tcp_step: Largest TCP displacement between two checked states (m): the
@@ -197,6 +204,8 @@ def build_controller(name: str, scenario: Scenario, targets: list[Target], param
     q0 = np.asarray(scenario.q0, dtype=float)
     if kind == "rmpflow":
         _, diagram = build_yumi_rmpflow(plant, scene_graph, targets, q0, params)
+    elif kind == "drake_diffik":
+        return build_yumi_diffik(scenario, targets, params)
     else:
         from rmp_drake.yumi.baselines import build_baseline
 
@@ -227,7 +236,13 @@ class _Controller:
         self.context = self.diagram.CreateDefaultContext()
         n = self.diagram.GetInputPort("state").size()
         self.state = self.diagram.GetInputPort("state").FixValue(self.context, np.zeros(n))
-        self.acceleration = self.diagram.GetOutputPort("desired_acceleration")
+        # A velocity-commanded controller (drake_diffik) has commanded_velocity instead.
+        self.velocity = _output_or_none(self.diagram, "commanded_velocity")
+        self.acceleration = _output_or_none(self.diagram, "desired_acceleration")
+
+
+def _output_or_none(diagram, name: str):
+    return diagram.GetOutputPort(name) if diagram.HasOutputPort(name) else None
 
 
 _SCENES: OrderedDict[str, _Scene] = OrderedDict()
@@ -304,7 +319,10 @@ def _drive(scene: _Scene, ctrl: _Controller, target: Target, h: float, steps_max
         # GetMutableData() marks the fixed input as changed (invalidating the caches).
         ctrl.state.GetMutableData().get_mutable_value().SetFromVector(np.concatenate([q, v]))
         try:
-            a = ctrl.acceleration.Eval(context)
+            if ctrl.velocity is None:
+                a = ctrl.acceleration.Eval(context)
+            else:  # the commanded velocity, held for the period: q⁺ = q + h v, v⁺ = v
+                v, a = np.array(ctrl.velocity.Eval(context)), np.zeros(n)
         except RuntimeError as e:
             diverged, error = True, " ".join(str(e).split())[:200]
             break
@@ -434,8 +452,12 @@ def run_trial(
     steps_max = int(round(scenario.duration / h))
     if max_steps is not None:
         steps_max = min(steps_max, max_steps)
-    drive = _drive(scene, ctrl, target, h, steps_max)
-    return _measure(spec, scene, target, h, drive, cpu0)
+    with solver_output_silenced() if ctrl.velocity is not None else nullcontext() as solver:
+        drive = _drive(scene, ctrl, target, h, steps_max)
+    result = _measure(spec, scene, target, h, drive, cpu0)
+    if solver is not None and solver.failures:
+        result.error = "; ".join(x for x in (result.error, solver.note()) if x)
+    return result
 
 
 def scenario_hash(path: str | Path) -> str:
