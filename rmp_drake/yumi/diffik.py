@@ -81,17 +81,24 @@ TASK_FRAME = "WorldModelInstance::world"
 class DiffIkParams:
     """The parameters of the ``drake_diffik`` controller, SI units.
 
-    How they were chosen: Drake's documented defaults where it gives one (``G = 100``:
-    "a factor of 100X or so"), the rest tuned once on subsets of the six benchmark scenes
-    (``sims/tune_diffik.py``: reached and collisions of env_* targets 0-4 over a grid of
-    ``k_vx``, ``max_tcp_speed``, ``safety_distance``, ``influence_distance`` and
-    ``posture_gain``), then frozen; docs/reports/2026-12-drake-diffik.md has the grid.
+    How they were chosen (once, on the six benchmark scenes, then frozen;
+    ``sims/tune_diffik.py``, the grid in docs/reports/2026-12-drake-diffik.md): ``G = 100``
+    as Drake advises ("a factor of 100X or so" over the centering cost). On targets 0-4
+    of every scene, ``k_vx`` 1 (Drake's "typical value") reached 12 of 30 against 6-9 for
+    0.008-0.05, and ``safety_distance`` 2, 5 or 10 mm changed reached by at most one, none
+    colliding: 5 mm is kept. On targets 0-9 (60 trials) the TCP speed limits 0.25, 0.5
+    and 1 m/s with centering gains 0 and 1 /s all reached 24-25, none colliding; 0.5 m/s
+    reaches the goal in 1.5 s (2.2 s at 0.25) and the centering gain 1 /s shortens the
+    C-space path by a quarter (2.9 against 3.8 rad), so both were kept; the joint
+    influence margin 0.05 or 0.2 rad made no difference. ``max_tcp_angular_speed``
+    (pose targets only: the benchmark has none) and ``influence_distance`` (which pairs
+    enter the QP; 5 cm is 12 control periods at 1 m/s) were not tuned.
 
     Attributes:
         cartesian_qp_weight: ``G`` of the least-squares cost (dimensionless, ≥ 0).
         posture_gain: ``K`` of the joint-centering cost (1/s, ≥ 0).
-        k_vx: ``K_VX``: the fraction of the TCP error asked for in one period (> 0);
-            ``Δt / K_VX`` is the time constant of the approach near the goal.
+        k_vx: ``K_VX``: the fraction of the TCP error asked for in one period (> 0; with
+            1 the desired velocity is the speed limit until the last period).
         max_tcp_speed: Clamp of each translational component of ``V_d`` (m/s, > 0).
         max_tcp_angular_speed: Clamp of each angular component of ``V_d`` (rad/s, > 0).
         safety_distance: ``φ_s``, the clearance the collision constraint keeps (m).
@@ -105,7 +112,7 @@ class DiffIkParams:
 
     cartesian_qp_weight: float = 100.0
     posture_gain: float = 1.0
-    k_vx: float = 0.016
+    k_vx: float = 1.0
     max_tcp_speed: float = 0.5
     max_tcp_angular_speed: float = 1.0
     safety_distance: float = 0.005
