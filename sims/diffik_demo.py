@@ -126,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.controllers:
         q = np.asarray(scenario.q0, dtype=float)
         v = np.zeros_like(q)
-        all_q, all_cpu = [], []
+        all_q, all_cpu, lines = [], [], []
+        # Standard output is silenced inside (OSQP's lines): the report is printed after.
         with solver_output_silenced() as solver:
             for phase, targets in targets_by_phase(scenario).items():
                 qs, errors, cpu, q, v = run_phase(name, scenario, targets, q, v, plant, context)
@@ -137,14 +138,14 @@ def main(argv: list[str] | None = None) -> int:
                     ok = (p_err <= POSITION_TOLERANCE) & (a_err <= ANGLE_TOLERANCE)
                     after = np.flatnonzero(~ok)
                     since = math.nan if not ok[-1] else (after[-1] + 2 if after.size else 1) * h
-                    print(
+                    lines.append(
                         f"{name} phase {phase} {t.name} ({'pose' if t.rpy_WT else 'position'}):"
                         f" final error {1000 * p_err[-1]:.1f} mm"
                         + (f", {math.degrees(a_err[-1]):.2f}°" if t.rpy_WT else "")
                         + f"; within 1 cm / 5° since {since:.3f} s"
-                        + f" ({len(qs) - 1} steps in the phase)",
-                        flush=True,
+                        + f" ({len(qs) - 1} steps in the phase)"
                     )
+        print("\n".join(lines))
         c = checker.clearances(np.concatenate(all_q))
         cpu = 1e6 * np.asarray(all_cpu)
         print(

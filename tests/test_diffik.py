@@ -64,10 +64,15 @@ def test_controller_builds_and_commands_a_finite_velocity_toward_the_target():
     J = plant.CalcJacobianTranslationalVelocity(
         context, JacobianWrtVariable.kV, tcp, np.zeros(3), plant.world_frame(), plant.world_frame()
     )
-    to_target = np.asarray(target.p_WT) - tcp.CalcPoseInWorld(context).translation()
-    v_tcp = J @ v
-    cosine = v_tcp @ to_target / (np.linalg.norm(v_tcp) * np.linalg.norm(to_target))
-    assert cosine > 0.9  # the per-axis speed clamp bends it a little
+    # No constraint is active at q0 (4 cm of clearance, joints far from their limits)
+    # and the arm has 7 joints for 3 tracked axes: the TCP moves exactly at the desired
+    # velocity, V_d = K_VX (p_WT − p_WTCP) / Δt with each component clamped.
+    p = DiffIkParams()
+    h = scenario.controller.control_period
+    error = np.asarray(target.p_WT) - tcp.CalcPoseInWorld(context).translation()
+    V_d = np.clip(p.k_vx * error / h, -p.max_tcp_speed, p.max_tcp_speed)
+    # OSQP's solution is within 5e-5 m/s of it on env_small_0's targets 0-5.
+    np.testing.assert_allclose(J @ v, V_d, rtol=0, atol=1e-3 * p.max_tcp_speed)
     # Every joint within its speed limit (the velocity-limit constraint).
     assert np.all(np.abs(v) <= plant.GetVelocityUpperLimits() * (1 + 1e-6))
 

@@ -275,13 +275,14 @@ def build_yumi_diffik(
     check_goal_frames(plant, [frames[t.arm] for t in targets])
     q0 = np.asarray(scenario.q0, dtype=float)
     plant.SetDefaultPositions(model, q0)
-    checker = SceneGraphCollisionChecker(
-        model=robot_builder.Build(),
-        robot_model_instances=[model],
-        edge_step_size=0.05,  # unused by DiffIK (edge checks only)
-        env_collision_padding=0.0,
-        self_collision_padding=0.0,
-    )
+    with _drake_info_dropped():  # "Allocating contexts ...": once per controller built
+        checker = SceneGraphCollisionChecker(
+            model=robot_builder.Build(),
+            robot_model_instances=[model],
+            edge_step_size=0.05,  # unused by DiffIK (edge checks only)
+            env_collision_padding=0.0,
+            self_collision_padding=0.0,
+        )
     plant = checker.plant()
 
     masks = {_scoped(frames[t.arm]): POSE_MASK if t.rpy_WT else POSITION_MASK for t in targets}
@@ -338,6 +339,21 @@ def build_yumi_diffik(
     diagram = builder.Build()
     diagram.set_name("drake_diffik")
     return plant, diagram
+
+
+@contextlib.contextmanager
+def _drake_info_dropped() -> Iterator[None]:
+    """Drops Drake's INFO messages (not its warnings) inside the block."""
+
+    def warning_or_above(record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.WARNING
+
+    logger = logging.getLogger("drake")
+    logger.addFilter(warning_or_above)
+    try:
+        yield
+    finally:
+        logger.removeFilter(warning_or_above)
 
 
 _LIBC = ctypes.CDLL(None)
