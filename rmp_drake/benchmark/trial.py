@@ -200,12 +200,12 @@ def build_controller(name: str, scenario: Scenario, targets: list[Target], param
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
     kind, scaling = CONTROLLERS[name]
+    if kind == "drake_diffik":  # its own plant (a collision checker's); params: DiffIkParams
+        return build_yumi_diffik(scenario, targets, params)
     plant, scene_graph = add_yumi_with_scene(DiagramBuilder(), scenario, plant_in_diagram=False)
     q0 = np.asarray(scenario.q0, dtype=float)
     if kind == "rmpflow":
         _, diagram = build_yumi_rmpflow(plant, scene_graph, targets, q0, params)
-    elif kind == "drake_diffik":
-        return build_yumi_diffik(scenario, targets, params)
     else:
         from rmp_drake.yumi.baselines import build_baseline
 
@@ -422,7 +422,8 @@ def run_trial(
         spec: The trial.
         max_steps: Stop after this many control steps (default: the time-out).
         params: Leaf parameters (default :class:`YumiRmpParams`, the frozen tuning; other
-            values only for diagnostics, e.g. ``sims/bench_failures.py``).
+            values only for diagnostics, e.g. ``sims/bench_failures.py``), or for
+            ``drake_diffik`` its ``DiffIkParams`` (``sims/tune_diffik.py``).
 
     Returns:
         Its measures.
