@@ -174,7 +174,7 @@ CASES = [
     ),
     (
         "radius_1e300",
-        _write_scenario(_set("obstacles[0].radius", 1e300)),
+        _edit_text("radius: 0.04", "radius: 1e300"),
         ["obstacles[0].radius = 1e+300", "sanity limit"],
     ),
     ("unknown_key", _edit_text("seed: 301", "seed: 301\ncolour: red"), ["colour: unknown field"]),

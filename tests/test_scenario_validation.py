@@ -27,9 +27,11 @@ from rmp_drake.scenario.safe_yaml import (
     ScenarioError,
     quote_value,
 )
-from rmp_drake.simulation.preflight import (
+from rmp_drake.scenario.limits import (
     MAX_EXTENT,
     MAX_LOGGED_SAMPLES,
+)
+from rmp_drake.simulation.preflight import (
     Problem,
     arm_reach,
     validate_for_run,
@@ -308,10 +310,14 @@ def test_sanity_limits_refuse_before_building_the_scene(demo, monkeypatch):
     built = []  # no scene: no SceneGraph query, no run (the 1e300 radius once ran 61 s)
     monkeypatch.setattr(rmp_drake.simulation.preflight, "build_yumi_scene", built.append)
     (p,) = _problems(demo, lambda s: setattr(s.obstacles[0], "radius", 1e300))
-    assert (p.field, p.value) == ("obstacles[0].radius", "1e+300")
+    assert p.field == "obstacles[0].radius" and "= 1e+300 m is larger" in p.message
     (p,) = _problems(demo, lambda s: setattr(s.obstacles[1], "p_WC", [0.4, 2 * MAX_EXTENT, 0.15]))
     assert p.field == "obstacles[1].p_WC[1]"
-    (p,) = _problems(demo, lambda s: setattr(s, "duration", 1e6))
+
+    def long_fine_log(s):
+        s.duration, s.time_step, s.controller.control_period = 600.0, 1e-4, 0.0
+
+    (p,) = _problems(demo, long_fine_log)
     assert p.field == "time_step" and f"{MAX_LOGGED_SAMPLES:.0e}" in p.message
     assert built == []
 

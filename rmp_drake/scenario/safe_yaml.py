@@ -4,7 +4,8 @@
 :class:`ScenarioError` naming the file (and the field where there is one), before
 anything expensive happens:
 
-* a missing file, a folder, an unreadable file;
+* a missing file, a folder, an unreadable file, and anything but a regular file (a
+  FIFO, a device, a socket: refused by its type, never read, so nothing blocks on it);
 * a file larger than :data:`MAX_SCENARIO_BYTES` (checked with ``stat`` and by reading
   at most one byte more, so nothing larger is ever read or parsed);
 * an encoding other than UTF-8: UTF-16/32 byte-order marks, NUL bytes (UTF-16/32
@@ -23,6 +24,7 @@ be are :mod:`rmp_drake.scenario.io`'s job; this module imports neither it nor Dr
 
 import codecs
 import math
+import os
 import reprlib
 import stat
 from dataclasses import dataclass, field
@@ -155,6 +157,24 @@ _MUST_BE_UTF8 = "scenario files must be UTF-8"
 _MAX_INT_DIGITS = 4000
 
 
+#: What a file that is not a regular file is, by its ``stat`` type.
+_FILE_TYPES = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _check_regular(source: str, mode: int) -> None:
+    """Refuses a folder, a FIFO, a device or a socket by its type (``st_mode``)."""
+    if stat.S_ISDIR(mode):
+        raise ScenarioError(f"{source}: is a folder, not a scenario file")
+    if not stat.S_ISREG(mode):
+        kind = next((name for test, name in _FILE_TYPES if test(mode)), "not a regular file")
+        raise ScenarioError(f"{source}: is {kind}, not a scenario file (a regular file)")
+
+
 def _size_error(source: str, size: int | None) -> ScenarioError:
     how = f"{size} bytes" if size is not None else "larger than that"
     return ScenarioError(
@@ -166,9 +186,11 @@ def _size_error(source: str, size: int | None) -> ScenarioError:
 def read_scenario_text(path: Path | str) -> str:
     """Read a scenario file's text, refusing what is not a small UTF-8 text file.
 
-    At most :data:`MAX_SCENARIO_BYTES` + 1 bytes are read, whatever the file is (a
-    regular file is refused from its size before reading; a pipe or device after
-    that many bytes). A UTF-8 byte-order mark is dropped.
+    Only a regular file is read: a folder, a FIFO, a device or a socket is refused by its
+    type before it is opened, and opened without blocking and checked again (a file
+    replaced in between); at most :data:`MAX_SCENARIO_BYTES` + 1 bytes are read (a
+    larger file is refused from its size before reading). A UTF-8 byte-order mark is
+    dropped.
 
     Args:
         path: the file.
@@ -177,19 +199,22 @@ def read_scenario_text(path: Path | str) -> str:
         The decoded text.
 
     Raises:
-        ScenarioError: one line naming the file: missing, a folder, unreadable,
-            too large, encoded as UTF-16/32, containing NUL bytes, or not valid
+        ScenarioError: one line naming the file: missing, a folder, a FIFO, device or
+            socket, unreadable, too large, encoded as UTF-16/32, containing NUL bytes, or not valid
             UTF-8 (naming the byte and its line).
     """
     source = display_path(path)
     path = Path(path)
     try:
         info = path.stat()
-        if stat.S_ISDIR(info.st_mode):
-            raise ScenarioError(f"{source}: is a folder, not a scenario file")
-        if stat.S_ISREG(info.st_mode) and info.st_size > MAX_SCENARIO_BYTES:
+        _check_regular(source, info.st_mode)
+        if info.st_size > MAX_SCENARIO_BYTES:
             raise _size_error(source, info.st_size)
-        with path.open("rb") as f:
+        # Non-blocking: a FIFO put in its place since the stat is opened without waiting
+        # for a writer, then refused by the fstat.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as f:
+            _check_regular(source, os.fstat(f.fileno()).st_mode)
             data = f.read(MAX_SCENARIO_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(f"{source}: no such file") from None

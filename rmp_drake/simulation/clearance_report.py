@@ -234,12 +234,26 @@ def _short(name: str) -> str:
     return name.split("::", 1)[-1]
 
 
-def clearance_lines(summary: ClearanceSummary, *, verbose: bool = False) -> list[str]:
+def clearance_lines(
+    summary: ClearanceSummary,
+    *,
+    verbose: bool = False,
+    moving_clearance: np.ndarray | None = None,
+    collision_free: bool | None = None,
+) -> list[str]:
     """The report's clearance lines: minima, every approach below the margin, collisions.
+
+    The last line, ``collision: none`` or ``collision: YES``, says whether any measured
+    distance was at or below zero: the exact link clearances of ``summary`` and, when
+    given, the distances to the moving spheres.
 
     Args:
         summary: The run's :class:`ClearanceSummary`.
         verbose: Add the SceneGraph cross-check counters and the checker's statistics.
+        moving_clearance: The smallest signed distance from the robot to any moving sphere
+            per logged step (m), ``(N,)``, at ``summary.times``; ``None`` without spheres.
+        collision_free: The run's own verdict on the same distances (e.g.
+            ``DemoResult.collision_free``); when ``None``, computed here from them.
     """
     lines = ["minimum clearance of the link collision geometry (exact, every logged step):"]
     rows = [("robot–obstacle", OBSTACLE_CATEGORY), ("robot–robot", "robot–robot")]
@@ -253,12 +267,23 @@ def clearance_lines(summary: ClearanceSummary, *, verbose: bool = False) -> list
             lines.append(
                 f"  {label:15s} {1000 * d:8.2f} mm  t = {t:6.3f} s  {_short(a)} / {_short(b)}"
             )
+    moving_hits = 0
+    if moving_clearance is not None and len(moving_clearance):
+        i = int(np.argmin(moving_clearance))
+        d = float(moving_clearance[i])
+        lines.append(
+            f"  {'robot–moving':15s} {1000 * d:8.2f} mm  t = {float(summary.times[i]):6.3f} s"
+            "  (moving spheres)"
+        )
+        moving_hits = int(np.count_nonzero(moving_clearance <= 0.0))
     below = [e for e in summary.approaches if not e.collision]
     hits = [e for e in summary.approaches if e.collision]
     lines.append(
         f"clearance margin {1000 * summary.margin:.1f} mm: {len(below)} approach(es) below it, "
         f"{len(hits)} collision(s)"
     )
+    if moving_hits:
+        lines.append(f"  COLLISION with a moving sphere at {moving_hits} logged step(s)")
     for e in summary.approaches:
         tag = "COLLISION" if e.collision else "WARNING"
         span = f"{e.start:.3f}-{e.end:.3f} s, {e.steps} step(s)"
@@ -266,7 +291,9 @@ def clearance_lines(summary: ClearanceSummary, *, verbose: bool = False) -> list
             f"  {tag} t = {e.time:.3f} s ({span}): {_short(e.geometry_a)} / "
             f"{_short(e.geometry_b)} [{e.category}] {1000 * e.distance:.3f} mm"
         )
-    lines.append(f"collision: {'none' if summary.collision_free else 'YES'}")
+    if collision_free is None:
+        collision_free = summary.collision_free and moving_hits == 0
+    lines.append(f"collision: {'none' if collision_free else 'YES'}")
     if verbose:
         lines.append(
             f"clearance checker: {summary.evaluated} exact pair evaluations, "

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.tree import RigidBody
 
 from rmp_drake.scenario.model import (
     Scenario,
@@ -24,6 +25,7 @@ from rmp_drake.scenario.safe_yaml import (
     quote_value,
 )
 from rmp_drake.scenario.validation import validate_scenario
+from rmp_drake.simulation.moving_spheres import sphere_position_velocity
 from rmp_drake.simulation.reachability import (
     IK_RESTARTS,
     Q0_CLEARANCE,
@@ -35,6 +37,7 @@ from rmp_drake.simulation.reachability import (
     table_top_z,
 )
 from rmp_drake.yumi.model import (
+    OBSTACLE_PREFIX,
     YUMI_MODEL_NAME,
     YumiScene,
     arm_joint_names,
@@ -43,25 +46,19 @@ from rmp_drake.yumi.model import (
 )
 
 __all__ = [
-    "MAX_EXTENT",
-    "MAX_LOGGED_SAMPLES",
+    "MOVING_SWEEP_SAMPLES",
     "Problem",
     "REACH_SLACK",
     "arm_reach",
     "validate_for_run",
 ]
 
-#: Sanity limit of a run (m): every obstacle coordinate within ±MAX_EXTENT of the robot
-#: base and every obstacle size (table edges, cylinder radius and length) at most this.
-#: The YuMi reaches ~0.6 m; a larger value is a unit error (mm for m) or garbage, and a
-#: huge cylinder (radius 1e300) makes every distance query meaningless.
-MAX_EXTENT = 10.0
-#: Sanity limit of a run: logged samples (phases x duration / time_step). Each sample is
-#: stored (28 floats) and checked with SceneGraph after the run (~0.3 ms each), so 1e6
-#: samples is ~0.2 GB and minutes of checking; beyond it the run is surely a typo.
-MAX_LOGGED_SAMPLES = 1_000_000
 #: Slack (m) of the reach test: the IK position tolerance (per axis) over three axes.
 REACH_SLACK = 2e-3
+#: Positions of each moving sphere's path checked against the robot's fixed parts (one
+#: cycle, or the run when it is shorter): a sphere that passes through the torso at one
+#: of them is a certain collision. A count, so the check's work is bounded.
+MOVING_SWEEP_SAMPLES = 256
 
 
 def _metres(d: float) -> str:
@@ -123,48 +120,6 @@ def arm_reach(plant, arm: str) -> tuple[np.ndarray, float]:
     return points[0], reach
 
 
-def _sanity_problems(scenario: Scenario) -> list[Problem]:
-    """Obstacle coordinates and sizes within :data:`MAX_EXTENT`; logged samples bounded."""
-    problems = []
-
-    def coordinates(values, path):
-        for i, v in enumerate(values):
-            if abs(v) > MAX_EXTENT:
-                problems.append(
-                    _problem(
-                        f"{path}[{i}]",
-                        v,
-                        f"m is more than {MAX_EXTENT:g} m from the robot (sanity limit)",
-                    )
-                )
-
-    def size(value, path):
-        if value > MAX_EXTENT:
-            problems.append(
-                _problem(path, value, f"m is larger than the sanity limit of {MAX_EXTENT:g} m")
-            )
-
-    coordinates(scenario.table.p_WB, "table.p_WB")
-    for i, v in enumerate(scenario.table.size):
-        size(v, f"table.size[{i}]")
-    for k, cyl in enumerate(scenario.obstacles):
-        coordinates(cyl.p_WC, f"obstacles[{k}].p_WC")
-        size(cyl.radius, f"obstacles[{k}].radius")
-        size(cyl.length, f"obstacles[{k}].length")
-    phases = len(targets_by_phase(scenario))
-    samples = phases * math.ceil(scenario.duration / scenario.time_step)
-    if samples > MAX_LOGGED_SAMPLES:
-        problems.append(
-            _problem(
-                "time_step",
-                scenario.time_step,
-                f"s logs {samples:.3g} samples ({phases} phases of {scenario.duration:g} s);"
-                f" the limit is {MAX_LOGGED_SAMPLES:.0e}",
-            )
-        )
-    return problems
-
-
 def _q0_problems(scenario: Scenario, scene: YumiScene) -> list[Problem]:
     """``q0`` within the joint limits and at least :data:`Q0_CLEARANCE` from collision."""
     problems = []
@@ -191,6 +146,91 @@ def _q0_problems(scenario: Scenario, scene: YumiScene) -> list[Problem]:
                 f" (clearance needed: {1000 * Q0_CLEARANCE:.0f} mm)",
             )
         )
+    return problems
+
+
+def _robot_geometries(scene: YumiScene, context) -> tuple[dict, set]:
+    """The robot's proximity geometries ``{id: name}`` and the ids of those on bodies
+    welded to the world (its fixed parts: base and torso)."""
+    plant, inspector = scene.plant, scene.scene_graph.model_inspector()
+    welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
+    names, fixed = {}, set()
+    for gid in inspector.GetAllGeometryIds():
+        name = inspector.GetName(gid)
+        if inspector.GetProximityProperties(gid) is None or name.startswith(OBSTACLE_PREFIX):
+            continue
+        names[gid] = name
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+        if isinstance(body, RigidBody) and int(body.index()) in welded:
+            fixed.add(gid)
+    return names, fixed
+
+
+def _sphere_distance(query, sphere, t: float, ids, names: dict, threshold: float):
+    """``(signed distance, geometry name)`` of the closest of the geometries ``ids`` to a
+    moving sphere at time ``t`` (``(inf, "")`` when none is within ``threshold`` of its
+    centre)."""
+    p_WS, _ = sphere_position_velocity(sphere, t)
+    found = [
+        (d.distance - sphere.radius, names[d.id_G])
+        for d in query.ComputeSignedDistanceToPoint(p_WS, threshold)
+        if d.id_G in ids
+    ]
+    return min(found, default=(math.inf, ""))
+
+
+def _moving_sphere_problems(scenario: Scenario, scene: YumiScene) -> list[Problem]:
+    """Each moving sphere at least :data:`Q0_CLEARANCE` from the robot at ``q0`` at
+    ``t = 0`` (as a static obstacle must be), and never through the robot's fixed parts
+    (torso, base) at :data:`MOVING_SWEEP_SAMPLES` positions of its path over the run.
+
+    A sphere's signed distance to a geometry is the distance from its centre less its
+    radius (SceneGraph's point query, exact for the robot's primitives).
+    """
+    if not scenario.moving_obstacles:
+        return []
+    context = scene.diagram.CreateDefaultContext()
+    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
+    scene.plant.SetPositions(plant_context, np.asarray(scenario.q0, float))
+    query = scene.scene_graph.get_query_output_port().Eval(
+        scene.scene_graph.GetMyContextFromRoot(context)
+    )
+    names, fixed = _robot_geometries(scene, context)
+    span = len(targets_by_phase(scenario)) * scenario.duration  # time runs on over phases
+    problems = []
+    for k, m in enumerate(scenario.moving_obstacles):
+        where = f"sphere {cut_name(m.name)}"
+
+        d, name = _sphere_distance(query, m, 0.0, names, names, m.radius + Q0_CLEARANCE)
+        if d < Q0_CLEARANCE:
+            how = (
+                f"penetrate by {-1000 * d:.1f} mm" if d < 0 else f"are only {1000 * d:.1f} mm apart"
+            )
+            problems.append(
+                _problem(
+                    f"moving_obstacles[{k}]",
+                    None,
+                    f"{where} and {cut_name(name)} {how} at t = 0 with the robot at q0"
+                    f" (clearance needed: {1000 * Q0_CLEARANCE:.0f} mm)",
+                )
+            )
+            continue
+        if not fixed:
+            continue
+        times = np.linspace(0.0, min(m.period, span), MOVING_SWEEP_SAMPLES)
+        for t in times:
+            d, name = _sphere_distance(query, m, float(t), fixed, names, m.radius)
+            if d <= 0.0:
+                problems.append(
+                    _problem(
+                        f"moving_obstacles[{k}]",
+                        None,
+                        f"{where} passes through the robot's fixed {cut_name(name)} at"
+                        f" t = {t:.3f} s (by {-1000 * d:.1f} mm); the robot cannot move out"
+                        " of its way",
+                    )
+                )
+                break
     return problems
 
 
@@ -287,11 +327,15 @@ def validate_for_run(
 
     In order (a stage runs only when the ones it depends on passed):
 
-    1. the values (:func:`rmp_drake.scenario.validation.validate_scenario`);
-    2. sanity: obstacle coordinates within ±:data:`MAX_EXTENT` and sizes at most
-       :data:`MAX_EXTENT`; at most :data:`MAX_LOGGED_SAMPLES` logged samples;
-    3. ``q0`` within the joint limits, and every unfiltered collision pair (robot–robot
+    1. the values and their ranges
+       (:func:`rmp_drake.scenario.validation.validate_scenario`,
+       :mod:`rmp_drake.scenario.limits`: coordinates and sizes, counts, the run's
+       logged samples), before any scene is built;
+    2. ``q0`` within the joint limits, and every unfiltered collision pair (robot–robot
        and robot–obstacle, SceneGraph) at least :data:`Q0_CLEARANCE` apart at ``q0``;
+    3. every moving sphere at least :data:`Q0_CLEARANCE` from the robot at ``q0`` at
+       ``t = 0``, and not passing through the robot's fixed parts (torso, base) at any
+       of :data:`MOVING_SWEEP_SAMPLES` positions of its path during the run;
     4. every target outside every cylinder (signed distance > 0), above the table
        top's plane, and within its arm's reach: the reach test is
        ``|p_WT − p_WS| <= reach + REACH_SLACK`` with the shoulder ``S`` and the bound
@@ -312,7 +356,7 @@ def validate_for_run(
 
     Args:
         scenario: the scenario.
-        scene: its built scene (built here when omitted; not built when stage 1 or 2
+        scene: its built scene (built here when omitted; not built when stage 1
             fails).
         ik_search: search IK for phases without a valid certificate (0.02-5 s per
             phase; a failing search is the slow case, up to ~20 s).
@@ -325,13 +369,11 @@ def validate_for_run(
         validate_scenario(scenario)
     except ScenarioError as e:
         return [Problem(e.field or "", "", str(e))]
-    problems = _sanity_problems(scenario)
-    if problems:
-        return problems
     if scene is None:
         scene = build_yumi_scene(scenario)
     problems = _q0_problems(scenario, scene)
     q0_ok = not problems
+    problems += _moving_sphere_problems(scenario, scene)
     reach = {arm: arm_reach(scene.plant, arm) for arm in {t.arm for t in scenario.targets}}
     placed = []
     for k in range(len(scenario.targets)):

@@ -163,6 +163,9 @@ class DemoResult:
             cross-check (see :class:`~rmp_drake.simulation.clearance_report.ClearanceSummary`).
         perception: With ``scenario.perception``: the maps the cameras built and the
             timing of their updates (:class:`~rmp_drake.simulation.perception.PerceptionLog`).
+        moving_clearance: With moving spheres: the smallest signed distance from the
+            robot to any of them per logged step (m), ``(N,)`` (part of
+            :attr:`min_distance`); ``None`` without.
     """
 
     times: np.ndarray
@@ -178,6 +181,7 @@ class DemoResult:
     clearance: ClearanceSummary | None = None
     perception: PerceptionLog | None = None
     cpu_time: float = 0.0
+    moving_clearance: np.ndarray | None = None
 
     @property
     def collision_free(self) -> bool:
@@ -502,9 +506,11 @@ def run_scenario(
     tcp = {arm: p for arm, (_, p) in poses.items()}
     errors, reports = _target_reports(scenario, checker, poses, times, q, phase_of, params)
     min_distance = clearance.series("robot–obstacle")
+    moving = None
     if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
         # (SceneGraph's sphere distances are exact; the exact checker sees static geometry).
-        min_distance = np.minimum(min_distance, moving_sphere_clearance(scenario, times, q))
+        moving = moving_sphere_clearance(scenario, times, q)
+        min_distance = np.minimum(min_distance, moving)
     result = DemoResult(
         times,
         q,
@@ -517,6 +523,7 @@ def run_scenario(
         clearance=clearance,
         perception=perception,
         cpu_time=cpu,
+        moving_clearance=moving,
     )
     if plots:
         from rmp_drake.simulation.plots import write_plots
@@ -643,7 +650,16 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
         for line in perception_lines(result.perception, scenario):
             print(line)
     if result.clearance is not None:
-        for line in clearance_lines(result.clearance, verbose=verbose):
+        # The verdict is the run's own (DemoResult.collision_free: every distance it
+        # measured, the moving spheres' too), so the report cannot say "none" for a run
+        # that recorded a collision.
+        lines = clearance_lines(
+            result.clearance,
+            verbose=verbose,
+            moving_clearance=result.moving_clearance,
+            collision_free=result.collision_free,
+        )
+        for line in lines:
             print(line)
     else:
         print(f"minimum robot-obstacle distance: {1000 * result.min_distance.min():.1f} mm")
