@@ -69,9 +69,19 @@ class CliError(Exception):
     """A bad input found by the command line; its message is one line (exit code 2)."""
 
 
+def printable(text: str) -> str:
+    """``text`` with every non-printable character (an escape, a NUL, a control or format
+    character) written as its Python escape (``\\x1b``), so printing it cannot change the
+    terminal or split the line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _say(message: str) -> None:
-    """Prints one ``rmp-drake: ...`` line on stderr."""
-    print(one_line(f"rmp-drake: {message}", MAX_MESSAGE_CHARS), file=sys.stderr, flush=True)
+    """Prints one ``rmp-drake: ...`` line on stderr (non-printable characters escaped)."""
+    line = one_line(f"rmp-drake: {message}", 4 * MAX_MESSAGE_CHARS)
+    print(one_line(printable(line), MAX_MESSAGE_CHARS), file=sys.stderr, flush=True)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -261,6 +271,11 @@ def _bench(args: argparse.Namespace) -> int:
     trial collided, 1 when an RMPflow trial collided."""
     import shlex
 
+    from rmp_drake.benchmark.executors import (
+        ExecutorError,
+        check_ray_address,
+        check_workers,
+    )
     from rmp_drake.benchmark.run import (
         QUICK,
         BenchError,
@@ -268,17 +283,29 @@ def _bench(args: argparse.Namespace) -> int:
         parse_controllers,
         parse_targets,
         plan_benchmark,
+        protocol,
         resolve_envs,
         run_benchmark,
         save_generated,
     )
-    from rmp_drake.benchmark.store import StoreError
+    from rmp_drake.benchmark.store import StoreError, StoreLock, check_store
 
     out = check_output_folder(args.out)
-    if args.workers is not None and args.workers < 1:
-        raise CliError(f"--workers {args.workers}: must be at least 1")
-    if args.ray_address and args.executor != "ray":
+    if args.ray_address is not None and args.executor != "ray":
         raise CliError("--ray-address needs --executor ray")
+    try:
+        check_workers(args.workers, args.executor, args.ray_address)
+        if args.executor == "ray":
+            import importlib.util
+
+            if importlib.util.find_spec("ray") is None:
+                raise CliError(
+                    "--executor ray: Ray is not installed (pip install 'rmp_drake[cluster]')"
+                )
+            if args.ray_address is not None:
+                check_ray_address(args.ray_address)
+    except ExecutorError as e:
+        raise CliError(str(e)) from None
     try:
         if args.quick:
             if args.controllers or args.envs or args.targets:
@@ -292,27 +319,31 @@ def _bench(args: argparse.Namespace) -> int:
         for env in envs:
             check_before_run(env.scenario, display_path(str(env.path)), force=args.force)
         plan = BenchPlan(controllers, envs, plan_benchmark(controllers, envs, targets), generated)
-    except BenchError as e:
+        # The store as it is (corrupted, another protocol, stale rows): refused before
+        # anything is written; checked again under the lock.
+        check_store(out, protocol(), {t.env: t.scene_hash for t in plan.trials if t.scene_hash})
+    except (BenchError, StoreError) as e:
         raise CliError(str(e)) from None
     created = make_output_folder(out)
-    save_generated(plan)
-    print(
-        f"rmp-drake: bench: {len(plan.trials)} trials ({len(controllers)} controllers,"
-        f" {len(envs)} environments); outputs in {display_path(str(out))}",
-        flush=True,
-    )
     command = "rmp-drake " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        run = run_benchmark(
-            plan,
-            out,
-            workers=args.workers,
-            executor=args.executor,
-            ray_address=args.ray_address,
-            quiet=args.quiet,
-            command=command,
-        )
-    except (BenchError, StoreError) as e:
+        with StoreLock(out):  # a second run on this --out is refused (exit 2)
+            save_generated(plan)
+            print(
+                f"rmp-drake: bench: {len(plan.trials)} trials ({len(controllers)} controllers,"
+                f" {len(envs)} environments); outputs in {display_path(str(out))}",
+                flush=True,
+            )
+            run = run_benchmark(
+                plan,
+                out,
+                workers=args.workers,
+                executor=args.executor,
+                ray_address=args.ray_address,
+                quiet=args.quiet,
+                command=command,
+            )
+    except (BenchError, StoreError, ExecutorError) as e:
         remove_if_empty(created)
         raise CliError(str(e)) from None
     print(

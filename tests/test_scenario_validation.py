@@ -18,6 +18,10 @@ import yaml
 
 import rmp_drake.simulation.preflight
 from rmp_drake.scenario.io import load_scenario, scenario_from_yaml
+from rmp_drake.scenario.limits import (
+    MAX_EXTENT,
+    MAX_LOGGED_SAMPLES,
+)
 from rmp_drake.scenario.model import Scenario
 from rmp_drake.scenario.safe_yaml import (
     MAX_QUOTED_CHARS,
@@ -26,10 +30,6 @@ from rmp_drake.scenario.safe_yaml import (
     MAX_YAML_NODES,
     ScenarioError,
     quote_value,
-)
-from rmp_drake.scenario.limits import (
-    MAX_EXTENT,
-    MAX_LOGGED_SAMPLES,
 )
 from rmp_drake.simulation.preflight import (
     Problem,

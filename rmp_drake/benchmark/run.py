@@ -18,14 +18,18 @@ import importlib.util
 import os
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 from rmp_drake.benchmark.collision import ExactCollisionChecker
+from rmp_drake.benchmark.executors import (
+    check_ray_address,
+    process_pool,
+)
 from rmp_drake.benchmark.store import (
     ResultsStore,
+    StoreLock,
     summarize,
     write_summary,
 )
@@ -44,6 +48,7 @@ from rmp_drake.scenario.io import (
     load_scenario,
     save_scenario,
 )
+from rmp_drake.scenario.limits import MAX_SEED, MAX_TARGETS
 from rmp_drake.scenario.model import (
     Scenario,
     targets_by_phase,
@@ -68,6 +73,8 @@ HELD_OUT_TARGETS = 10
 FIGURE_PNG = "fig4.png"
 #: The executors.
 EXECUTORS = ("process", "ray")
+#: Most environments of one run (each is loaded and checked before the run).
+MAX_ENVS = 100
 
 
 class BenchError(ValueError):
@@ -124,9 +131,15 @@ def parse_controllers(values: Iterable[str] | None) -> list[str]:
     """Controller names (comma or space separated) in the paper's order; all by default.
 
     Raises:
-        BenchError: naming an unknown controller and listing the valid ones.
+        BenchError: naming an unknown controller and listing the valid ones, or
+            ``--controllers`` given without a name.
     """
     names = [n for v in (values or []) for n in v.replace(",", " ").split()]
+    if values is not None and not names:
+        raise BenchError(
+            f"--controllers {' '.join(values)!r}: no controller named (leave the option out"
+            f" for all); valid: {', '.join(CONTROLLERS)}"
+        )
     if not names:
         return list(CONTROLLERS)
     for n in names:
@@ -138,13 +151,19 @@ def parse_controllers(values: Iterable[str] | None) -> list[str]:
 
 
 def parse_targets(text: str | None) -> list[int] | None:
-    """``"0-9"``, ``"0,3,5"`` or ``"0-2,7"`` → sorted indices; None (all) for None/empty.
+    """``"0-9"``, ``"0,3,5"`` or ``"0-2,7"`` → sorted indices; None (all) for None.
+
+    Every index is below :data:`~rmp_drake.scenario.limits.MAX_TARGETS` (no scenario has
+    more targets), checked before a range is expanded.
 
     Raises:
-        BenchError: naming ``--targets`` for a malformed value.
+        BenchError: naming ``--targets`` for a malformed, empty or too large value.
     """
-    if text is None or not text.strip():
+    if text is None:
         return None
+    form = f"--targets {text[:80]!r}: expected indices like 0-9 or 0,3,5 (from 0)"
+    if not text.strip():
+        raise BenchError(f"{form}; leave the option out for all")
     out: set[int] = set()
     for part in text.replace(" ", "").split(","):
         try:
@@ -152,15 +171,18 @@ def parse_targets(text: str | None) -> list[int] | None:
                 a, b = (int(x) for x in part.split("-", 1))
                 if b < a:
                     raise ValueError
-                out.update(range(a, b + 1))
             else:
-                out.add(int(part))
+                a = b = int(part)
         except ValueError:
+            raise BenchError(form) from None
+        if a < 0:
+            raise BenchError(f"--targets {text[:80]!r}: indices start at 0")
+        if b >= MAX_TARGETS:
             raise BenchError(
-                f"--targets {text!r}: expected indices like 0-9 or 0,3,5 (from 0)"
-            ) from None
-    if min(out) < 0:
-        raise BenchError(f"--targets {text!r}: indices start at 0")
+                f"--targets {text[:80]!r}: index {b} does not exist (a scenario has at most"
+                f" {MAX_TARGETS} targets: 0-{MAX_TARGETS - 1})"
+            )
+        out.update(range(a, b + 1))
     return sorted(out)
 
 
@@ -181,12 +203,12 @@ def _parse_generated(name: str) -> tuple[int, int]:
             raise ValueError
         seed = int(parts[1])
         count = int(parts[2]) if len(parts) == 3 else HELD_OUT_TARGETS
-        if seed < 0 or count < 1:
+        if not (0 <= seed <= MAX_SEED and 1 <= count <= MAX_TARGETS):
             raise ValueError
     except ValueError:
         raise BenchError(
-            f"--envs {name!r}: expected generated:SEED or generated:SEED:TARGETS"
-            " (integers, SEED >= 0, TARGETS >= 1)"
+            f"--envs {name[:80]!r}: expected generated:SEED or generated:SEED:TARGETS"
+            f" (integers, SEED in [0, 2**63 - 1], TARGETS in [1, {MAX_TARGETS}])"
         ) from None
     return seed, count
 
@@ -210,7 +232,15 @@ def resolve_envs(
         BenchError: for an unknown name, a missing file, a duplicate environment or one
             with moving obstacles or perception.
     """
-    names = [n for v in (values or []) for n in v.replace(",", " ").split()] or list(DEFAULT_ENVS)
+    names = [n for v in (values or []) for n in v.replace(",", " ").split()]
+    if values is not None and not names:
+        raise BenchError(
+            f"--envs {' '.join(values)!r}: no environment named (leave the option out for"
+            f" the six env_*)"
+        )
+    if len(names) > MAX_ENVS:
+        raise BenchError(f"--envs: {len(names)} environments; at most {MAX_ENVS} in one run")
+    names = names or list(DEFAULT_ENVS)
     envs: list[Environment] = []
     pending: list[tuple[Scenario, Path]] = []
     for name in names:
@@ -324,7 +354,7 @@ def _run_process_pool(
         for spec in specs:
             on_result(run_trial(spec))
         return
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    pool = process_pool(workers)
     try:
         pending = {pool.submit(run_trial, spec) for spec in specs}
         while pending:
@@ -356,6 +386,7 @@ def _run_ray(
     started = not ray.is_initialized()
     if started:
         if address:
+            check_ray_address(address)
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
@@ -414,12 +445,30 @@ def run_benchmark(
         quiet: No progress bar.
         command: The command line, recorded in the summary.
 
+    The run holds the folder's :class:`~rmp_drake.benchmark.store.StoreLock` while it
+    writes it.
+
     Raises:
-        StoreError: if ``out`` holds results of another protocol or stale scenes.
+        StoreError: if ``out`` holds results of another protocol or stale scenes, cannot
+            be read, or another run holds its lock.
         BenchError: for an unknown executor or a missing Ray.
     """
     if executor not in EXECUTORS:
         raise BenchError(f"--executor {executor!r}: valid: {', '.join(EXECUTORS)}")
+    with StoreLock(out):
+        return _run_locked(plan, out, workers, executor, ray_address, quiet, command)
+
+
+def _run_locked(
+    plan: BenchPlan,
+    out: Path,
+    workers: int | None,
+    executor: str,
+    ray_address: str | None,
+    quiet: bool,
+    command: str,
+) -> BenchRun:
+    """:func:`run_benchmark` once the folder is locked."""
     workers = max(1, workers or os.cpu_count() or 1)
     store = ResultsStore(out, protocol())
     store.check_scenes({t.env: t.scene_hash for t in plan.trials})

@@ -7,6 +7,13 @@ back, so an interrupted run continues where it stopped; a different protocol, or
 measured on a scenario file that has changed since, is refused (its numbers would not
 be comparable).
 
+A run holds :class:`StoreLock` on the folder while it writes it: a second run on the same
+folder is refused (no duplicate rows). ``run.json`` and the summaries are written whole
+or not at all (a temporary file renamed over the old one). A store that cannot be read
+(a truncated, empty or binary ``run.json``, a folder in place of a file, a file that is
+not UTF-8 or not CSV) is refused with a :class:`StoreError` naming the file;
+:func:`check_store` does that before anything is written.
+
 :func:`summarize` computes the Fig. 4 measures per controller (mean and standard
 deviation over the trials); :func:`write_summary` writes them as Markdown and JSON.
 """
@@ -14,10 +21,12 @@ deviation over the trials); :func:`write_summary` writes them as Markdown and JS
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import math
 import os
+import stat
 from dataclasses import fields
 from pathlib import Path
 
@@ -44,11 +53,167 @@ MEASURES: dict[str, tuple[str, str]] = {
     "collision_failure": ("collision failure", "fraction of trials"),
 }
 
+#: Largest ``run.json`` read (bytes): the protocol is ~300 bytes.
+MAX_RUN_JSON_BYTES = 1 << 20
+#: Largest ``trials.csv`` read (bytes): a row is ~600 bytes, so ~400,000 trials.
+MAX_TRIALS_CSV_BYTES = 256 << 20
+
 _TYPES = {f.name: f.type for f in fields(TrialResult)}
 
 
 class StoreError(ValueError):
     """The results store cannot be used for this run (message is one line)."""
+
+
+def _damaged(path: Path, what: str) -> StoreError:
+    return StoreError(
+        f"{path}: {what}; the results store is damaged (move it away or use another --out)"
+    )
+
+
+def _read_store_file(path: Path, limit: int) -> str | None:
+    """The UTF-8 text of a store file, or None when there is none.
+
+    Raises:
+        StoreError: naming the file: a folder or any other non-regular file, larger than
+            ``limit`` bytes, unreadable, or not UTF-8.
+    """
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        raise StoreError(f"{path}: cannot read it: {e.strerror}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise _damaged(path, "is a folder, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise _damaged(path, "is not a regular file")
+    if info.st_size > limit:
+        raise _damaged(path, f"is {info.st_size} bytes, more than a store file has ({limit})")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise _damaged(path, "is not a regular file")
+            data = f.read(limit + 1)
+    except OSError as e:
+        raise StoreError(f"{path}: cannot read it: {e.strerror}") from None
+    if len(data) > limit:
+        raise _damaged(path, f"is more than {limit} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise _damaged(
+            path, f"is not UTF-8 text (byte 0x{data[e.start]:02X} on line {line})"
+        ) from None
+
+
+def read_run_json(path: Path | str) -> dict | None:
+    """The protocol stored in a ``run.json``, or None when there is none.
+
+    Raises:
+        StoreError: naming the file when it is not a JSON object (truncated, empty,
+            binary), or not a readable regular file.
+    """
+    path = Path(path)
+    text = _read_store_file(path, MAX_RUN_JSON_BYTES)
+    if text is None:
+        return None
+    try:
+        stored = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise _damaged(path, f"is not valid JSON ({e.msg}, line {e.lineno})") from None
+    except RecursionError:
+        raise _damaged(path, "is not valid JSON (nested too deeply)") from None
+    if not isinstance(stored, dict):
+        raise _damaged(path, f"holds a JSON {type(stored).__name__}, not the protocol object")
+    return stored
+
+
+def write_atomic(path: Path | str, text: str) -> None:
+    """Writes a text file whole or not at all: a temporary file beside it, synced, then
+    renamed over ``path`` (readers see the old file or the new one, never a part)."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(temporary, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    folder = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(folder)  # the rename itself is durable
+    finally:
+        os.close(folder)
+
+
+#: The folders this process holds a :class:`StoreLock` on (real path -> depth).
+_HELD: dict[str, list] = {}
+
+
+class StoreLock:
+    """An exclusive lock on a results folder while a run writes it (a context manager).
+
+    The lock is the kernel's ``flock`` on the folder itself (no lock file is written);
+    it is released when the run ends, however it ends (a kill too). Taking it again in
+    the same process nests.
+
+    Args:
+        folder: The results folder (it must exist).
+
+    Raises:
+        StoreError: on entering, when another process holds the lock (another run
+            writes this folder) or the folder cannot be opened.
+    """
+
+    def __init__(self, folder: Path | str) -> None:
+        self.folder = Path(folder)
+        self._key: str | None = None
+
+    def __enter__(self) -> StoreLock:
+        key = os.path.realpath(self.folder)
+        held = _HELD.get(key)
+        if held is not None:
+            held[1] += 1
+            self._key = key
+            return self
+        try:
+            fd = os.open(self.folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+        except OSError as e:
+            raise StoreError(
+                f"{self.folder}: cannot lock the results folder: {e.strerror}"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise StoreError(
+                f"{self.folder}: another rmp-drake bench run is writing these results"
+                " (the folder is locked); wait for it to finish or use another --out"
+            ) from None
+        except OSError as e:
+            os.close(fd)
+            raise StoreError(
+                f"{self.folder}: cannot lock the results folder: {e.strerror}"
+            ) from None
+        _HELD[key] = [fd, 1]
+        self._key = key
+        return self
+
+    def __exit__(self, *exc) -> None:
+        key, self._key = self._key, None
+        if key is None:
+            return
+        held = _HELD[key]
+        held[1] -= 1
+        if held[1] == 0:
+            del _HELD[key]
+            os.close(held[0])  # closing the last descriptor releases the flock
 
 
 def _encode(name: str, value) -> str:
@@ -80,16 +245,24 @@ def read_trials_csv(path: Path | str) -> list[TrialResult]:
     """Reads every complete row of a ``trials.csv`` (a torn last line is ignored).
 
     Raises:
-        StoreError: if the header is not :data:`RESULT_FIELDS` or a row is malformed.
+        StoreError: naming the file (and the line) if it is missing, not a readable
+            regular UTF-8 file, not CSV, its header is not :data:`RESULT_FIELDS`, or a
+            row is malformed.
     """
-    text = Path(path).read_text(encoding="utf-8")
+    path = Path(path)
+    text = _read_store_file(path, MAX_TRIALS_CSV_BYTES)
+    if text is None:
+        raise StoreError(f"{path}: no such file")
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]  # a row cut by a kill mid-write
-    rows = list(csv.reader(io.StringIO(text)))
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as e:  # a NUL byte, a field beyond csv's size limit
+        raise _damaged(path, f"is not CSV ({e})") from None
     if not rows:
         return []
     if tuple(rows[0]) != RESULT_FIELDS:
-        raise StoreError(f"{path}: unexpected header (expected {','.join(RESULT_FIELDS)})")
+        raise _damaged(path, f"has an unexpected header (expected {','.join(RESULT_FIELDS)})")
     out = []
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(RESULT_FIELDS):
@@ -100,6 +273,52 @@ def read_trials_csv(path: Path | str) -> list[TrialResult]:
             raise StoreError(f"{path}:{line}: {e}") from None
         out.append(TrialResult(**values))
     return out
+
+
+def _protocol_difference(folder: Path, stored: dict, protocol: dict) -> StoreError:
+    diff = sorted(k for k in set(stored) | set(protocol) if stored.get(k) != protocol.get(k))
+    return StoreError(
+        f"{folder} holds results measured under another protocol"
+        f" (differs in {', '.join(diff)}); use another --out"
+    )
+
+
+def _stale_scene(csv_path: Path, rows: dict, hashes: dict[str, str]) -> StoreError | None:
+    for (_, env, trial), row in rows.items():
+        if env in hashes and row.scene_hash != hashes[env]:
+            return StoreError(
+                f"{csv_path}: trial {trial} of {env} was measured on another version"
+                f" of its scenario file (hash {row.scene_hash}, now {hashes[env]});"
+                " use another --out"
+            )
+    return None
+
+
+def check_store(folder: Path | str, protocol: dict, hashes: dict[str, str] | None = None) -> None:
+    """Checks, writing nothing, that a run may use a results folder (a missing or empty
+    folder may): its ``run.json`` and ``trials.csv`` readable, the same protocol, no row
+    measured on another version of a scenario in ``hashes``.
+
+    Args:
+        folder: The results folder (it may not exist).
+        protocol: The run's protocol.
+        hashes: ``{env name: hash of its scenario file now}``.
+
+    Raises:
+        StoreError: naming the file that cannot be used and why.
+    """
+    folder = Path(folder)
+    protocol = json.loads(json.dumps(protocol))
+    stored = read_run_json(folder / RUN_JSON)
+    if stored is not None and stored != protocol:
+        raise _protocol_difference(folder, stored, protocol)
+    csv_path = folder / TRIALS_CSV
+    if _read_store_file(csv_path, MAX_TRIALS_CSV_BYTES) is None:
+        return
+    rows = {(r.controller, r.env, r.trial): r for r in read_trials_csv(csv_path)}
+    stale = _stale_scene(csv_path, rows, hashes or {})
+    if stale is not None:
+        raise stale
 
 
 class ResultsStore:
@@ -121,22 +340,18 @@ class ResultsStore:
         self.csv_path = self.folder / TRIALS_CSV
         self.run_path = self.folder / RUN_JSON
         protocol = json.loads(json.dumps(protocol))  # plain JSON values, comparable
-        if self.run_path.exists():
-            stored = json.loads(self.run_path.read_text(encoding="utf-8"))
-            if stored != protocol:
-                diff = sorted(
-                    k for k in set(stored) | set(protocol) if stored.get(k) != protocol.get(k)
-                )
-                raise StoreError(
-                    f"{self.folder} holds results measured under another protocol"
-                    f" (differs in {', '.join(diff)}); use another --out"
-                )
-        else:
-            self.run_path.write_text(json.dumps(protocol, indent=2) + "\n", encoding="utf-8")
+        stored = read_run_json(self.run_path)
+        rows = None
+        if _read_store_file(self.csv_path, MAX_TRIALS_CSV_BYTES) is not None:
+            rows = read_trials_csv(self.csv_path)  # read (and refused) before any write
+        if stored is None:
+            write_atomic(self.run_path, json.dumps(protocol, indent=2) + "\n")
+        elif stored != protocol:
+            raise _protocol_difference(self.folder, stored, protocol)
         self.protocol = protocol
         self.rows: dict[tuple[str, str, int], TrialResult] = {}
-        if self.csv_path.exists():
-            for row in read_trials_csv(self.csv_path):
+        if rows is not None:
+            for row in rows:
                 self.rows[(row.controller, row.env, row.trial)] = row
             self._repair_tail()
         else:
@@ -166,13 +381,9 @@ class ResultsStore:
         Raises:
             StoreError: naming the environment whose file changed.
         """
-        for (_, env, trial), row in self.rows.items():
-            if env in hashes and row.scene_hash != hashes[env]:
-                raise StoreError(
-                    f"{self.csv_path}: trial {trial} of {env} was measured on another version"
-                    f" of its scenario file (hash {row.scene_hash}, now {hashes[env]});"
-                    " use another --out"
-                )
+        stale = _stale_scene(self.csv_path, self.rows, hashes)
+        if stale is not None:
+            raise stale
 
     def append(self, result: TrialResult) -> None:
         """Writes one finished trial (flushed and synced before returning)."""
@@ -264,9 +475,6 @@ def write_summary(summary: dict, folder: Path | str, info: dict | None = None) -
     text = summary_markdown(summary)
     if info:
         text += "\n" + "\n".join(f"- {k}: {v}" for k, v in info.items()) + "\n"
-    md.write_text(text, encoding="utf-8")
-    js.write_text(
-        json.dumps({"controllers": summary, "info": info or {}}, indent=2) + "\n",
-        encoding="utf-8",
-    )
+    write_atomic(md, text)
+    write_atomic(js, json.dumps({"controllers": summary, "info": info or {}}, indent=2) + "\n")
     return [md, js]

@@ -17,6 +17,7 @@ from pydrake.math import RigidTransform
 
 from rmp_drake.builder.defaults import default_collision
 from rmp_drake.core.leaves.base import LeafRmp
+from rmp_drake.geometry.limits import length_problem
 from rmp_drake.geometry.shapes import from_drake_shape
 from rmp_drake.kinematics.registrations import Obstacle
 from rmp_drake.kinematics.scene_geometry import proximity_geometry_ids
@@ -27,6 +28,35 @@ from rmp_drake.kinematics.self_collision import (
 )
 from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.systems.leaf_system import LeafGroup
+
+
+def _check_pose(name: str, X_WO: RigidTransform) -> None:
+    """A finite obstacle pose whose position is within ``MAX_LENGTH`` of the origin."""
+    p, R = X_WO.translation(), X_WO.rotation().matrix()
+    for i, v in enumerate(p):
+        problem = length_problem(v)
+        if problem is not None:
+            raise ValueError(f"obstacle {name!r}: X_WO's translation[{i}] {problem}")
+    if not np.all(np.isfinite(R)):
+        raise ValueError(f"obstacle {name!r}: X_WO's rotation is not finite: {R.tolist()}")
+
+
+def _check_shape_sizes(name: str, shape: object) -> None:
+    """The sizes of a Sphere, Capsule, Cylinder or Box are lengths
+    (:func:`~rmp_drake.geometry.limits.length_problem`)."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+
+    sizes: dict[str, float] = {}
+    if isinstance(shape, Sphere):
+        sizes = {"radius": shape.radius()}
+    elif isinstance(shape, Capsule | Cylinder):
+        sizes = {"radius": shape.radius(), "length": shape.length()}
+    elif isinstance(shape, Box):
+        sizes = {"width": shape.width(), "depth": shape.depth(), "height": shape.height()}
+    for what, value in sizes.items():
+        problem = length_problem(value)
+        if problem is not None:
+            raise ValueError(f"obstacle {name!r}: the {type(shape).__name__}'s {what} {problem}")
 
 
 class CollisionDeclarations:
@@ -50,10 +80,19 @@ class CollisionDeclarations:
 
     def add_obstacle(self, name: str, shape: object, X_WO: RigidTransform | None) -> int:
         """Registers an obstacle; returns its index in ``obstacle_poses`` (see
-        :meth:`~rmp_drake.builder.rmpflow_builder.RmpFlowBuilder.add_obstacle`)."""
+        :meth:`~rmp_drake.builder.rmpflow_builder.RmpFlowBuilder.add_obstacle`).
+
+        Checks, naming the obstacle: a non-empty str name, a supported shape whose sizes
+        are lengths (:func:`~rmp_drake.geometry.limits.length_problem`), and a finite
+        pose within :data:`~rmp_drake.geometry.limits.MAX_LENGTH` of the origin."""
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"add_obstacle: name must be a non-empty str; got {name!r}")
         if X_WO is not None and not isinstance(X_WO, RigidTransform):
             raise ValueError(f"obstacle {name!r}: X_WO must be a RigidTransform; got {X_WO!r}")
-        return self.task_maps.add_obstacle(Obstacle(name, shape, X_WO or RigidTransform()))
+        X_WO = X_WO or RigidTransform()
+        _check_pose(name, X_WO)
+        _check_shape_sizes(name, shape)
+        return self.task_maps.add_obstacle(Obstacle(name, shape, X_WO))
 
     def scene_graph_obstacles(
         self, scene_graph: SceneGraph, prefix: str, anchored_only: bool

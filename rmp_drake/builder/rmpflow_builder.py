@@ -37,6 +37,8 @@ groups and wires the controller Diagram.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
@@ -101,9 +103,14 @@ class RmpFlowBuilder:
 
     Args:
         plant: A finalized MultibodyPlant with ``q̇ = v``.
-        rcond: Resolve's pseudo-inverse cut-off.
+        rcond: Resolve's pseudo-inverse cut-off, a finite number in ``[0, 1)``.
         root_joints: The joints whose velocities form the root (default: all; see the
             module docstring on subtree roots).
+
+    Raises:
+        TypeError: when ``plant`` is not a MultibodyPlant or ``rcond`` not a number.
+        ValueError: for an ``rcond`` outside ``[0, 1)``, an unfinalized plant, or
+            unknown root joints.
     """
 
     def __init__(
@@ -112,6 +119,18 @@ class RmpFlowBuilder:
         rcond: float = RESOLVE_RCOND,
         root_joints: list[str] | None = None,
     ) -> None:
+        if not isinstance(plant, MultibodyPlant):
+            raise TypeError(
+                f"RmpFlowBuilder: plant must be a pydrake MultibodyPlant (finalized); got"
+                f" {type(plant).__name__} {plant!r:.80}"
+            )
+        if isinstance(rcond, bool) or not isinstance(rcond, int | float | np.floating):
+            raise TypeError(f"RmpFlowBuilder: rcond must be a number; got {rcond!r:.80}")
+        if not (math.isfinite(rcond) and 0.0 <= rcond < 1.0):
+            raise ValueError(
+                f"RmpFlowBuilder: rcond must be a finite number in [0, 1) (the relative"
+                f" eigenvalue cut-off of resolve); got {rcond}"
+            )
         self.plant = plant
         self.task_maps = PlantTaskMaps(plant, root_joints)
         self.rcond = rcond
@@ -162,10 +181,22 @@ class RmpFlowBuilder:
             )
 
     def _check_frame(self, what: str, frame: str) -> None:
+        """``frame`` names one plant frame, on a body some joint moves (a target for a
+        frame fixed to the world could never be reached)."""
+        if not isinstance(frame, str):
+            raise TypeError(f"{what}: frame must be a frame name (str); got {frame!r:.80}")
         try:
-            self.task_maps.frame(frame)
+            found = self.task_maps.frame(frame)
         except ValueError as error:
             raise ValueError(f"{what}: {error}") from None
+        plant = self.plant
+        fixed = {b.index() for b in plant.GetBodiesWeldedTo(plant.world_body())}
+        if found.body().index() in fixed:
+            raise ValueError(
+                f"{what}: frame {frame!r} is fixed to the world (on body"
+                f" {found.body().name()!r}); no joint moves it, so it cannot be driven to a"
+                " target (give a frame on a link the joints move)"
+            )
 
     # ---- targets ------------------------------------------------------------------------
     def add_position_target(self, name: str, frame: str, leaf: LeafRmp | None = None) -> str:
@@ -304,7 +335,10 @@ class RmpFlowBuilder:
             Its index in the ``obstacle_poses`` input.
 
         Raises:
-            ValueError: for a taken name or an unsupported shape; nothing is added.
+            TypeError: for a name that is not a non-empty str.
+            ValueError: naming the obstacle: a taken name, an unsupported shape, a size
+                or a pose that is not finite or beyond
+                :data:`~rmp_drake.geometry.limits.MAX_LENGTH`; nothing is added.
         """
         self._check_open("add_obstacle")
         return self._collision.add_obstacle(name, shape, X_WO)
@@ -380,10 +414,32 @@ class RmpFlowBuilder:
 
         Raises:
             RuntimeError: after :meth:`build`.
-            ValueError: without control points, when called twice, or for a
+            TypeError: when ``scene_graph`` is neither a SceneGraph nor None.
+            ValueError: without control points, when called twice, for a mis-shaped or
+                non-finite ``q0``, a negative ``samples`` or ``margin``, or a
                 ``selection`` made for another number of control points.
         """
         self._check_open("add_self_collision")
+        if scene_graph is not None and not isinstance(scene_graph, SceneGraph):
+            raise TypeError(
+                f"add_self_collision: scene_graph must be the plant's pydrake SceneGraph or"
+                f" None; got {type(scene_graph).__name__} {scene_graph!r:.80}"
+            )
+        if q0 is not None:
+            q = np.asarray(q0, dtype=float)
+            if q.shape != (self.plant.num_positions(),) or not np.all(np.isfinite(q)):
+                raise ValueError(
+                    f"add_self_collision: q0 must be {self.plant.num_positions()} finite"
+                    f" values (the plant's positions); got shape {q.shape}"
+                )
+        if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 0:
+            raise ValueError(
+                f"add_self_collision: samples must be an integer >= 0; got {samples!r}"
+            )
+        if not (isinstance(margin, int | float) and math.isfinite(margin) and margin >= 0):
+            raise ValueError(
+                f"add_self_collision: margin must be a finite number >= 0 (m); got {margin!r}"
+            )
         selection, group = self._collision.add_self_collision(
             scene_graph,
             q0,

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rmp_drake.geometry.limits import MAX_LENGTH
+
 
 def _finite_number(value: object) -> float | None:
     """``value`` as a float if it is a real number (not a bool), else ``None``."""
@@ -30,8 +32,10 @@ class ControlPoint:
 
     Attributes:
         body: Name of the body it is fixed to (a plant body name).
-        p_BC: Centre in the body frame, 3 finite values (m); stored as a tuple of floats.
-        radius: Sphere radius (m), finite and ≥ 0; stored as a float.
+        p_BC: Centre in the body frame, 3 finite values (m) of magnitude at most
+            :data:`~rmp_drake.geometry.limits.MAX_LENGTH`; stored as a tuple of floats.
+        radius: Sphere radius (m), finite, ≥ 0 and at most
+            :data:`~rmp_drake.geometry.limits.MAX_LENGTH`; stored as a float.
         model_instance: Optional model-instance name, when body names are ambiguous.
 
     Raises:
@@ -56,6 +60,10 @@ class ControlPoint:
             raise ValueError(f"{where}: radius must be a number (m); got {self.radius!r}")
         if not math.isfinite(radius) or radius < 0:
             raise ValueError(f"{where}: radius must be finite and ≥ 0 (m); got {radius}")
+        if radius > MAX_LENGTH:
+            raise ValueError(
+                f"{where}: radius is {radius:g} m, beyond the library's bound of {MAX_LENGTH:g} m"
+            )
         if self.model_instance is not None and (
             not isinstance(self.model_instance, str) or not self.model_instance
         ):
@@ -84,4 +92,9 @@ def _centre(p_BC: object, where: str) -> tuple[float, float, float]:
             raise ValueError(f"{where}: p_BC[{i}] must be a number; got {raw!r}")
         if not math.isfinite(number):
             raise ValueError(f"{where}: p_BC[{i}] is {number} (must be finite)")
+        if abs(number) > MAX_LENGTH:
+            raise ValueError(
+                f"{where}: p_BC[{i}] is {number:g} m, beyond the library's bound of"
+                f" {MAX_LENGTH:g} m"
+            )
     return tuple(numbers)  # type: ignore[return-value]

@@ -4,6 +4,11 @@ Every system checks its inputs and outputs with one cheap sum per array
 (:func:`all_finite`); only after one fails is the exact location searched, to raise a
 ``RuntimeError`` naming the system, the port and the entry (:func:`raise_if_non_finite`,
 :func:`raise_if_non_finite_goal`). So no system outputs NaN.
+
+A state input is also bounded (:data:`MAX_STATE_MAGNITUDE`, :func:`state_in_range`,
+:func:`raise_if_out_of_range`): a finite but huge velocity (1e308) would overflow the
+first product of the kinematics, and the NaN would be found only downstream, on a port
+the user never connected.
 """
 
 from __future__ import annotations
@@ -37,6 +42,35 @@ def raise_if_non_finite(system: str, port: str, **arrays: np.ndarray) -> None:
             raise RuntimeError(
                 f"{system}: input port '{port}' gave a non-finite {name} at index {index}"
             )
+
+
+#: Largest magnitude of a state entry (rad, m, rad/s or m/s): no robot joint turns or
+#: moves a million units (per second); beyond it the kinematics' products overflow.
+MAX_STATE_MAGNITUDE = 1e6
+
+
+def state_in_range(x: np.ndarray) -> bool:
+    """Whether every entry of ``x`` is finite and at most :data:`MAX_STATE_MAGNITUDE` in
+    magnitude, by one dot product: ``x·x <= MAX²`` proves it (a non-finite or huge entry
+    makes the product large or non-finite); a larger product falls back to the exact
+    test."""
+    total = float(x @ x)
+    if total <= MAX_STATE_MAGNITUDE * MAX_STATE_MAGNITUDE:
+        return True
+    return bool(np.all(np.abs(x) <= MAX_STATE_MAGNITUDE))  # False for NaN too
+
+
+def raise_if_out_of_range(system: str, port: str, name: str, x: np.ndarray) -> None:
+    """Raises ``RuntimeError`` naming ``system``, ``port`` and the first entry of ``x``
+    that is not finite or beyond :data:`MAX_STATE_MAGNITUDE`; returns if there is none."""
+    raise_if_non_finite(system, port, **{name: x})
+    bad = np.flatnonzero(np.abs(x) > MAX_STATE_MAGNITUDE)
+    if bad.size:
+        i = int(bad[0])
+        raise RuntimeError(
+            f"{system}: input port '{port}' gave {name}[{i}] = {float(x[i]):g}, beyond"
+            f" ±{MAX_STATE_MAGNITUDE:g} (rad, m, rad/s or m/s): not the state of a robot"
+        )
 
 
 def _describe(value: float) -> str:

@@ -11,8 +11,8 @@ from pydrake.systems.framework import LeafSystem
 
 from rmp_drake.kinematics.task_maps import PlantTaskMaps
 from rmp_drake.systems.finite_checks import (
-    all_finite,
-    raise_if_non_finite,
+    raise_if_out_of_range,
+    state_in_range,
 )
 
 
@@ -96,13 +96,13 @@ class RmpKinematics(LeafSystem):
     def _plant_state(self, context) -> np.ndarray:
         """The full plant state ``[q; v]`` (the root's and, for a subtree, the others')."""
         x = self._state.Eval(context)
-        if not all_finite(x):
-            raise_if_non_finite("RmpKinematics", "state", state=x)
+        if not state_in_range(x):
+            raise_if_out_of_range("RmpKinematics", "state", "state", x)
         if self._other is None:
             return x
         other = self._other.Eval(context)
-        if not all_finite(other):
-            raise_if_non_finite("RmpKinematics", "other_state", other_state=other)
+        if not state_in_range(other):
+            raise_if_out_of_range("RmpKinematics", "other_state", "other_state", other)
         full, nv, nr = self._x, self.task_maps.nv, self.task_maps.nr
         full[self._root], full[nv + self._root] = x[:nr], x[nr:]
         ne = self._external.size
