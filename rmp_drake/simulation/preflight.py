@@ -47,6 +47,7 @@ from rmp_drake.yumi.model import (
 
 __all__ = [
     "MOVING_SWEEP_SAMPLES",
+    "PREFLIGHT_IK_ITERATIONS",
     "Problem",
     "REACH_SLACK",
     "arm_reach",
@@ -55,6 +56,11 @@ __all__ = [
 
 #: Slack (m) of the reach test: the IK position tolerance (per axis) over three axes.
 REACH_SLACK = 2e-3
+#: Most major iterations of each solve of the pre-run IK search (SNOPT's default is 1000):
+#: a search that fails runs (1 + restarts) x 3 solves, each ending at this count at the
+#: latest. Every phase of the shipped scenarios is found within it (checked without
+#: their certificates); a phase it misses is refused, and ``--force`` runs it anyway.
+PREFLIGHT_IK_ITERATIONS = 400
 #: Positions of each moving sphere's path checked against the robot's fixed parts (one
 #: cycle, or the run when it is shorter): a sphere that passes through the torso at one
 #: of them is a certain collision. A count, so the check's work is bounded.
@@ -300,7 +306,13 @@ def _reach_problem(
         reason = f"q_ik certificate invalid ({bad[0]})"
     else:
         reason = "no q_ik certificate"
-    if search and solve_targets_ik(scene, targets, q0, restarts=restarts) is not None:
+    if (
+        search
+        and solve_targets_ik(
+            scene, targets, q0, restarts=restarts, iterations=PREFLIGHT_IK_ITERATIONS
+        )
+        is not None
+    ):
         return None
     first, *others = indices
     together = f", with {', '.join(f'targets[{k}]' for k in others)}" if others else ""
@@ -359,7 +371,8 @@ def validate_for_run(
         scene: its built scene (built here when omitted; not built when stage 1
             fails).
         ik_search: search IK for phases without a valid certificate (0.02-5 s per
-            phase; a failing search is the slow case, up to ~20 s).
+            phase; a failing search is the slow case: (1 + ``restarts``) x 3 solves of
+            at most :data:`PREFLIGHT_IK_ITERATIONS` major iterations each).
         restarts: random restarts of that search after ``q0``.
 
     Returns:

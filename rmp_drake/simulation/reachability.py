@@ -21,7 +21,7 @@ import math
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import Solve
+from pydrake.solvers import IpoptSolver, SnoptSolver, Solve, SolverOptions
 
 from rmp_drake.scenario.model import Box, Cylinder, Scenario, Target, targets_by_phase
 from rmp_drake.scenario.safe_yaml import cut_name
@@ -217,6 +217,7 @@ def solve_targets_ik(
     clearance: float = IK_CLEARANCE,
     restarts: int = IK_RESTARTS,
     seed: int = 0,
+    iterations: int | None = None,
 ) -> np.ndarray | None:
     """Search a collision-free posture reaching targets (at most one per arm).
 
@@ -232,6 +233,8 @@ def solve_targets_ik(
         clearance: minimum distance between any unfiltered collision pair.
         restarts: random restarts after ``q_start``.
         seed: seed of the restarts' random initial guesses.
+        iterations: the most major iterations of each solve (SNOPT's ``Major iterations
+            limit``, IPOPT's ``max_iter``); None: the solvers' defaults.
 
     Returns:
         A posture (14) passing :func:`posture_problems`, or None.
@@ -253,13 +256,18 @@ def solve_targets_ik(
     def ok(qs: np.ndarray) -> bool:
         return not posture_problems(scene, targets, qs, q_start, clearance=clearance)
 
+    options = None  # the solvers' defaults
+    if iterations is not None:
+        options = SolverOptions()
+        options.SetOption(SnoptSolver.id(), "Major iterations limit", int(iterations))
+        options.SetOption(IpoptSolver.id(), "max_iter", int(iterations))
     for guess in guesses:
-        qa = Solve(free_prog, guess).GetSolution(free_q)
+        qa = Solve(free_prog, guess, options).GetSolution(free_q)
         if ok(qa):
             return qa
         starts = [qa, guess] if np.all(np.isfinite(qa)) else [guess]
         for start in starts:
-            qb = Solve(coll_prog, start).GetSolution(coll_q)
+            qb = Solve(coll_prog, start, options).GetSolution(coll_q)
             if ok(qb):
                 return qb
     return None

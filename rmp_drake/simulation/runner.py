@@ -28,6 +28,7 @@ from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
 from rmp_drake.evaluation.clearance import CLEARANCE_MARGIN
 from rmp_drake.kinematics.pose_batch import BodyPoseBatch
 from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.limits import MIN_TIME_STEP
 from rmp_drake.scenario.model import (
     Scenario,
     Target,
@@ -310,6 +311,10 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
     simulator = Simulator(diagram)
     if period == 0:
         simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
+        # Steps of at least the finest logging period (accepted at that size even when
+        # the accuracy is not met): a phase is at most duration / MIN_TIME_STEP steps.
+        simulator.get_mutable_integrator().set_requested_minimum_step_size(MIN_TIME_STEP)
+        simulator.get_mutable_integrator().set_throw_on_minimum_step_size_violation(False)
     context = simulator.get_mutable_context()
     context.SetTime(t0)
     integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
