@@ -207,7 +207,7 @@ def _run(scenario_path: str | None, args: argparse.Namespace) -> int:
         from rmp_drake.simulation.runner import default_scenario_path
 
         scenario_path = default_scenario_path()
-    source = display_path(scenario_path)
+    source = printable(display_path(scenario_path))  # printed: no raw control characters
     scenario = load_scenario(scenario_path)
     check_before_run(scenario, source, force=args.force)
     created = make_output_folder(out)

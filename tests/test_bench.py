@@ -129,7 +129,7 @@ def test_quick_run_is_resumed_without_running_anything(quick_run, capsys, monkey
     # Nothing runs: no trial in this process, no pool of worker processes.
     started = []
     monkeypatch.setattr(bench, "run_trial", lambda spec: started.append(spec))
-    monkeypatch.setattr(bench, "ProcessPoolExecutor", lambda *a, **k: started.append(a))
+    monkeypatch.setattr(bench, "process_pool", lambda *a, **k: started.append(a))
     assert main(["bench", "--quick", "--quiet", "--out", str(out)]) == 0
     assert started == []
     assert "ran 0 trials" in capsys.readouterr().out
