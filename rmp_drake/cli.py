@@ -304,7 +304,10 @@ def _bench(args: argparse.Namespace) -> int:
                 )
             if args.ray_address is not None:
                 check_ray_address(args.ray_address)
-    except ExecutorError as e:
+        if out.is_dir():  # another run writing it: refused before the scenes are checked
+            with StoreLock(out):
+                pass
+    except (ExecutorError, StoreError) as e:
         raise CliError(str(e)) from None
     try:
         if args.quick:
