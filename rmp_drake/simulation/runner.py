@@ -28,6 +28,7 @@ from rmp_drake.builder.rmpflow_builder import RmpFlowBuilder
 from rmp_drake.evaluation.clearance import CLEARANCE_MARGIN
 from rmp_drake.kinematics.pose_batch import BodyPoseBatch
 from rmp_drake.scenario.io import load_scenario
+from rmp_drake.scenario.limits import MIN_TIME_STEP
 from rmp_drake.scenario.model import (
     Scenario,
     Target,
@@ -163,6 +164,9 @@ class DemoResult:
             cross-check (see :class:`~rmp_drake.simulation.clearance_report.ClearanceSummary`).
         perception: With ``scenario.perception``: the maps the cameras built and the
             timing of their updates (:class:`~rmp_drake.simulation.perception.PerceptionLog`).
+        moving_clearance: With moving spheres: the smallest signed distance from the
+            robot to any of them per logged step (m), ``(N,)`` (part of
+            :attr:`min_distance`); ``None`` without.
     """
 
     times: np.ndarray
@@ -178,6 +182,7 @@ class DemoResult:
     clearance: ClearanceSummary | None = None
     perception: PerceptionLog | None = None
     cpu_time: float = 0.0
+    moving_clearance: np.ndarray | None = None
 
     @property
     def collision_free(self) -> bool:
@@ -306,6 +311,10 @@ def _simulate_phase(scenario, targets, x0, t0, params, progress, perception=None
     simulator = Simulator(diagram)
     if period == 0:
         simulator.get_mutable_integrator().set_target_accuracy(INTEGRATION_ACCURACY)
+        # Steps of at least the finest logging period (accepted at that size even when
+        # the accuracy is not met): a phase is at most duration / MIN_TIME_STEP steps.
+        simulator.get_mutable_integrator().set_requested_minimum_step_size(MIN_TIME_STEP)
+        simulator.get_mutable_integrator().set_throw_on_minimum_step_size_violation(False)
     context = simulator.get_mutable_context()
     context.SetTime(t0)
     integrator.set_state(integrator.GetMyContextFromRoot(context), x0[:14], x0[14:])
@@ -502,9 +511,11 @@ def run_scenario(
     tcp = {arm: p for arm, (_, p) in poses.items()}
     errors, reports = _target_reports(scenario, checker, poses, times, q, phase_of, params)
     min_distance = clearance.series("robot–obstacle")
+    moving = None
     if scenario.moving_obstacles:  # the robot against the moving spheres, at each logged time
         # (SceneGraph's sphere distances are exact; the exact checker sees static geometry).
-        min_distance = np.minimum(min_distance, moving_sphere_clearance(scenario, times, q))
+        moving = moving_sphere_clearance(scenario, times, q)
+        min_distance = np.minimum(min_distance, moving)
     result = DemoResult(
         times,
         q,
@@ -517,6 +528,7 @@ def run_scenario(
         clearance=clearance,
         perception=perception,
         cpu_time=cpu,
+        moving_clearance=moving,
     )
     if plots:
         from rmp_drake.simulation.plots import write_plots
@@ -643,7 +655,16 @@ def print_report(result: DemoResult, scenario: Scenario, *, verbose: bool = Fals
         for line in perception_lines(result.perception, scenario):
             print(line)
     if result.clearance is not None:
-        for line in clearance_lines(result.clearance, verbose=verbose):
+        # The verdict is the run's own (DemoResult.collision_free: every distance it
+        # measured, the moving spheres' too), so the report cannot say "none" for a run
+        # that recorded a collision.
+        lines = clearance_lines(
+            result.clearance,
+            verbose=verbose,
+            moving_clearance=result.moving_clearance,
+            collision_free=result.collision_free,
+        )
+        for line in lines:
             print(line)
     else:
         print(f"minimum robot-obstacle distance: {1000 * result.min_distance.min():.1f} mm")
